@@ -1,0 +1,46 @@
+# All set-up a fresh machine needs; every target is idempotent.
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+# DVC runs `python` from PATH: make it the venv's.
+export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+export MLFLOW_TRACKING_URI ?= sqlite:///mlflow.db
+DEB_PACKAGES := libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
+
+.PHONY: setup repro test test-slow ui report bench clean-venv params
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@missing=$$(for p in $(DEB_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages: $$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	fi
+	test -x $(PY) || python3.11 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	@test -d .git && { test -f .dvc/config || $(VENV)/bin/dvc init -q; } || true
+	touch $(STAMP)
+
+repro: setup
+	$(VENV)/bin/dvc repro
+
+test: setup
+	$(VENV)/bin/pytest -q
+
+test-slow: setup
+	$(VENV)/bin/pytest -q -m slow
+
+# Recompose params.yaml from conf/ (commit it; a test fails when the two disagree).
+params: setup
+	$(PY) -m marstrav.config compose --out params.yaml
+
+ui: setup
+	$(VENV)/bin/mlflow ui --backend-store-uri $(MLFLOW_TRACKING_URI) --host 127.0.0.1 --port 5000
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,27 @@
+# IMU traversability-cost labels (paper, "Data Production"), read by
+# marstrav.labels: tc.TCConfig (top level), normalize, bgk, crop.
+cell_size_m: 0.2          # trajectory cell, the paper's 0.2 m x 0.2 m
+eps_m: 1.0e-4             # minimum Delta s in the spatial jerk (the paper's epsilon)
+weights: {w1: 1.0, w2: 1.0, w3: 1.0}   # acceleration RMS, theta_cum, jerk RMS
+include_gravity: true     # |a| of the specific force as recorded (the formula as written)
+# Used only with include_gravity: false, to express gravity in the IMU frame from the
+# orientation; must match the simulator's (or the planet's) gravity.
+gravity_world_mps2: [0.0, 0.0, -3.72076]
+diff_across_cells: false  # differences only between consecutive samples inside a cell
+domain: spatial           # spatial (the paper) | time (da/dt, time-mean |w|: comparison only)
+min_samples: 2            # a cell needs >= 2 samples (and one difference) to be labelled
+
+normalize:
+  percentiles: [1.0, 99.0]  # min-max between these percentiles of training-route cells, clipped
+
+bgk:
+  radius_m: 1.0           # kernel radius r (the paper's 1.0 m)
+  resolution_m: 0.05      # fine grid; the paper uses 0.01 (must divide cell_size_m)
+  # Labelled where sum K exceeds this. Along a straight drive (cells every 0.2 m) the
+  # support is 3.33 on the line, 1.04 at 0.4 m, 0.50 at 0.5 m, 0.18 at 0.6 m to the side;
+  # an isolated cell (K(0) = 1) labels a disc of 0.32 m radius.
+  support_threshold: 0.5
+
+crop:
+  sampling: nearest       # nearest | bilinear sampling of the fine map at BEV cell centres
+  fill_value: 0.0         # label value of unlabelled BEV cells (mask false)

@@ -1,0 +1,11 @@
+# Terrain units and their colours (RGB 0-255) and grain (brightness noise, 0-255).
+_target_: marstrav.terrain.texture.TerrainTexture
+sand_fraction: 0.15
+bedrock_fraction: 0.15
+patch_scale_m: 4.0
+grain: 12.0
+colours:
+  bedrock: [196, 150, 112]
+  regolith: [178, 112, 74]
+  sand: [112, 72, 52]
+  rock: [88, 70, 60]

@@ -1,0 +1,5 @@
+# Embedded default: SQLite store in the repo root, artifacts beside it.
+# A team points `uri` at a tracking server (http://host:5000) instead.
+uri: sqlite:///mlflow.db
+artifact_root: mlartifacts
+experiment: marstrav

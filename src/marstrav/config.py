@@ -1,0 +1,79 @@
+"""One config-loading path for every stage script, DVC or Hydra sweep alike.
+
+`conf/` is the single source of truth; `params.yaml` is its committed composition,
+written by DVC's own Hydra composition (`dvc exp run -S ...`) or by
+`python -m marstrav.config compose` (same function, so the bytes agree).
+Under DVC a stage runs as ``python pipelines/X.py -cd . -cn params hydra.run.dir=.
+hydra.output_subdir=null``; outside DVC the same script sweeps from `conf/`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import logging
+import sys
+from pathlib import Path
+from typing import Callable
+
+from omegaconf import DictConfig
+
+from marstrav.errors import InputError
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+CONF_DIR = REPO_ROOT / "conf"
+CONFIG_NAME = "config"
+
+log = logging.getLogger("marstrav")
+
+
+def stage_main(task: Callable[[DictConfig], object]) -> Callable[[], None]:
+    """Decorate a stage's ``main(cfg)``: Hydra app over `conf/`, bad input as one line.
+
+    An :class:`InputError` ends the process with exit code 2 and one line on stderr
+    naming the file and the cause, instead of a traceback.
+    """
+    import hydra
+
+    @functools.wraps(task)
+    def guarded(cfg: DictConfig) -> object:
+        try:
+            return task(cfg)
+        except InputError as err:
+            print(f"error: {err}", file=sys.stderr)
+            sys.exit(2)
+
+    return hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name=CONFIG_NAME)(guarded)
+
+
+def compose(overrides: list[str] | None = None, config_name: str = CONFIG_NAME) -> DictConfig:
+    """Compose `conf/` in-process (tests, notebooks), interpolations resolved."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        cfg = hydra_compose(config_name=config_name, overrides=list(overrides or []))
+    OmegaConf.resolve(cfg)
+    return cfg
+
+
+def compose_params(out: Path, overrides: list[str] | None = None) -> None:
+    """Write the composition of `conf/` to `out` exactly as `dvc exp run -S` does."""
+    from dvc.utils.hydra import compose_and_dump
+
+    compose_and_dump(out, str(CONF_DIR), None, CONFIG_NAME, str(REPO_ROOT), list(overrides or []))
+
+
+def _main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m marstrav.config")
+    sub = parser.add_subparsers(dest="command", required=True)
+    comp = sub.add_parser("compose", help="write params.yaml from conf/")
+    comp.add_argument("--out", type=Path, default=REPO_ROOT / "params.yaml")
+    comp.add_argument("overrides", nargs="*", help="Hydra overrides, e.g. experiment=smoke")
+    args = parser.parse_args(argv)
+    compose_params(args.out, args.overrides)
+
+
+if __name__ == "__main__":
+    _main()
