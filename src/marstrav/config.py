@@ -39,8 +39,11 @@ def stage_main(task: Callable[[DictConfig], object]) -> Callable[[], None]:
     def guarded(cfg: DictConfig) -> object:
         try:
             return task(cfg)
-        except InputError as err:
-            print(f"error: {err}", file=sys.stderr)
+        except Exception as err:  # noqa: BLE001 - only InputError (maybe wrapped) is ours
+            cause = err if isinstance(err, InputError) else err.__cause__
+            if not isinstance(cause, InputError):  # e.g. raised inside hydra's instantiate
+                raise
+            print(f"error: {cause}", file=sys.stderr)
             sys.exit(2)
 
     return hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name=CONFIG_NAME)(guarded)

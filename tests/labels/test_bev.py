@@ -64,7 +64,7 @@ def test_bilinear_is_exact_on_a_plane_and_respects_the_mask():
     gx, gy = np.meshgrid(geom.centres_x_m(), geom.centres_y_m(), indexing="ij")
     values = 0.5 + 0.1 * gx - 0.05 * gy
     tc_map = TCMap(values=values, mask=np.ones_like(values, dtype=bool), support=np.ones_like(values), geometry=geom)
-    grid = BevGrid(-1.0, 1.0, -1.0, 1.0, 0.25)
+    grid = BevGrid(-1.0, 1.0, -1.0, 1.0, cell_size_m=0.25)
     pose = (0.33, -0.21, 0.7)
     label, mask = bev_label(tc_map, pose, grid, sampling="bilinear")
     xw, yw = bev_centres_in_world(grid, pose)
@@ -101,8 +101,8 @@ def test_batched_poses_and_config_grid():
 
 
 def test_bad_grid_and_sampling():
-    with pytest.raises(ValueError, match="multiple"):
-        BevGrid(0.0, 1.0, 0.0, 1.0, 0.3)
+    with pytest.raises(ValueError, match="whole number"):
+        BevGrid(0.0, 1.0, 0.0, 1.0, cell_size_m=0.3)
     with pytest.raises(ValueError, match="sampling"):
         bev_label(_hand_map(), (0.0, 0.0, 0.0), GRID, sampling="cubic")
     crop = yaml.safe_load((ROOT / "conf" / "labels" / "default.yaml").read_text())["crop"]

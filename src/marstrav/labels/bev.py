@@ -17,52 +17,13 @@ BEV array contract (labels, dataset and network all use it):
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
 
+from marstrav.bev_grid import BevGrid
 from marstrav.labels.bgk import TCMap
 
 SAMPLINGS = ("nearest", "bilinear")
-
-
-@dataclass(frozen=True)
-class BevGrid:
-    """The BEV grid in base_link, from conf/bev (z limits belong to the pillar grid)."""
-
-    x_min_m: float
-    x_max_m: float
-    y_min_m: float
-    y_max_m: float
-    cell_size_m: float
-
-    def __post_init__(self) -> None:
-        for lo, hi in ((self.x_min_m, self.x_max_m), (self.y_min_m, self.y_max_m)):
-            n = (hi - lo) / self.cell_size_m
-            if not (self.cell_size_m > 0 and hi > lo and abs(n - round(n)) < 1e-6):
-                raise ValueError(f"bev extent [{lo}, {hi}] must be a positive multiple of cell_size_m {self.cell_size_m}")
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping) -> BevGrid:
-        keys = ("x_min_m", "x_max_m", "y_min_m", "y_max_m", "cell_size_m")
-        missing = [k for k in keys if k not in cfg]
-        if missing:
-            raise ValueError(f"bev config lacks {missing}")
-        return cls(**{k: float(cfg[k]) for k in keys})
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return (
-            round((self.x_max_m - self.x_min_m) / self.cell_size_m),
-            round((self.y_max_m - self.y_min_m) / self.cell_size_m),
-        )
-
-    def centres_x_m(self) -> np.ndarray:
-        return self.x_min_m + (np.arange(self.shape[0]) + 0.5) * self.cell_size_m
-
-    def centres_y_m(self) -> np.ndarray:
-        return self.y_min_m + (np.arange(self.shape[1]) + 0.5) * self.cell_size_m
 
 
 def bev_centres_in_world(grid: BevGrid, pose_xy_yaw) -> tuple[np.ndarray, np.ndarray]:

@@ -21,62 +21,13 @@ non-finite coordinates, are dropped.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-
-@dataclass(frozen=True)
-class BevGrid:
-    """The ego-frame BEV grid: metric extent of the pillars and the costmap."""
-
-    x_min_m: float
-    x_max_m: float
-    y_min_m: float
-    y_max_m: float
-    z_min_m: float
-    z_max_m: float
-    cell_size_m: float
-
-    def __post_init__(self) -> None:
-        if self.cell_size_m <= 0:
-            raise ValueError(f"BevGrid: cell_size_m must be > 0, got {self.cell_size_m}")
-        for lo, hi, axis in (
-            (self.x_min_m, self.x_max_m, "x"),
-            (self.y_min_m, self.y_max_m, "y"),
-            (self.z_min_m, self.z_max_m, "z"),
-        ):
-            if not hi > lo:
-                raise ValueError(f"BevGrid: {axis}_max_m ({hi}) must exceed {axis}_min_m ({lo})")
-        self._cells_along(self.x_max_m - self.x_min_m, "x")
-        self._cells_along(self.y_max_m - self.y_min_m, "y")
-
-    def _cells_along(self, extent_m: float, axis: str) -> int:
-        cells = extent_m / self.cell_size_m
-        if abs(cells - round(cells)) > 1e-6:
-            raise ValueError(
-                f"BevGrid: {axis} extent {extent_m} m is not a whole number of "
-                f"{self.cell_size_m} m cells"
-            )
-        return int(round(cells))
-
-    @property
-    def num_cells_x(self) -> int:
-        """H': rows of the grid (along x, forward)."""
-        return self._cells_along(self.x_max_m - self.x_min_m, "x")
-
-    @property
-    def num_cells_y(self) -> int:
-        """W': columns of the grid (along y, left)."""
-        return self._cells_along(self.y_max_m - self.y_min_m, "y")
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        """(H', W') of the pseudo-image and the costmap."""
-        return self.num_cells_x, self.num_cells_y
+from marstrav.bev_grid import BevGrid
 
 
 class Pillars(NamedTuple):

@@ -1,0 +1,75 @@
+"""The ego-frame BEV grid shared by labels, dataset and network (conf/bev).
+
+Cell (i, j) covers x in [x_min_m + i * cell_size_m, x_min_m + (i + 1) * cell_size_m)
+and y in [y_min_m + j * cell_size_m, ...) in ``base_link`` (REP 103: x forward, y left,
+z up). Axis 0 runs along x from behind to ahead, axis 1 along y from right to left;
+every BEV array (pseudo-image, label, mask, costmap) is indexed [..., i, j]. To draw
+one forward-up with the rover's left on the left: ``imshow(a[::-1, ::-1])``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BevGrid:
+    """Metric extent and cell size of the BEV grid; z limits bound the pillars."""
+
+    x_min_m: float
+    x_max_m: float
+    y_min_m: float
+    y_max_m: float
+    z_min_m: float = -3.0
+    z_max_m: float = 3.0
+    cell_size_m: float = 0.2
+
+    def __post_init__(self) -> None:
+        if self.cell_size_m <= 0:
+            raise ValueError(f"BevGrid: cell_size_m must be > 0, got {self.cell_size_m}")
+        for lo, hi, axis in ((self.x_min_m, self.x_max_m, "x"), (self.y_min_m, self.y_max_m, "y"),
+                             (self.z_min_m, self.z_max_m, "z")):
+            if not hi > lo:
+                raise ValueError(f"BevGrid: {axis}_max_m ({hi}) must exceed {axis}_min_m ({lo})")
+        self._cells_along(self.x_max_m - self.x_min_m, "x")
+        self._cells_along(self.y_max_m - self.y_min_m, "y")
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping) -> "BevGrid":
+        """From a config node such as conf/bev; unknown keys are refused."""
+        names = {f.name for f in fields(cls)}
+        unknown = set(cfg) - names
+        if unknown:
+            raise ValueError(f"bev config has unknown keys {sorted(unknown)}")
+        return cls(**{k: float(v) for k, v in cfg.items()})
+
+    def _cells_along(self, extent_m: float, axis: str) -> int:
+        cells = extent_m / self.cell_size_m
+        if abs(cells - round(cells)) > 1e-6:
+            raise ValueError(f"BevGrid: {axis} extent {extent_m} m is not a whole number of "
+                             f"{self.cell_size_m} m cells")
+        return int(round(cells))
+
+    @property
+    def num_cells_x(self) -> int:
+        """H': cells along x (forward), axis 0."""
+        return self._cells_along(self.x_max_m - self.x_min_m, "x")
+
+    @property
+    def num_cells_y(self) -> int:
+        """W': cells along y (left), axis 1."""
+        return self._cells_along(self.y_max_m - self.y_min_m, "y")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(H', W') of every BEV array."""
+        return self.num_cells_x, self.num_cells_y
+
+    def centres_x_m(self) -> np.ndarray:
+        return self.x_min_m + (np.arange(self.num_cells_x) + 0.5) * self.cell_size_m
+
+    def centres_y_m(self) -> np.ndarray:
+        return self.y_min_m + (np.arange(self.num_cells_y) + 0.5) * self.cell_size_m
