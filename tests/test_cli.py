@@ -1,0 +1,289 @@
+"""`marstrav label` on bags the simulator did not write: hand-worked TC, bad inputs.
+
+The rover drives along +x at 0.5 m/s through three 0.2 m cells, IMU at 10 Hz, so every
+sample is 0.05 m from the last and each cell holds 4 samples (x = 0.025 + 0.05 k):
+
+    cell 0 (ix 0, centre x 0.1): samples 0-3   a = (0, 0, 3)        w = (0, 0, 0.2)
+    cell 1 (ix 1, centre x 0.3): samples 4-7   a = (0, 0, 4|2|4|2)  w = (0.3, 0.4, 0)
+    cell 2 (ix 2, centre x 0.5): samples 8-11  a = (3, 0, 4)        w = (0, 0, 1|0|1|0)
+
+y = 0.25 throughout (iy 1, centre y 0.3). Worked by hand (paper, Data Production, w = 1;
+differences only between consecutive samples inside one cell, Delta s = 0.05 m):
+
+    cell 0: RMS|a| = 3; theta_cum = 0.2; jerk 0                       TC = 3.2
+    cell 1: RMS|a| = sqrt((16+4+16+4)/4) = sqrt(10); theta = |(0.3,0.4,0)| = 0.5;
+            each of the 3 pairs has |Delta a| = 2, j = 2 / 0.05 = 40, RMS 40
+                                                                      TC = sqrt(10) + 40.5
+    cell 2: RMS|a| = |(3,0,4)| = 5; jerk 0; theta = (1 + 0 + 1) 0.05 / (3 * 0.05) = 2/3
+            (the angular term weights the first sample of each pair)  TC = 5 + 2/3
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+
+import numpy as np
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from marstrav.cli import main
+from marstrav.io import messages
+from marstrav.io.bags import TYPESTORE, BagWriter
+
+S = 1_000_000_000
+T0_NS = 1_700_000_000 * S  # a real-looking epoch stamp
+IMU_TOPIC, ODOM_TOPIC = "/rover/imu", "/rover/odom"
+SPEED_MPS, IMU_DT_NS, X0_M, Y_M = 0.5, 100_000_000, 0.025, 0.25
+
+EXPECTED_TC_RAW = [3.2, math.sqrt(10.0) + 40.5, 5.0 + 2.0 / 3.0]
+EXPECTED_X_M = [0.1, 0.3, 0.5]
+EXPECTED_Y_M = 0.3
+
+
+def _imu_signals():
+    accel = np.zeros((12, 3))
+    gyro = np.zeros((12, 3))
+    accel[0:4] = (0.0, 0.0, 3.0)
+    gyro[0:4] = (0.0, 0.0, 0.2)
+    accel[4:8, 2] = (4.0, 2.0, 4.0, 2.0)
+    gyro[4:8] = (0.3, 0.4, 0.0)
+    accel[8:12] = (3.0, 0.0, 4.0)
+    gyro[8:12, 2] = (1.0, 0.0, 1.0, 0.0)
+    stamps = T0_NS + IMU_DT_NS * np.arange(12, dtype=np.int64)
+    return stamps, accel, gyro
+
+
+def _odometry(moving=True):
+    """Ground truth every 43 ms from before the first IMU sample to after the last.
+
+    Off the IMU clock, so the positions at IMU stamps have to be interpolated.
+    """
+    stamps = T0_NS + 13_000_000 + 43_000_000 * np.arange(-3, 29, dtype=np.int64)
+    t_s = (stamps - T0_NS) / S
+    x = X0_M + SPEED_MPS * t_s if moving else np.full(len(t_s), X0_M)
+    return stamps, np.column_stack([x, np.full(len(x), Y_M), np.zeros(len(x))])
+
+
+def _write_odometry(bag, moving=True):
+    for stamp, position in zip(*_odometry(moving)):
+        bag.write_odometry(ODOM_TOPIC, int(stamp), "world", "rover_base", position, (0.0, 0.0, 0.0, 1.0))
+
+
+def write_route_bag(path, with_imu=True, moving=True):
+    with BagWriter(path) as bag:
+        bag.write_tf_static([("rover_base", "rover_imu", (0.1, 0.0, 0.2), (0.0, 0.0, 0.0, 1.0))])
+        if with_imu:
+            stamps, accel, gyro = _imu_signals()
+            bag.write_imu_batch(IMU_TOPIC, stamps, "rover_imu", accel, gyro)
+        _write_odometry(bag, moving)
+    return path
+
+
+def write_dirty_route_bag(path):
+    """The same drive plus 2 non-finite and 2 out-of-order IMU samples.
+
+    Written with rosbags directly, log time = arrival order: BagWriter logs at the header
+    stamp and so would sort out-of-order stamps back into place.
+    """
+    stamps, accel, gyro = _imu_signals()
+    rows = [(int(t), a, w) for t, a, w in zip(stamps, accel, gyro)]
+    nan3 = (np.nan, 0.0, 0.0)
+    extra = {  # inserted after sample k; wild values would change the TC if they were used
+        2: (int(stamps[2]) + 50_000_000, nan3, (0.0, 0.0, 0.0)),  # NaN acceleration
+        5: (int(stamps[5]) - 30_000_000, (0.0, 0.0, 99.0), (9.0, 9.0, 9.0)),  # earlier than sample 5
+        9: (int(stamps[9]), (50.0, 0.0, 0.0), (0.0, 0.0, 0.0)),  # repeats sample 9's stamp
+        10: (int(stamps[10]) + 50_000_000, (0.0, 0.0, 3.0), nan3),  # NaN rate
+    }
+    dirty = []
+    for k, row in enumerate(rows):
+        dirty.append(row)
+        if k in extra:
+            dirty.append(extra[k])
+    odom_stamps, positions = _odometry()
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        imu_c = writer.add_connection(IMU_TOPIC, messages.IMU, typestore=TYPESTORE)
+        odom_c = writer.add_connection(ODOM_TOPIC, messages.ODOMETRY, typestore=TYPESTORE)
+        for stamp, position in zip(odom_stamps, positions):
+            msg = messages.odometry_msg(int(stamp), "world", "rover_base", position, (0, 0, 0, 1), (0, 0, 0), (0, 0, 0))
+            writer.write(odom_c, int(stamp), TYPESTORE.serialize_cdr(msg, messages.ODOMETRY))
+        for k, (stamp, a, w) in enumerate(dirty):
+            msg = messages.imu_msg(stamp, "rover_imu", a, w)
+            writer.write(imu_c, T0_NS + k * 1_000_000, TYPESTORE.serialize_cdr(msg, messages.IMU))
+    return path
+
+
+def write_normalizer(path, lo=3.0, hi=43.0):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"lo": lo, "hi": hi, "percentiles": [1.0, 99.0]}))
+    return path
+
+
+def label(bag, out, *extra, normalizer=None):
+    argv = ["label", str(bag), "--out", str(out), "--imu-topic", IMU_TOPIC, "--odom-topic", ODOM_TOPIC, "--poses", "odom"]
+    if normalizer is not None:
+        argv += ["--normalizer", str(normalizer)]
+    return main(argv + list(extra))
+
+
+def read_cells(out):
+    with open(out / "tc_cells.csv", newline="") as f:
+        reader = csv.DictReader(f)
+        assert reader.fieldnames == ["x", "y", "tc_raw", "tc", "n_samples"]
+        return list(reader)
+
+
+def one_line_error(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    errors = [line for line in err if line.startswith("error: ")]
+    assert len(errors) == 1, err
+    return errors[0]
+
+
+# ---- a user's bag, worked by hand --------------------------------------------------
+
+
+def test_tc_raw_matches_the_hand_worked_cells(tmp_path):
+    bag = write_route_bag(tmp_path / "user_bag")
+    out = tmp_path / "out"
+    assert label(bag, out, normalizer=write_normalizer(tmp_path / "norm.json")) == 0
+    cells = read_cells(out)
+    assert [float(c["tc_raw"]) for c in cells] == pytest.approx(EXPECTED_TC_RAW, rel=1e-9)
+    assert [int(c["n_samples"]) for c in cells] == [4, 4, 4]
+    assert [float(c["x"]) for c in cells] == pytest.approx(EXPECTED_X_M, abs=1e-9)
+    assert [float(c["y"]) for c in cells] == pytest.approx([EXPECTED_Y_M] * 3, abs=1e-9)
+    # The stored normaliser lo 3, hi 43: (TC - 3) / 40, clipped.
+    expected_tc = [0.2 / 40, 1.0, (2.0 + 2.0 / 3.0) / 40]
+    assert [float(c["tc"]) for c in cells] == pytest.approx(expected_tc, rel=1e-9)
+    png = out / "tc_map.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5_000
+    report = json.loads((out / "label_report.json").read_text())
+    assert report["report"]["n_samples_used"] == 12 and report["normalizer"]["lo"] == 3.0
+
+
+def test_without_a_stored_normaliser_it_fits_on_the_bag_and_warns(tmp_path, capsys):
+    bag = write_route_bag(tmp_path / "user_bag")
+    out = tmp_path / "out"
+    assert label(bag, out, "--config-override", f"paths.data={tmp_path / 'no_data'}") == 0
+    assert "warning: no stored TC normaliser" in capsys.readouterr().err
+    tc = np.array([float(c["tc"]) for c in read_cells(out)])
+    assert tc.min() == 0.0 and tc.max() == 1.0
+    # Fitted on these cells' 1st/99th percentiles: the middle cell sits strictly inside.
+    raw = np.array(EXPECTED_TC_RAW)
+    lo, hi = np.percentile(raw, [1.0, 99.0])
+    assert tc == pytest.approx(np.clip((raw - lo) / (hi - lo), 0, 1), rel=1e-9)
+
+
+def test_the_stored_pipeline_normaliser_is_the_default(tmp_path, capsys):
+    bag = write_route_bag(tmp_path / "user_bag")
+    write_normalizer(tmp_path / "data" / "labels" / "tc_normalizer.json", lo=0.0, hi=100.0)
+    out = tmp_path / "out"
+    assert label(bag, out, "--config-override", f"paths.data={tmp_path / 'data'}") == 0
+    assert "warning" not in capsys.readouterr().err
+    assert [float(c["tc"]) for c in read_cells(out)] == pytest.approx([t / 100 for t in EXPECTED_TC_RAW], rel=1e-9)
+
+
+def test_config_overrides_reach_the_tc_formula(tmp_path):
+    bag = write_route_bag(tmp_path / "user_bag")
+    out = tmp_path / "out"
+    norm = write_normalizer(tmp_path / "norm.json")
+    # w3 = 0 removes the jerk term: cell 1 becomes sqrt(10) + 0.5.
+    assert label(bag, out, "--config-override", "labels.weights.w3=0", normalizer=norm) == 0
+    assert float(read_cells(out)[1]["tc_raw"]) == pytest.approx(math.sqrt(10.0) + 0.5, rel=1e-9)
+
+
+# ---- bad inputs ----------------------------------------------------------------------
+
+
+def test_nan_and_out_of_order_samples_are_counted_and_skipped(tmp_path, capsys):
+    norm = write_normalizer(tmp_path / "norm.json")
+    clean, dirty = tmp_path / "clean_out", tmp_path / "dirty_out"
+    assert label(write_route_bag(tmp_path / "clean"), clean, normalizer=norm) == 0
+    capsys.readouterr()
+    assert label(write_dirty_route_bag(tmp_path / "dirty"), dirty, normalizer=norm) == 0
+    printed = capsys.readouterr().out
+    assert "nonfinite 2" in printed and "out of order 2" in printed
+    assert (dirty / "tc_cells.csv").read_text() == (clean / "tc_cells.csv").read_text()
+    report = json.loads((dirty / "label_report.json").read_text())["report"]
+    assert (report["n_imu_samples"], report["n_nonfinite"], report["n_out_of_order"]) == (16, 2, 2)
+    assert report["n_samples_used"] == 12
+
+
+def _assert_nothing_written(out):
+    assert not out.exists() or list(out.iterdir()) == []
+
+
+def test_a_bag_without_the_imu_topic_names_the_bag_and_its_topics(tmp_path, capsys):
+    bag = write_route_bag(tmp_path / "no_imu", with_imu=False)
+    out = tmp_path / "out"
+    assert label(bag, out) == 2
+    assert one_line_error(capsys) == f"error: {bag}: no topic {IMU_TOPIC} (topics: {ODOM_TOPIC}, /tf_static)"
+    _assert_nothing_written(out)
+
+
+def test_a_rover_that_never_moved_is_a_one_line_error(tmp_path, capsys):
+    bag = write_route_bag(tmp_path / "parked", moving=False)
+    out = tmp_path / "out"
+    assert label(bag, out) == 2
+    line = one_line_error(capsys)
+    assert line.startswith(f"error: {bag}: rover never moved (0.000 m travelled")
+    _assert_nothing_written(out)
+
+
+def test_a_truncated_bag_is_a_one_line_error(tmp_path, capsys):
+    bag = write_route_bag(tmp_path / "cut")
+    mcap = bag / "cut.mcap"
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    out = tmp_path / "out"
+    assert label(bag, out) == 2
+    assert one_line_error(capsys).startswith(f"error: {bag}: cannot open bag")
+    _assert_nothing_written(out)
+
+
+def test_a_config_typo_is_a_one_line_error(tmp_path, capsys):
+    bag = write_route_bag(tmp_path / "user_bag")
+    out = tmp_path / "out"
+    assert label(bag, out, "--config-override", "labels.eps_mm=0.1") == 2
+    assert one_line_error(capsys).startswith("error: --config-override: Could not override 'labels.eps_mm'")
+    _assert_nothing_written(out)
+
+
+def test_kiss_icp_poses_without_the_odometry_module_say_what_to_do(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "marstrav.odometry", None)  # import fails, as before it exists
+    bag = write_route_bag(tmp_path / "user_bag")
+    out = tmp_path / "out"
+    assert main(["label", str(bag), "--out", str(out), "--poses", "kiss_icp"]) == 2
+    line = one_line_error(capsys)
+    assert line.startswith("error: --poses kiss_icp: KISS-ICP odometry is not available") and "--poses odom" in line
+    _assert_nothing_written(out)
+
+
+def test_a_failing_writer_leaves_no_output(tmp_path, monkeypatch):
+    import marstrav.labels.maps as maps
+
+    def broken_png(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(maps, "save_label_map_png", broken_png)
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError):
+        label(write_route_bag(tmp_path / "user_bag"), out, normalizer=write_normalizer(tmp_path / "n.json"))
+    _assert_nothing_written(out)
+
+
+def test_the_command_line_help_lists_the_label_options(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["label", "--help"])
+    assert exit_.value.code == 0
+    text = capsys.readouterr().out
+    for option in ("--out", "--imu-topic", "--lidar-topic", "--odom-topic", "--poses", "--normalizer", "--config-override"):
+        assert option in text
+
+
+def test_a_bag_copied_as_its_mcap_file_is_accepted(tmp_path):
+    bag = write_route_bag(tmp_path / "user_bag")
+    out = tmp_path / "out"
+    assert label(bag / "user_bag.mcap", out, normalizer=write_normalizer(tmp_path / "n.json")) == 0
+    assert len(read_cells(out)) == 3
