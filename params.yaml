@@ -25,6 +25,22 @@ topics:
   imu: /imu/data
   odometry: /ground_truth/odom
   tf_static: /tf_static
+odometry:
+  source: kiss_icp
+  max_range_m: 40.0
+  min_range_m: 0.5
+  voxel_size_m: null
+  deskew: true
+  max_threads: 0
+  gravity_init_s: 0.5
+  min_frames: 2
+  base_frame: base_link
+  lidar_frame: lidar_link
+  imu_frame: imu_link
+  world_frame: odom
+  metrics:
+    segment_length_m: 10.0
+    min_distance_m: 0.1
 labels:
   cell_size_m: 0.2
   eps_m: 0.0001

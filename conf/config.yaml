@@ -5,6 +5,7 @@ defaults:
   - tracking: mlflow
   - bev: default
   - topics: default
+  - odometry: default
   - labels: default
   - model: full
   - loss: default

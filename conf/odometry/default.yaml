@@ -1,0 +1,19 @@
+# Rover trajectory for the labels (marstrav.odometry; OdometryConfig refuses unknown keys).
+# Output: pose of base_frame in world_frame, gravity-aligned (z up), origin at the first
+# base pose, first heading = x (yaw 0).
+source: kiss_icp          # kiss_icp | ground_truth (the bag's nav_msgs/Odometry, for comparison)
+# KISS-ICP 1.3.0: load_config(None) defaults, then these. Nothing is tuned on ground truth.
+max_range_m: 40.0         # points beyond are dropped (the MID-360's rated range at 10 % reflectivity)
+min_range_m: 0.5          # closer points are dropped (rover body, dust)
+voxel_size_m: null        # null: KISS-ICP's own rule, max_range_m / 100
+deskew: true              # motion compensation with the per-point times (stamp + offset)
+max_threads: 0            # 0: KISS-ICP uses every core
+gravity_init_s: 0.5       # mean IMU specific force over this long after the first scan sets roll/pitch
+min_frames: 2             # fewer scans on the LiDAR topic is an error
+base_frame: base_link
+lidar_frame: lidar_link   # must equal the point clouds' header frame_id (or theirs be empty)
+imu_frame: imu_link       # same for the IMU messages
+world_frame: odom         # REP 105: continuous, drifting odometry frame
+metrics:
+  segment_length_m: 10.0  # KITTI-style relative error over segments of this path length
+  min_distance_m: 0.1     # a path shorter than this is stationary: drift not computed

@@ -1,0 +1,233 @@
+"""Rover trajectory from a bag: KISS-ICP over the LiDAR scans, or the bag's ground truth.
+
+Output frames (REP 103/105): the pose of ``base_frame`` (x forward, z up) in a
+gravity-aligned ``world_frame`` whose origin is the base_link origin at the first
+pose, whose z points against gravity (IMU), and whose x is the first base pose's
+heading: the first pose has position (0, 0, 0) and ZYX yaw 0, with the roll and pitch
+it had relative to gravity.
+
+How it gets there. KISS-ICP reports T_lidar0_lidar, the LiDAR pose relative to the
+first (tilted) LiDAR pose. With the mount T_base_lidar from /tf_static,
+T_base0_base = T_base_lidar T_lidar0_lidar T_base_lidar^-1, and
+T_world_base = [R_world_base0 | 0] T_base0_base, where R_world_base0 levels the first
+base frame with the IMU's mean specific force over ``gravity_init_s`` (gravity.py).
+
+Pose stamps. KISS-ICP deskews a scan to the time of its latest point, with the
+constant-velocity motion of the last two poses; the first scans (no motion known
+yet, or deskew off, or no per-point times) are registered as they are, which places
+them near the middle of their sweep. Each pose is stamped accordingly: header stamp
+plus the largest point time offset when deskewed, plus the mid offset otherwise.
+
+Nothing here looks at ground truth: KISS-ICP runs with our range and voxel settings
+and its own defaults for everything else.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from marstrav.io.bags import (
+    TOPICS,
+    BagError,
+    PointCloud,
+    PoseSeries,
+    Topics,
+    bag_topics,
+    iter_pointclouds,
+    read_extrinsic,
+    read_imu,
+    read_odometry,
+)
+
+from .config import OdometryConfig
+from .gravity import MIN_SPECIFIC_FORCE_MPS2, level_rotation, mean_specific_force_in_base
+from .trajectory import NS_PER_S, invert_transforms, path_length_m, pose_matrices, pose_series
+
+log = logging.getLogger("marstrav")
+
+
+def trajectory_for_labels(
+    bag, topics: Topics = TOPICS, config: OdometryConfig | Mapping = OdometryConfig()
+) -> PoseSeries:
+    """The base trajectory the labels use: ``config.source`` kiss_icp or ground_truth."""
+    config = _odometry_config(config)
+    if config.source == "ground_truth":
+        return ground_truth_trajectory(bag, topics, config)
+    return kiss_icp_trajectory(bag, topics, config)
+
+
+def kiss_icp_trajectory(
+    bag, topics: Topics = TOPICS, config: OdometryConfig | Mapping = OdometryConfig()
+) -> PoseSeries:
+    """KISS-ICP poses of base_frame in the gravity-aligned world_frame (see module doc)."""
+    topics, config = _topics(topics), _odometry_config(config)
+    _scan_count(bag, topics.lidar, config.min_frames)  # fail on the LiDAR topic before anything else
+    T_base_lidar = read_extrinsic(bag, config.base_frame, config.lidar_frame, topics.tf_static)
+    T_base_imu = read_extrinsic(bag, config.base_frame, config.imu_frame, topics.tf_static)
+    stamp_ns, T_lidar0_lidar = lidar_odometry(bag, topics.lidar, config)
+    base_motion = pose_series(
+        stamp_ns,
+        T_base_lidar @ T_lidar0_lidar @ invert_transforms(T_base_lidar),
+        f"{config.base_frame}@first",
+        config.base_frame,
+    )
+    R_world_base0 = initial_level(bag, topics.imu, T_base_imu[:3, :3], base_motion, config)
+    T_world_base0 = np.eye(4)
+    T_world_base0[:3, :3] = R_world_base0
+    poses = pose_series(
+        stamp_ns, T_world_base0 @ pose_matrices(base_motion), config.world_frame, config.base_frame
+    )
+    log.info(
+        "KISS-ICP: %d poses over %.1f s, %.2f m travelled (%s)",
+        len(stamp_ns),
+        (stamp_ns[-1] - stamp_ns[0]) / NS_PER_S,
+        path_length_m(poses.position)[-1],
+        bag,
+    )
+    return poses
+
+
+def ground_truth_trajectory(
+    bag, topics: Topics = TOPICS, config: OdometryConfig | Mapping = OdometryConfig()
+) -> PoseSeries:
+    """The bag's nav_msgs/Odometry, as the pose of base_frame (via /tf_static if needed)."""
+    topics, config = _topics(topics), _odometry_config(config)
+    poses = read_odometry(bag, topics.odometry)
+    if len(poses.stamp_ns) == 0:
+        raise BagError(Path(bag), f"no messages on {topics.odometry}")
+    steps = np.diff(poses.stamp_ns)
+    if (steps <= 0).any():
+        raise BagError(
+            Path(bag), f"{topics.odometry}: {int((steps <= 0).sum())} pose(s) not later than the one before"
+        )
+    child = poses.child_frame_id.lstrip("/") or config.base_frame
+    if child == config.base_frame:
+        return poses._replace(child_frame_id=config.base_frame)
+    T_child_base = read_extrinsic(bag, child, config.base_frame, topics.tf_static)
+    T_frame_base = pose_matrices(poses) @ T_child_base
+    return pose_series(poses.stamp_ns, T_frame_base, poses.frame_id, config.base_frame)
+
+
+# ---- KISS-ICP over the scans ---------------------------------------------------------
+
+
+def kiss_config(config: OdometryConfig):
+    """KISS-ICP's defaults (load_config(None)) with our range, voxel, deskew and threads."""
+    from kiss_icp.config import load_config
+
+    kiss = load_config(None)
+    kiss.data.max_range = float(config.max_range_m)
+    kiss.data.min_range = float(config.min_range_m)
+    kiss.data.deskew = bool(config.deskew)
+    # load_config derived its voxel from its own max_range; redo it from ours
+    kiss.mapping.voxel_size = (
+        float(config.voxel_size_m) if config.voxel_size_m is not None else config.max_range_m / 100.0
+    )
+    kiss.registration.max_num_threads = int(config.max_threads)
+    return kiss
+
+
+def lidar_odometry(bag, topic: str, config: OdometryConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(stamp_ns (n,), T_lidar0_lidar (n, 4, 4)): KISS-ICP over every scan on topic."""
+    from kiss_icp.kiss_icp import KissICP
+
+    total = _scan_count(bag, topic, config.min_frames)
+    odometry = KissICP(kiss_config(config))
+    stamps, poses = [], []
+    for cloud in tqdm(iter_pointclouds(bag, topic), total=total, desc="KISS-ICP", unit="scan"):
+        _check_frame(bag, topic, cloud.frame_id, config.lidar_frame, "lidar_frame")
+        # KISS-ICP deskews with last_delta; identity (the first scans) leaves the scan as is
+        moving = not np.array_equal(odometry.last_delta, np.eye(4))
+        deskewed = config.deskew and _has_sweep(cloud) and moving
+        odometry.register_frame(cloud.xyz.astype(np.float64), point_times_s(cloud))
+        stamps.append(pose_stamp_ns(cloud, deskewed))
+        poses.append(odometry.last_pose.copy())
+    stamp_ns = np.array(stamps, dtype=np.int64)
+    if (np.diff(stamp_ns) <= 0).any():
+        raise BagError(Path(bag), f"scans on {topic} are not in strictly increasing time order")
+    return stamp_ns, np.array(poses).reshape(-1, 4, 4)
+
+
+def point_times_s(cloud: PointCloud) -> np.ndarray:
+    """Absolute time (s) of each point, stamp + offset; empty without per-point times.
+
+    KISS-ICP min-max normalises these per scan, so they only need to be ordered.
+    """
+    if cloud.time_offset_s is None:
+        return np.zeros(0)
+    return cloud.stamp_ns / NS_PER_S + cloud.time_offset_s.astype(np.float64)
+
+
+def pose_stamp_ns(cloud: PointCloud, deskewed: bool) -> int:
+    """The time a KISS-ICP pose refers to: sweep end if deskewed, sweep middle if not."""
+    if not _has_sweep(cloud):
+        return int(cloud.stamp_ns)
+    first, last = float(cloud.time_offset_s.min()), float(cloud.time_offset_s.max())
+    offset_s = last if deskewed else 0.5 * (first + last)
+    return int(cloud.stamp_ns) + int(round(offset_s * NS_PER_S))
+
+
+def _has_sweep(cloud: PointCloud) -> bool:
+    offsets = cloud.time_offset_s
+    return offsets is not None and len(offsets) > 1 and float(offsets.max()) > float(offsets.min())
+
+
+def _scan_count(bag, topic: str, min_frames: int) -> int:
+    topics = bag_topics(bag)
+    if topic not in topics:
+        have = ", ".join(topics) or "none"
+        raise BagError(Path(bag), f"no LiDAR topic {topic} (topics: {have})")
+    count = topics[topic][1]
+    if count < min_frames:
+        raise BagError(Path(bag), f"{count} scan(s) on {topic}; odometry needs at least {min_frames}")
+    return count
+
+
+def _check_frame(bag, topic: str, frame_id: str, expected: str, key: str) -> None:
+    # a silent mismatch would apply the wrong extrinsic
+    frame = frame_id.lstrip("/")
+    if frame and frame != expected:
+        raise BagError(Path(bag), f"{topic} is in frame {frame}, but odometry.{key} is {expected}")
+
+
+# ---- gravity alignment ---------------------------------------------------------------
+
+
+def initial_level(
+    bag, topic: str, R_base_imu: np.ndarray, base_motion: PoseSeries, config: OdometryConfig
+) -> np.ndarray:
+    """R_world_base0: the first base frame levelled by the IMU's mean specific force."""
+    imu = read_imu(bag, topic)
+    if len(imu.stamp_ns) == 0:
+        raise BagError(Path(bag), f"no messages on {topic}: the IMU gives the gravity direction")
+    _check_frame(bag, topic, imu.frame_id, config.imu_frame, "imu_frame")
+    force, used = mean_specific_force_in_base(imu, R_base_imu, base_motion, config.gravity_init_s)
+    if used == 0:
+        raise BagError(
+            Path(bag),
+            f"no finite IMU samples on {topic} within {config.gravity_init_s} s after the first "
+            f"LiDAR pose ({base_motion.stamp_ns[0]} ns)",
+        )
+    magnitude = float(np.linalg.norm(force))
+    if magnitude < MIN_SPECIFIC_FORCE_MPS2:
+        raise BagError(
+            Path(bag), f"mean specific force on {topic} is {magnitude:.3g} m/s^2: no gravity direction"
+        )
+    up = np.round(force / magnitude, 4)
+    log.info("gravity: %.3f m/s^2 from %d IMU samples, up in base %s", magnitude, used, up)
+    return level_rotation(force)
+
+
+def _topics(topics: Topics | Mapping) -> Topics:
+    if isinstance(topics, Topics):
+        return topics
+    return Topics(**{k: v for k, v in topics.items() if k != "_target_"})
+
+
+def _odometry_config(config: OdometryConfig | Mapping) -> OdometryConfig:
+    return config if isinstance(config, OdometryConfig) else OdometryConfig.from_mapping(config)
