@@ -25,6 +25,54 @@ topics:
   imu: /imu/data
   odometry: /ground_truth/odom
   tf_static: /tf_static
+routes:
+  _target_: marstrav.sim.routes.RouteConfig
+  _convert_: all
+  hazards:
+    _target_: marstrav.sim.hazards.HazardConfig
+    max_slope_deg: 15.0
+    slope_window_m: 0.8
+    max_roughness_m: 0.06
+    max_step_m: 0.2
+    step_window_m: 0.3
+    rock_clearance_m: 0.5
+    rover_half_width_m: 0.4
+    border_margin_m: 2.0
+  regions:
+    _target_: marstrav.sim.routes.RegionConfig
+    test_side: east
+    test_fraction: 0.25
+    guard_band_m: 4.0
+  path:
+    _target_: marstrav.sim.routes.PathConfig
+    waypoint_spacing_m: 0.25
+    min_turn_radius_m: 2.5
+    curvature_rate_per_m2: 0.3
+    curvature_wander_per_m: 0.1
+    lookahead_m: 2.5
+    attempts_per_route: 30
+  training:
+    _target_: marstrav.sim.routes.SegmentConfig
+    count: 40
+    length_min_m: 8.0
+    length_max_m: 25.0
+    speeds_mps:
+    - 0.3
+    - 0.6
+    - 0.9
+    val_fraction: 0.2
+    candidate_factor: 3.0
+  test:
+    _target_: marstrav.sim.routes.SegmentConfig
+    count: 8
+    length_min_m: 8.0
+    length_max_m: 15.0
+    speeds_mps:
+    - 0.3
+    - 0.6
+    - 0.9
+    val_fraction: 0.0
+    candidate_factor: 2.0
 odometry:
   source: kiss_icp
   max_range_m: 40.0

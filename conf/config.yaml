@@ -5,6 +5,7 @@ defaults:
   - tracking: mlflow
   - bev: default
   - topics: default
+  - routes: default
   - odometry: default
   - labels: default
   - model: full
