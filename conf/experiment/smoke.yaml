@@ -11,8 +11,3 @@ terrains:
   rocky:
     rocks: {diameter_min_m: 0.2}
     craters: {diameter_max_m: 5.0}
-routes:
-  regions:
-    test_fraction: 0.35
-  hazards:
-    border_margin_m: 1.0
