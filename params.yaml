@@ -152,6 +152,31 @@ loss:
   delta: 0.1
   lambda_s: 0.1
   smooth_masked: false
+eval:
+  corruptions:
+    occlusion_fraction: 0.25
+    occlusion_fill: zero
+    occlusion_rect_area_range:
+    - 0.02
+    - 0.08
+    occlusion_aspect_range:
+    - 0.5
+    - 2.0
+    sparse_keep_fraction: 0.7
+    image_noise_sigma: 0.05
+    point_noise_sigma_m: 0.02
+  seed: 0
+  bootstrap:
+    n_boot: 1000
+    alpha: 0.05
+    seed: 0
+    resample_by: base_route_id
+  findings:
+    negligible_delta_mae: 0.002
+    moderate_max_delta_mae: 0.02
+  baselines:
+    geometric:
+      plane_ridge_m2: 0.001
 terrains:
   plains:
     relief:

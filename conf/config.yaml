@@ -10,6 +10,7 @@ defaults:
   - labels: default
   - model: full
   - loss: default
+  - eval: default
   - terrain@terrains.plains: plains
   - terrain@terrains.rocky: rocky
   - terrain: null  # choose one on the command line: terrain=hirise terrain.path=FILE

@@ -1,0 +1,226 @@
+"""The ablation table (paper, Table "Ablation results"): ours beside the paper's numbers.
+
+`AblationResults` is what the evaluate stage stores (JSON, `to_json`/`from_json`);
+`write_ablation_report` turns it into reports/ablation.md (table, findings, notes) and
+reports/ablation.csv, so `make report` regenerates both from stored metrics alone.
+Deltas are row minus our full model: positive means the row's error is larger.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums, bootstrap_interval, paired_bootstrap_delta
+from marstrav.io.files import atomic_path, write_json
+
+FORMAT_VERSION = 1
+REFERENCE_ROW = "full"
+# Row keys and the labels of the paper's table, in its order; then our baselines.
+PAPER_ROWS = {
+    "full": "Full model (baseline)",
+    "no_color": "No-Color-PointCloud (train)",
+    "no_image_encoder": "No-Image-Encoder (train)",
+    "occluded_image": "Occlude Image (test)",
+    "sparse_pointcloud": "Sparse Point Cloud (test)",
+    "noisy_inputs": "Add Gaussian Noise (test)",
+}
+BASELINE_ROWS = {
+    "constant": "Constant predictor (ours)",
+    "geometric": "Geometric costmap (ours)",
+}
+ROW_LABELS = {**PAPER_ROWS, **BASELINE_ROWS}
+# (MAE, MSE) of paper.tex, Table "Ablation results" (\label{tab:ablation_res}).
+PAPER_ABLATION = {
+    "full": (0.0775, 0.0118),
+    "no_color": (0.0637, 0.0084),
+    "no_image_encoder": (0.0769, 0.0115),
+    "occluded_image": (0.0775, 0.0118),
+    "sparse_pointcloud": (0.0915, 0.0159),
+    "noisy_inputs": (0.0860, 0.0143),
+}
+
+
+def paper_delta_mae(row: str) -> float | None:
+    """The paper's MAE of `row` minus its full model's, None for rows it lacks."""
+    if row not in PAPER_ABLATION:
+        return None
+    return PAPER_ABLATION[row][0] - PAPER_ABLATION[REFERENCE_ROW][0]
+
+
+@dataclass(frozen=True)
+class RowResult:
+    """One row: pooled MAE/MSE with bootstrap intervals, and paired deltas to the full model."""
+
+    mae: float
+    mae_ci: tuple[float, float]
+    mse: float
+    mse_ci: tuple[float, float]
+    delta_mae: float
+    delta_mae_ci: tuple[float, float]
+    delta_mse: float
+    delta_mse_ci: tuple[float, float]
+    n_cells: int
+    n_routes: int  # bootstrap units (BootstrapConfig.resample_by)
+
+    @classmethod
+    def from_error_sums(cls, row: ErrorSums, reference: ErrorSums,
+                        config: BootstrapConfig = BootstrapConfig()) -> RowResult:
+        """From per-route sums of this row and of the full model (same routes and cells)."""
+        own, delta = bootstrap_interval(row, config), paired_bootstrap_delta(row, reference, config)
+        pooled = row.pooled()
+        return cls(own.mae.value, (own.mae.low, own.mae.high), own.mse.value, (own.mse.low, own.mse.high),
+                   delta.mae.value, (delta.mae.low, delta.mae.high), delta.mse.value,
+                   (delta.mse.low, delta.mse.high), pooled.n_cells, int((row.n_cells > 0).sum()))
+
+    def to_dict(self) -> dict:
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> RowResult:
+        return cls(**{k: tuple(float(x) for x in v) if k.endswith("_ci") else v for k, v in data.items()})
+
+
+@dataclass(frozen=True)
+class AblationResults:
+    """Everything the report needs; rows keyed as ROW_LABELS (missing rows: not run)."""
+
+    rows: dict[str, RowResult]
+    image_encoder_pretrained: bool
+    bootstrap: BootstrapConfig = BootstrapConfig()
+    corruption: dict = field(default_factory=dict)  # the eval.corruptions settings used
+    terrain_units_appearance_only: bool = True  # the default terrain: one rigid contact for every unit
+    stage_durations_s: dict[str, float] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict:
+        return {"format_version": FORMAT_VERSION, "rows": {k: r.to_dict() for k, r in self.rows.items()},
+                "image_encoder_pretrained": self.image_encoder_pretrained, "bootstrap": asdict(self.bootstrap),
+                "corruption": dict(self.corruption),
+                "terrain_units_appearance_only": self.terrain_units_appearance_only,
+                "stage_durations_s": dict(self.stage_durations_s), "notes": list(self.notes)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> AblationResults:
+        if data.get("format_version") != FORMAT_VERSION:
+            raise ValueError(f"ablation results: format_version {data.get('format_version')}, "
+                             f"expected {FORMAT_VERSION}")
+        unknown = set(data["rows"]) - set(ROW_LABELS)
+        if unknown:
+            raise ValueError(f"ablation results: unknown rows {sorted(unknown)}")
+        return cls({k: RowResult.from_dict(r) for k, r in data["rows"].items()}, bool(data["image_encoder_pretrained"]),
+                   BootstrapConfig.from_mapping(data["bootstrap"]), dict(data["corruption"]),
+                   bool(data["terrain_units_appearance_only"]), dict(data["stage_durations_s"]), tuple(data["notes"]))
+
+    def to_json(self, path: str | Path) -> Path:
+        return write_json(path, self.to_dict())
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> AblationResults:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def ci_label(alpha: float) -> str:
+    return f"{100 * (1 - alpha):g}% CI"
+
+
+def _number(x: float) -> str:
+    return f"{x:.4f}"
+
+
+def _signed(x: float) -> str:
+    return f"{x:+.4f}"
+
+
+def _with_interval(value: float, interval: tuple[float, float], fmt=_number) -> str:
+    return f"{fmt(value)} [{fmt(interval[0])}, {fmt(interval[1])}]"
+
+
+def markdown_table(results: AblationResults) -> str:
+    ci = ci_label(results.bootstrap.alpha)
+    header = ["Experiment", f"MAE [{ci}]", f"MSE [{ci}]", "Paper MAE", "Paper MSE",
+              f"ΔMAE to our baseline [paired {ci}]", "Paper ΔMAE"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for key, label in ROW_LABELS.items():
+        row = results.rows.get(key)
+        paper = PAPER_ABLATION.get(key)
+        paper_delta = paper_delta_mae(key)
+        ours = ["not run"] * 3 if row is None else [
+            _with_interval(row.mae, row.mae_ci), _with_interval(row.mse, row.mse_ci),
+            "reference" if key == REFERENCE_ROW else _with_interval(row.delta_mae, row.delta_mae_ci, _signed)]
+        cells = [label, ours[0], ours[1], *(("—", "—") if paper is None else map(_number, paper)), ours[2],
+                 "—" if paper_delta is None else ("reference" if key == REFERENCE_ROW else _signed(paper_delta))]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+CSV_COLUMNS = ("row", "experiment", "mae", "mae_low", "mae_high", "mse", "mse_low", "mse_high", "paper_mae",
+               "paper_mse", "delta_mae", "delta_mae_low", "delta_mae_high", "paper_delta_mae", "delta_mse",
+               "delta_mse_low", "delta_mse_high", "n_cells", "n_routes")
+
+
+def csv_table(results: AblationResults) -> str:
+    """One line per row of ROW_LABELS; empty fields where a row was not run or the paper lacks it."""
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for key, label in ROW_LABELS.items():
+        line = {"row": key, "experiment": label, "paper_delta_mae": paper_delta_mae(key)}
+        if key in PAPER_ABLATION:
+            line["paper_mae"], line["paper_mse"] = PAPER_ABLATION[key]
+        row = results.rows.get(key)
+        if row is not None:
+            for name in ("mae", "mse", "delta_mae", "delta_mse"):
+                line[name] = getattr(row, name)
+                line[f"{name}_low"], line[f"{name}_high"] = getattr(row, f"{name}_ci")
+            line["n_cells"], line["n_routes"] = row.n_cells, row.n_routes
+        writer.writerow({k: "" if v is None else v for k, v in line.items()})
+    return out.getvalue()
+
+
+def report_notes(results: AblationResults) -> list[str]:
+    """How to read the table: metric, intervals, corruptions, baselines, run facts."""
+    boot = results.bootstrap
+    n_routes = max((r.n_routes for r in results.rows.values()), default=0)
+    notes = [
+        "MAE and MSE are on the [0, 1] TC scale, pooled over the labelled BEV cells of all test frames "
+        "(sum of |error| over labelled cells / number of labelled cells).",
+        f"Intervals: {ci_label(boot.alpha)} percentile bootstrap over {n_routes} test routes (resampling unit "
+        f"`{boot.resample_by}`, {boot.n_boot} resamples, seed {boot.seed}). ΔMAE is the row minus our full model, "
+        "with a paired bootstrap (the same route resamples for both rows); an interval that excludes 0 is a "
+        "difference the test routes support.",
+        "Test-time rows run the full model's weights, as in the paper. Corruption settings: "
+        + (", ".join(f"{k} = {v}" for k, v in sorted(results.corruption.items())) or "not recorded") + ".",
+        "Baselines (not in the paper): the constant predictor is the training split's mean label; the geometric "
+        "costmap combines slope, step height and roughness per cell from the LiDAR points alone, linearly, with "
+        "weights fitted by least squares on the training split (clipped to [0, 1]).",
+        "Image encoder: " + ("pretrained DINOv3 weights." if results.image_encoder_pretrained else
+                             "random initialisation (no pretrained DINOv3 weights were given)."),
+    ]
+    if results.stage_durations_s:
+        parts = ", ".join(f"{k} {v:.0f} s" for k, v in results.stage_durations_s.items())
+        notes.append(f"Stage durations: {parts}; total {sum(results.stage_durations_s.values()):.0f} s.")
+    return notes + list(results.notes)
+
+
+def markdown_report(results: AblationResults, findings_config=None) -> str:
+    from marstrav.reporting.findings import FindingsConfig, findings_paragraph  # it reads this module's rows
+
+    paragraph = findings_paragraph(results, findings_config or FindingsConfig())
+    notes = "\n".join(f"- {note}" for note in report_notes(results))
+    return (f"# Ablation results\n\nOur reproduction of the paper's Table \"Ablation results\", with the paper's "
+            f"numbers beside ours.\n\n{markdown_table(results)}\n\n## Findings\n\n{paragraph}\n\n"
+            f"## Notes\n\n{notes}\n")
+
+
+def write_ablation_report(results: AblationResults, markdown_path: str | Path, csv_path: str | Path,
+                          findings_config=None) -> tuple[Path, Path]:
+    """reports/ablation.md and reports/ablation.csv, each written atomically."""
+    for path, text in ((markdown_path, markdown_report(results, findings_config)), (csv_path, csv_table(results))):
+        with atomic_path(path) as tmp:
+            tmp.write_text(text)
+    return Path(markdown_path), Path(csv_path)

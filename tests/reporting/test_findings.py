@@ -1,0 +1,100 @@
+"""The findings text follows the numbers: paper-like numbers, reversed numbers, random encoder."""
+
+import pytest
+from omegaconf import OmegaConf
+
+from marstrav.config import CONF_DIR
+from marstrav.reporting.findings import (RANDOM_ENCODER_SENTENCE, TERRAIN_SENTENCE, FindingsConfig, Outcome,
+                                         findings_paragraph, paper_findings)
+from marstrav.reporting.tables import AblationResults, RowResult
+
+FULL_MAE = 0.0775
+
+
+def row(delta, half_width=0.002):
+    """A row whose paired ΔMAE interval is delta +- half_width."""
+    mae = FULL_MAE + delta
+    return RowResult(mae, (mae - 0.01, mae + 0.01), mae**2, (0.0, 1.0), delta,
+                     (delta - half_width, delta + half_width), 0.0, (0.0, 0.0), 1000, 10)
+
+
+def results(deltas, pretrained=True, appearance_only=True):
+    return AblationResults({k: row(*v) if isinstance(v, tuple) else row(v) for k, v in deltas.items()},
+                           pretrained, terrain_units_appearance_only=appearance_only)
+
+
+# The paper's deltas (Table "Ablation results"), with our baselines well behind.
+PAPER_LIKE = {"full": (0.0, 0.0), "no_color": -0.0138, "no_image_encoder": (-0.0006, 0.003),
+              "occluded_image": (0.0, 0.001), "sparse_pointcloud": 0.014, "noisy_inputs": 0.0085,
+              "constant": 0.05, "geometric": 0.02}
+# Reversed: sparse improves, occlusion and the image branch matter a lot, colour helps,
+# noise hurts far more than moderately, and the constant predictor is better than the model.
+REVERSED = {"full": (0.0, 0.0), "no_color": 0.02, "no_image_encoder": 0.03, "occluded_image": 0.03,
+            "sparse_pointcloud": -0.01, "noisy_inputs": 0.05, "constant": -0.01, "geometric": (0.001, 0.004)}
+
+CLAIMS = ("Sparse points hurt most", "Occluding the image barely matters",
+          "Point colour adds little (removing it does not hurt)",
+          "The image branch (DINOv3 + FiLM) adds little", "Input noise hurts moderately",
+          "The learned full model beats both baselines")
+
+
+def outcomes(res, config=FindingsConfig()):
+    return [f.outcome for f in paper_findings(res, config)]
+
+
+def test_paper_like_numbers_reproduce_every_finding():
+    assert outcomes(results(PAPER_LIKE)) == [Outcome.HOLDS] * 6
+    text = findings_paragraph(results(PAPER_LIKE))
+    for claim in CLAIMS[:5]:
+        assert f"{claim}" in text
+    assert "Sparse points hurt most: holds (ΔMAE +0.0140 [+0.0120, +0.0160], paper +0.0140" in text
+    assert "The learned full model beats both baselines (" in text
+
+
+def test_reversed_numbers_flip_every_finding_and_the_text():
+    assert outcomes(results(REVERSED)) == [Outcome.DOES_NOT_HOLD] * 6
+    text = findings_paragraph(results(REVERSED))
+    for claim in CLAIMS[:5]:
+        assert f"{claim}: does not hold" in text and f"{claim}: holds" not in text
+    assert "The learned full model does NOT beat both baselines" in text
+    assert "better than the full model" in text  # the constant predictor
+    assert "not distinguishable from the full model" in text  # the geometric costmap
+
+
+def test_without_pretrained_weights_the_image_findings_are_not_testable():
+    res = results(PAPER_LIKE, pretrained=False)
+    found = dict(zip(CLAIMS, outcomes(res)))
+    assert found["Occluding the image barely matters"] is Outcome.NOT_TESTABLE
+    assert found["The image branch (DINOv3 + FiLM) adds little"] is Outcome.NOT_TESTABLE
+    assert found["Sparse points hurt most"] is Outcome.HOLDS  # geometry-only findings still decided
+    text = findings_paragraph(res)
+    assert RANDOM_ENCODER_SENTENCE in text
+    assert "Occluding the image barely matters: not testable" in text
+    assert "the image part of this row is not testable" in text
+    assert RANDOM_ENCODER_SENTENCE not in findings_paragraph(results(PAPER_LIKE, pretrained=True))
+
+
+def test_terrain_sentence_follows_the_flag():
+    assert TERRAIN_SENTENCE in findings_paragraph(results(PAPER_LIKE))
+    assert TERRAIN_SENTENCE not in findings_paragraph(results(PAPER_LIKE, appearance_only=False))
+
+
+def test_thresholds_from_config_decide_the_borderline_cases():
+    cfg = OmegaConf.load(CONF_DIR / "eval" / "default.yaml").findings
+    config = FindingsConfig.from_mapping(cfg)
+    assert config == FindingsConfig(negligible_delta_mae=0.002, moderate_max_delta_mae=0.02)
+    # Occlusion significant but tiny: barely matters under 0.002, not under 0.0005.
+    borderline = results({**PAPER_LIKE, "occluded_image": (0.001, 0.0005)})
+    assert outcomes(borderline, config)[1] is Outcome.HOLDS
+    assert outcomes(borderline, FindingsConfig(negligible_delta_mae=0.0005))[1] is Outcome.DOES_NOT_HOLD
+    with pytest.raises(ValueError, match="unknown keys"):
+        FindingsConfig.from_mapping({"negligible": 0.1})
+
+
+def test_missing_rows_are_not_testable():
+    res = results({"full": (0.0, 0.0), "sparse_pointcloud": 0.014})
+    found = dict(zip(CLAIMS, outcomes(res)))
+    assert found["Sparse points hurt most"] is Outcome.HOLDS
+    assert found["Point colour adds little (removing it does not hurt)"] is Outcome.NOT_TESTABLE
+    assert found["The learned full model beats both baselines"] is Outcome.NOT_TESTABLE
+    assert "row not run: Constant predictor (ours), Geometric costmap (ours)" in findings_paragraph(res)

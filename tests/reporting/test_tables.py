@@ -1,0 +1,92 @@
+"""The ablation table: the paper's rows and numbers, our intervals, JSON and file output."""
+
+import csv
+import io
+
+import numpy as np
+import pytest
+
+from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums
+from marstrav.reporting.tables import (PAPER_ABLATION, ROW_LABELS, AblationResults, RowResult, csv_table,
+                                       markdown_table, paper_delta_mae, write_ablation_report)
+
+PAPER_LABELS = ["Full model (baseline)", "No-Color-PointCloud (train)", "No-Image-Encoder (train)",
+                "Occlude Image (test)", "Sparse Point Cloud (test)", "Add Gaussian Noise (test)"]
+
+
+def route_sums(level, n_routes=8, seed=0):
+    rng = np.random.default_rng(seed)
+    n_cells = rng.integers(50, 150, n_routes)
+    per_route = level + rng.normal(0.0, 0.01, n_routes)
+    return ErrorSums(tuple(f"r{r}" for r in range(n_routes)), per_route * n_cells, per_route**2 * n_cells, n_cells)
+
+
+def results(pretrained=True, levels=None):
+    levels = levels or {"full": 0.06, "no_color": 0.061, "no_image_encoder": 0.06, "occluded_image": 0.06,
+                        "sparse_pointcloud": 0.08, "noisy_inputs": 0.07, "constant": 0.15, "geometric": 0.10}
+    config = BootstrapConfig(n_boot=200)
+    full = route_sums(levels["full"])
+    rows = {k: RowResult.from_error_sums(route_sums(v), full, config) for k, v in levels.items()}
+    return AblationResults(rows, pretrained, config, {"occlusion_fraction": 0.25}, True,
+                           {"train": 100.0, "evaluate": 20.0}, ("route-level accumulated TC: see metrics",))
+
+
+def test_the_paper_constant_holds_the_table_of_the_paper():
+    assert PAPER_ABLATION == {"full": (0.0775, 0.0118), "no_color": (0.0637, 0.0084),
+                              "no_image_encoder": (0.0769, 0.0115), "occluded_image": (0.0775, 0.0118),
+                              "sparse_pointcloud": (0.0915, 0.0159), "noisy_inputs": (0.0860, 0.0143)}
+    assert paper_delta_mae("sparse_pointcloud") == pytest.approx(0.014)
+    assert paper_delta_mae("constant") is None
+
+
+def test_table_lists_the_six_paper_rows_then_the_baselines_with_the_paper_numbers():
+    table = markdown_table(results())
+    lines = table.splitlines()
+    assert "95% CI" in lines[0] and "Paper MAE" in lines[0] and "Paper ΔMAE" in lines[0]
+    labels = [line.split("|")[1].strip() for line in lines[2:]]
+    assert labels == PAPER_LABELS + ["Constant predictor (ours)", "Geometric costmap (ours)"]
+    for line, key in zip(lines[2:], ROW_LABELS):
+        cells = [c.strip() for c in line.split("|")[1:-1]]
+        if key in PAPER_ABLATION:
+            assert cells[3:5] == [f"{PAPER_ABLATION[key][0]:.4f}", f"{PAPER_ABLATION[key][1]:.4f}"]
+        else:
+            assert cells[3:5] == ["—", "—"] and cells[6] == "—"
+        assert cells[1].count("[") == 1 and cells[2].count("[") == 1  # our MAE and MSE carry intervals
+    sparse = [c.strip() for c in lines[6].split("|")[1:-1]]
+    assert sparse[6] == "+0.0140" and sparse[5].startswith("+0.02")  # paper and our ΔMAE
+
+
+def test_a_row_not_run_says_so():
+    partial = results()
+    rows = {k: v for k, v in partial.rows.items() if k != "no_image_encoder"}
+    table = markdown_table(AblationResults(rows, True, partial.bootstrap))
+    assert "| No-Image-Encoder (train) | not run | not run | 0.0769 | 0.0115 | not run | -0.0006 |" in table
+
+
+def test_row_result_of_the_full_model_has_a_zero_delta():
+    full = route_sums(0.06)
+    row = RowResult.from_error_sums(full, full, BootstrapConfig(n_boot=100))
+    assert (row.delta_mae, *row.delta_mae_ci) == (0.0, 0.0, 0.0)
+    assert row.mae_ci[0] <= row.mae <= row.mae_ci[1]
+    assert row.n_routes == 8 and row.n_cells == int(full.n_cells.sum())
+
+
+def test_results_round_trip_through_json(tmp_path):
+    original = results(pretrained=False)
+    path = original.to_json(tmp_path / "ablation.json")
+    assert AblationResults.from_json(path) == original
+    with pytest.raises(ValueError, match="unknown rows"):
+        AblationResults.from_dict({**original.to_dict(), "rows": {"bogus": original.rows["full"].to_dict()}})
+
+
+def test_report_files_are_written_with_table_findings_and_notes(tmp_path):
+    md, csv_path = write_ablation_report(results(), tmp_path / "ablation.md", tmp_path / "ablation.csv")
+    text = md.read_text()
+    assert "## Findings" in text and "Sparse points hurt most" in text
+    assert "## Notes" in text and "total 120 s" in text and "route-level accumulated TC" in text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ablation.csv", "ablation.md"]  # no temporaries left
+    table = list(csv.DictReader(io.StringIO(csv_path.read_text())))
+    assert [r["row"] for r in table] == list(ROW_LABELS)
+    assert float(table[0]["paper_mae"]) == 0.0775 and table[6]["paper_mae"] == ""
+    assert float(table[4]["delta_mae_low"]) <= float(table[4]["delta_mae"]) <= float(table[4]["delta_mae_high"])
+    assert csv_table(results()) == csv_path.read_text()
