@@ -1,6 +1,7 @@
 paths:
   data: data
   terrain: data/terrain
+  bags: data/bags
   reports: reports
   figures: reports/figures
   benchmarks: reports/benchmarks
@@ -25,6 +26,142 @@ topics:
   imu: /imu/data
   odometry: /ground_truth/odom
   tf_static: /tf_static
+sim:
+  timestep_s: 0.005
+  gravity_mps2: 3.72076
+  integrator: implicitfast
+  contact_stride: 1
+  hfield_base_m: 1.0
+  rock_cell_m: 40.0
+  contact:
+    friction:
+    - 1.0
+    - 0.005
+    - 0.0001
+    solref:
+    - 0.01
+    - 1.0
+    solimp:
+    - 0.95
+    - 0.99
+    - 0.001
+    - 0.5
+    - 2.0
+  visual:
+    near_size_m: 10.0
+    near_lead_m: 4.0
+    near_stride: 2
+    far_stride: 16
+    far_drop_m: 0.02
+    recentre_m: 3.0
+    camera_near_m: 0.05
+    sun_azimuth_deg: 135.0
+    sun_elevation_deg: 35.0
+    sun_diffuse:
+    - 0.9
+    - 0.85
+    - 0.8
+    ambient:
+    - 0.35
+    - 0.3
+    - 0.28
+    sky_zenith_rgb:
+    - 0.45
+    - 0.35
+    - 0.3
+    sky_horizon_rgb:
+    - 0.85
+    - 0.68
+    - 0.5
+    sphere_slices: 12
+rover:
+  chassis:
+    length_m: 0.7
+    width_m: 0.4
+    height_m: 0.2
+    mass_kg: 30.0
+    offset_z_m: 0.12
+  wheels:
+    radius_m: 0.15
+    mass_kg: 1.5
+    wheelbase_m: 0.5
+    track_m: 0.7
+    friction:
+    - 1.0
+    - 0.005
+    - 0.0001
+  drive:
+    velocity_gain_nms: 10.0
+    max_torque_nm: 12.0
+    max_wheel_speed_radps: 12.0
+  controller:
+    speed_mps: 0.6
+    lookahead_m: 1.2
+    max_yaw_rate_rps: 0.8
+    track_scale: 4.5
+    yaw_rate_gain: 1.0
+    goal_tolerance_m: 0.3
+  settle:
+    duration_s: 1.5
+    drop_m: 0.02
+    max_speed_mps: 0.05
+sensors:
+  lidar:
+    frame_id: lidar_link
+    extrinsic:
+      xyz_m:
+      - 0.25
+      - 0.0
+      - 0.45
+      rpy_deg:
+      - 0.0
+      - 15.0
+      - 0.0
+    rate_hz: 10.0
+    points_per_s: 40000.0
+    elevation_min_deg: -7.0
+    elevation_max_deg: 52.0
+    range_min_m: 0.1
+    range_max_m: 70.0
+    range_noise_std_m: 0.02
+    slice_s: 0.01
+  camera:
+    frame_id: camera_optical
+    link_frame_id: camera_link
+    extrinsic:
+      xyz_m:
+      - 0.33
+      - 0.0
+      - 0.3
+      rpy_deg:
+      - 0.0
+      - 15.0
+      - 0.0
+    width_px: 320
+    height_px: 240
+    rate_hz: 5.0
+    hfov_deg: 90.0
+    vfov_deg: 65.0
+  imu:
+    frame_id: imu_link
+    extrinsic:
+      xyz_m:
+      - 0.0
+      - 0.0
+      - 0.1
+      rpy_deg:
+      - 0.0
+      - 0.0
+      - 0.0
+    rate_hz: 200.0
+    accel_noise_std_mps2: 0.01
+    gyro_noise_std_rps: 0.001
+    accel_bias_std_mps2: 0.005
+    gyro_bias_std_rps: 0.0005
+  ground_truth:
+    frame_id: base_link
+    parent_frame_id: map
+    rate_hz: 50.0
 routes:
   _target_: marstrav.sim.routes.RouteConfig
   _convert_: all
@@ -73,6 +210,20 @@ routes:
     - 0.9
     val_fraction: 0.0
     candidate_factor: 2.0
+collect:
+  n_jobs: 2
+  shard:
+    index: 0
+    count: 1
+  max_tilt_deg: 45.0
+  stuck_window_s: 6.0
+  stuck_min_progress_m: 0.15
+  timeout_factor: 2.5
+  map_margin_m: 0.5
+  epoch_s: 1700000000.0
+  compressed_images: true
+  image_format: jpeg
+  jpeg_quality: 90
 odometry:
   source: kiss_icp
   max_range_m: 40.0

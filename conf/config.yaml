@@ -5,7 +5,11 @@ defaults:
   - tracking: mlflow
   - bev: default
   - topics: default
+  - sim: default
+  - rover: default
+  - sensors: default
   - routes: default
+  - collect: default
   - odometry: default
   - labels: default
   - model: full

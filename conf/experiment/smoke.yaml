@@ -1,4 +1,7 @@
 # @package _global_
+defaults:
+  - override /routes: smoke
+
 # Tiny: seconds to a minute per stage; the tests use it.
 experiment_name: smoke
 world:

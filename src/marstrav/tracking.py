@@ -42,9 +42,32 @@ def flatten(node: object, prefix: str = "") -> dict[str, str]:
     return out
 
 
+@contextmanager
+def _sqlite_store_lock(uri: str) -> Iterator[None]:
+    """Serialise first use of a SQLite store: parallel shards would race its migration."""
+    if not uri.startswith("sqlite:///"):
+        yield
+        return
+    import fcntl
+
+    db_path = Path(uri[len("sqlite:///"):])
+    db_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(db_path.with_name(db_path.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 def _experiment_id(tracking: DictConfig) -> str:
     import mlflow
 
+    with _sqlite_store_lock(str(tracking.uri)):
+        return _get_or_create_experiment(mlflow, tracking)
+
+
+def _get_or_create_experiment(mlflow, tracking: DictConfig) -> str:
     experiment = mlflow.get_experiment_by_name(tracking.experiment)
     if experiment is not None:
         return experiment.experiment_id

@@ -1,0 +1,29 @@
+# Four-wheel skid-steer rover like the paper's HEXMAN base (marstrav.sim.rover.RoverConfig).
+# base_link: midpoint of the wheel centres, x forward, y left, z up (REP 103).
+chassis:
+  length_m: 0.70
+  width_m: 0.40
+  height_m: 0.20
+  mass_kg: 30.0
+  offset_z_m: 0.12  # chassis box centre above base_link
+wheels:  # spheres: cleaner contact on an hfield than cylinders
+  radius_m: 0.15
+  mass_kg: 1.5
+  wheelbase_m: 0.50
+  track_m: 0.70
+  friction: [1.0, 0.005, 0.0001]
+drive:  # one velocity actuator per wheel
+  velocity_gain_nms: 10.0
+  max_torque_nm: 12.0
+  max_wheel_speed_radps: 12.0
+controller:  # pure pursuit at constant commanded speed
+  speed_mps: 0.6
+  lookahead_m: 1.2
+  max_yaw_rate_rps: 0.8
+  track_scale: 4.5  # effective track / track: skid steer slips in a turn
+  yaw_rate_gain: 1.0
+  goal_tolerance_m: 0.3
+settle:  # placing the rover at a start pose
+  duration_s: 1.5
+  drop_m: 0.02
+  max_speed_mps: 0.05

@@ -1,0 +1,172 @@
+"""The simulate stage: plan routes on a terrain, drive each one, one bag per segment.
+
+    data/bags/<terrain>/routes.json        the route plan (deterministic from the seed)
+    data/bags/<terrain>/<route_id>/        one ROS 2 bag (MCAP) per segment
+    data/bags/<terrain>/results/<id>.json  each segment's outcome (ok, or failed + reason)
+    data/bags/<terrain>/manifest.json      every bag with terrain, route, speed, split
+
+Segments shard by index (``collect.shard.index`` of ``collect.shard.count``, e.g. over a
+Hydra launcher) and run in parallel processes (``collect.n_jobs``). A bag appears only
+when complete and a finished segment is skipped on rerun, so an interrupted run
+resumes. Every segment's noise seed depends on the seed and route id only, so the
+bags do not depend on sharding.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import shutil
+from dataclasses import asdict
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from marstrav.errors import InputError
+from marstrav.io.files import write_json
+
+log = logging.getLogger(__name__)
+
+
+def plan_for_terrain(cfg: DictConfig, terrain_dir: Path, out_dir: Path):
+    """The route plan of one terrain, written to routes.json (same bytes each time)."""
+    from marstrav.sim.routes import RoutePlan, plan_routes, save_route_figure
+    from marstrav.terrain.dtm import read_terrain
+
+    product = read_terrain(terrain_dir)
+    plan = plan_routes(product, cfg.routes, seed=int(cfg.seed))
+    plan.to_json(out_dir / "routes.json")
+    save_route_figure(product, plan, Path(cfg.paths.figures) / f"routes_{product.name}.png")
+    return RoutePlan.from_json(out_dir / "routes.json")
+
+
+def shard_routes(routes: list, index: int, count: int) -> list:
+    """Every `count`-th route from `index`, in route-id order."""
+    if not 0 <= index < count:
+        raise InputError(None, f"collect.shard.index={index} must be in [0, {count})")
+    ordered = sorted(routes, key=lambda r: r.route_id)
+    return ordered[index::count]
+
+
+@functools.lru_cache(maxsize=2)
+def _world(terrain_dir: str, sim_json: str, rover_json: str, sensors_json: str):
+    """Build a terrain's world once per worker process."""
+    from marstrav.sim.rover import RoverConfig, build_rover_world
+    from marstrav.sim.sensors import SensorsConfig
+    from marstrav.sim.world import WorldConfig
+    from marstrav.terrain.dtm import read_terrain
+
+    sensors = SensorsConfig.from_cfg(json.loads(sensors_json))
+    world, rover = build_rover_world(read_terrain(Path(terrain_dir)), WorldConfig.from_cfg(json.loads(sim_json)),
+                                     RoverConfig.from_cfg(json.loads(rover_json)), sensors)
+    return world, rover, sensors
+
+
+def _drive_one(terrain_dir: str, configs: tuple[str, str, str], collect: dict, topics: dict,
+               route: dict, seed: int, bag_path: str) -> dict:
+    """Worker: one segment -> bag + result dict (runs in a joblib process)."""
+    import numpy as np
+
+    from marstrav.io.bags import Topics
+    from marstrav.sim.collect import CollectConfig, drive_route
+    from marstrav.sim.routes import Route
+
+    world, rover, sensors = _world(terrain_dir, *configs)
+    route = Route(**{**route, "waypoints_xy_m": np.asarray(route["waypoints_xy_m"], dtype=float)})
+    result = drive_route(world, rover, sensors, route, Topics(**topics), CollectConfig(**collect), seed,
+                         Path(bag_path))
+    return {**result.to_dict(), "wall_time_s": result.wall_time_s}
+
+
+def _pending(routes: list, out_dir: Path) -> list:
+    """Routes without a result; a bag without its result (crash between the two) is redone."""
+    todo = []
+    for route in routes:
+        if (out_dir / "results" / f"{route.route_id}.json").is_file():
+            continue
+        shutil.rmtree(out_dir / route.route_id, ignore_errors=True)
+        todo.append(route)
+    return todo
+
+
+def collect_terrain(cfg: DictConfig, name: str) -> dict:
+    """Plan, shard and drive the segments of one terrain; returns the stage metrics."""
+    from joblib import Parallel, delayed
+    from tqdm import tqdm
+
+    terrain_dir = Path(cfg.paths.terrain) / name
+    out_dir = Path(cfg.paths.bags) / name
+    plan = plan_for_terrain(cfg, terrain_dir, out_dir)
+    mine = shard_routes(plan.routes, int(cfg.collect.shard.index), int(cfg.collect.shard.count))
+    todo = _pending(mine, out_dir)
+    log.info("terrain %s: %d segments planned, %d in this shard, %d to drive", name, len(plan.routes), len(mine),
+             len(todo))
+    container = OmegaConf.to_container(cfg, resolve=True)
+    configs = tuple(json.dumps(container[k], sort_keys=True) for k in ("sim", "rover", "sensors"))
+    collect = {k: v for k, v in container["collect"].items() if k not in ("n_jobs", "shard")}
+    topics = {k: v for k, v in container["topics"].items() if not k.startswith("_")}
+    jobs = (delayed(_drive_one)(str(terrain_dir), configs, collect, topics, _route_dict(r), int(cfg.seed),
+                                str(out_dir / r.route_id)) for r in todo)
+    wall_s = sim_s = 0.0
+    for result in tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator_unordered")(jobs),
+                       total=len(todo), desc=f"simulate {name}", unit="segment"):
+        wall_s += result.pop("wall_time_s")
+        sim_s += result["sim_time_s"]
+        write_json(out_dir / "results" / f"{result['route_id']}.json", result)
+        if result["status"] != "ok":
+            log.warning("segment %s failed: %s", result["route_id"], result["reason"])
+    manifest = write_manifest_if_complete(plan, out_dir, name)
+    return {"segments_planned": len(plan.routes), "segments_driven": len(todo),
+            "segments_ok": sum(e["status"] == "ok" for e in manifest["segments"]) if manifest else None,
+            "segments_failed": sum(e["status"] != "ok" for e in manifest["segments"]) if manifest else None,
+            "sim_time_driven_s": round(sim_s, 2), "wall_time_s_per_process": round(wall_s, 2),
+            "real_time_factor_per_process": round(sim_s / wall_s, 2) if wall_s else None}
+
+
+def _route_dict(route) -> dict:
+    out = asdict(route)
+    out["waypoints_xy_m"] = route.waypoints_xy_m.tolist()
+    return out
+
+
+def write_manifest_if_complete(plan, out_dir: Path, terrain: str) -> dict | None:
+    """manifest.json once every planned segment has a result (the last shard writes it)."""
+    entries = []
+    for route in sorted(plan.routes, key=lambda r: r.route_id):
+        result_path = out_dir / "results" / f"{route.route_id}.json"
+        if not result_path.is_file():
+            log.info("manifest for %s waits for the other shards (%s missing)", terrain, route.route_id)
+            return None
+        result = json.loads(result_path.read_text())
+        entries.append({"terrain": terrain, "route_id": route.route_id, "base_route_id": route.base_route_id,
+                        "split": route.split, "speed_mps": route.speed_mps, "length_m": route.length_m,
+                        "unit_coverage": route.unit_coverage,
+                        "bag": route.route_id if result["status"] == "ok" else None, **result})
+    summary = plan.to_dict()
+    manifest = {"terrain": terrain, "unit_coverage": summary["unit_coverage"],
+                "unit_share_drivable": summary["unit_share_drivable"], "segments": entries}
+    write_json(out_dir / "manifest.json", manifest)
+    return manifest
+
+
+def selected_terrain_names(cfg: DictConfig) -> list[str]:
+    if cfg.get("only") is not None:
+        if cfg.only not in cfg.terrains:
+            raise InputError(None, f"only={cfg.only}: no such terrain (have {', '.join(cfg.terrains)})")
+        return [cfg.only]
+    return list(cfg.terrains)
+
+
+def run_simulate_stage(cfg: DictConfig) -> dict[str, dict]:
+    """Collect every selected terrain; each gets reports/metrics/simulate_<name>.json."""
+    import time
+
+    results = {}
+    for name in selected_terrain_names(cfg):
+        started = time.perf_counter()
+        metrics = collect_terrain(cfg, name)
+        metrics["duration_s"] = round(time.perf_counter() - started, 2)
+        write_json(Path(cfg.paths.reports) / "metrics" / f"simulate_{name}.json", metrics)
+        results[name] = metrics
+    return results

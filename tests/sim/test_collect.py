@@ -1,0 +1,151 @@
+"""The simulate stage: bags and manifest, shards through Hydra's joblib launcher,
+bags readable by a reader other than rosbags, failures recorded, nothing partial."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from marstrav.config import REPO_ROOT, compose
+
+SMALL_ROUTES = ["routes.training.count=2", "routes.test.count=2", "routes.test.speeds_mps=[0.6,0.9]",
+                "routes.training.speeds_mps=[0.9]"]
+
+
+def _paths(root: Path) -> list[str]:
+    return [f"paths.data={root}/data", f"paths.terrain={root}/data/terrain", f"paths.bags={root}/data/bags",
+            f"paths.reports={root}/reports", f"paths.figures={root}/reports/figures",
+            f"tracking.uri=sqlite:///{root}/mlflow.db", f"tracking.artifact_root={root}/art"]
+
+
+def _run(script: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / script), *args], cwd=cwd,
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory):
+    """One terrain, collected twice: in one process, and as two joblib-launched shards."""
+    root = tmp_path_factory.mktemp("sim")
+    single, sharded = root / "single", root / "sharded"
+    _run("terrain.py", ["experiment=smoke", "only=rocky", *_paths(single)], root)
+    (sharded / "data").mkdir(parents=True)
+    import shutil
+
+    shutil.copytree(single / "data" / "terrain", sharded / "data" / "terrain")
+    common = ["experiment=smoke", "only=rocky", *SMALL_ROUTES]
+    _run("simulate.py", [*common, *_paths(single)], root)
+    _run("simulate.py", ["-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "collect.n_jobs=1",
+                         "collect.shard.count=2", "collect.shard.index=0,1", *common, *_paths(sharded)], root)
+    return single / "data" / "bags" / "rocky", sharded / "data" / "bags" / "rocky"
+
+
+def test_two_shards_give_the_same_bags_as_one_process(collected):
+    single, sharded = collected
+    manifest = json.loads((single / "manifest.json").read_text())
+    assert json.loads((sharded / "manifest.json").read_text()) == manifest
+    ok = [e for e in manifest["segments"] if e["status"] == "ok"]
+    assert len(ok) >= 4
+    for entry in ok:
+        a = sorted((single / entry["bag"]).glob("*.mcap"))
+        b = sorted((sharded / entry["bag"]).glob("*.mcap"))
+        assert len(a) == 1 and a[0].read_bytes() == b[0].read_bytes(), entry["route_id"]
+
+
+def test_manifest_lists_every_segment_with_terrain_route_speed_split(collected):
+    manifest = json.loads((collected[0] / "manifest.json").read_text())
+    plan = json.loads((collected[0] / "routes.json").read_text())
+    assert {e["route_id"] for e in manifest["segments"]} == {r["route_id"] for r in plan["routes"]}
+    for entry in manifest["segments"]:
+        assert entry["terrain"] == "rocky" and entry["split"] in ("train", "val", "test")
+        assert entry["speed_mps"] > 0 and (entry["bag"] is None) == (entry["status"] != "ok")
+    assert {e["speed_mps"] for e in manifest["segments"] if e["split"] == "test"} == {0.6, 0.9}
+    assert set(manifest["unit_coverage"]["train"]) == {"bedrock", "regolith", "sand", "rock"}
+
+
+def _messages(bag_dir: Path):
+    (mcap_file,) = bag_dir.glob("*.mcap")
+    with open(mcap_file, "rb") as handle:
+        reader = make_reader(handle, decoder_factories=[DecoderFactory()])
+        for schema, channel, message, ros in reader.iter_decoded_messages():
+            yield schema.name, channel.topic, message.log_time, ros
+
+
+def test_a_bag_reads_with_the_mcap_package(collected):
+    cfg = compose(["experiment=smoke"])
+    manifest = json.loads((collected[0] / "manifest.json").read_text())
+    entry = next(e for e in manifest["segments"] if e["status"] == "ok")
+    by_topic: dict[str, list] = {}
+    types = {}
+    for schema, topic, _log_time, ros in _messages(collected[0] / entry["bag"]):
+        types[topic] = schema
+        by_topic.setdefault(topic, []).append(ros)
+    topics = cfg.topics
+    assert types[topics.lidar] == "sensor_msgs/msg/PointCloud2"
+    assert types[topics.imu] == "sensor_msgs/msg/Imu"
+    assert types[topics.camera] == "sensor_msgs/msg/CompressedImage"
+    assert types[topics.camera_info] == "sensor_msgs/msg/CameraInfo"
+    assert types[topics.odometry] == "nav_msgs/msg/Odometry"
+    assert types[topics.tf_static] == "tf2_msgs/msg/TFMessage"
+    stamps = {t: np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])
+              for t, msgs in by_topic.items() if t != topics.tf_static}
+    for topic, s in stamps.items():
+        assert np.all(np.diff(s) > 0), f"{topic} stamps not strictly increasing"
+    imu_hz = 1e9 / np.diff(stamps[topics.imu]).mean()
+    lidar_hz = 1e9 / np.diff(stamps[topics.lidar]).mean()
+    assert imu_hz == pytest.approx(200.0, rel=0.01)
+    assert lidar_hz == pytest.approx(cfg.sensors.lidar.rate_hz, rel=0.01)
+    cloud = by_topic[topics.lidar][len(by_topic[topics.lidar]) // 2]
+    names = [f.name for f in cloud.fields]
+    assert names[:4] == ["x", "y", "z", "intensity"] and "time" in names
+    points = np.frombuffer(bytes(cloud.data), dtype=np.float32).reshape(-1, cloud.point_step // 4)[:, :3]
+    rng = np.linalg.norm(points, axis=1)
+    elevation = np.degrees(np.arcsin(points[:, 2] / rng))
+    lidar = cfg.sensors.lidar
+    assert rng.min() >= lidar.range_min_m - 0.1 and rng.max() <= lidar.range_max_m + 0.1
+    assert elevation.min() >= lidar.elevation_min_deg - 0.5 and elevation.max() <= lidar.elevation_max_deg + 0.5
+    frames = {t.child_frame_id for msg in by_topic[topics.tf_static] for t in msg.transforms}
+    assert {cloud.header.frame_id, by_topic[topics.imu][0].header.frame_id,
+            by_topic[topics.camera][0].header.frame_id} <= frames
+
+
+def test_a_route_off_the_map_fails_and_leaves_no_bag(tmp_path, collected):
+    from marstrav.io.bags import Topics
+    from marstrav.sim.collect import CollectConfig, drive_route
+    from marstrav.sim.routes import Route
+    from marstrav.sim.stage import _world
+
+    cfg = compose(["experiment=smoke"])
+    terrain_dir = collected[0].parent.parent / "terrain" / "rocky"
+    configs = tuple(json.dumps(dict(cfg[k]), sort_keys=True, default=list) for k in ("sim", "rover", "sensors"))
+    from omegaconf import OmegaConf
+
+    configs = tuple(json.dumps(OmegaConf.to_container(cfg[k]), sort_keys=True) for k in ("sim", "rover", "sensors"))
+    world, rover, sensors = _world(str(terrain_dir), *configs)
+    # start 2 m inside the west edge and head west, out of the 24 m map
+    waypoints = np.column_stack([np.linspace(-9.0, -16.0, 29), np.zeros(29)])
+    route = Route("rocky-off", "rocky-off", "train", waypoints, np.pi, 0.9, 7.0, {})
+    result = drive_route(world, rover, sensors, route, Topics(), CollectConfig(), 0, tmp_path / "rocky-off")
+    assert result.status == "failed" and result.reason.startswith("left the map")
+    assert not (tmp_path / "rocky-off").exists()
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_corrupt_terrain_is_a_one_line_error(tmp_path, collected):
+    import shutil
+
+    root = tmp_path / "p"
+    shutil.copytree(collected[0].parent.parent / "terrain", root / "data" / "terrain")
+    (root / "data" / "terrain" / "rocky" / "dtm.tif").write_bytes(b"II*\x00garbage")
+    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines/simulate.py"), "experiment=smoke",
+                             "only=rocky", *_paths(root)], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines()[-1].startswith(f"error: {root}/data/terrain/rocky/dtm.tif: ")
+    assert not (root / "data" / "bags" / "rocky" / "manifest.json").exists()

@@ -1,0 +1,135 @@
+"""Rover physics and path following: Mars gravity at rest, commanded speed, no flips."""
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+from marstrav.sim.rover import ControllerConfig, PurePursuit, RoverConfig, build_rover_world
+from marstrav.sim.sensors import Imu, SensorsConfig
+from marstrav.sim.world import WorldConfig, WorldInputError, terrain_from_elevation
+
+RES_M = 0.05
+G_MARS = 3.72076
+
+
+def flat_world(width_m=14.0, height_m=8.0, rover=RoverConfig()):
+    rows, cols = int(height_m / RES_M), int(width_m / RES_M)
+    terrain = terrain_from_elevation("flat", np.zeros((rows, cols), np.float32), RES_M)
+    world, handle = build_rover_world(terrain, WorldConfig(), rover, SensorsConfig())
+    return world, handle, mujoco.MjData(world.model)
+
+
+def drive_along(rover, data, path, cfg: ControllerConfig, duration_s):
+    follower = PurePursuit(path, cfg)
+    log = []
+    for _ in range(int(duration_s / rover.world.model.opt.timestep)):
+        x, y, yaw = rover.pose_xy_yaw(data)
+        command = follower.command(x, y, yaw)
+        rover.drive(data, command.speed_mps, command.yaw_rate_rps)
+        mujoco.mj_step(rover.world.model, data)
+        log.append((data.time, *rover.pose_xy_yaw(data), rover.forward_speed_mps(data), rover.tilt_deg(data)))
+        if command.done:
+            break
+    return follower, np.array(log)
+
+
+def test_rover_at_rest_reads_mars_gravity_up():
+    world, rover, data = flat_world()
+    settle = rover.place(data, 0.0, 0.0, 0.4)
+    assert settle.settled and settle.tilt_deg < 0.5
+    imu = Imu(world, SensorsConfig().imu, np.random.default_rng(0))
+    samples = []
+    for _ in range(200):  # one second at 200 Hz
+        mujoco.mj_step(world.model, data)
+        samples.append(imu.sample(data))
+    force = np.array([s.specific_force_mps2 for s in samples]).mean(axis=0)
+    rate = np.array([s.angular_rate_rps for s in samples]).mean(axis=0)
+    assert np.linalg.norm(force) == pytest.approx(G_MARS, rel=0.01)
+    assert force[2] > 0.999 * np.linalg.norm(force)  # +g along the IMU's up axis
+    assert np.linalg.norm(rate) < 0.005
+
+
+def test_rover_drives_at_the_commanded_speed_on_flat_ground():
+    world, rover, data = flat_world()
+    rover.place(data, -5.0, 0.0, 0.0)
+    cfg = dataclasses.replace(RoverConfig().controller, speed_mps=0.6)
+    _, log = drive_along(rover, data, np.array([[-5.0, 0.0], [6.0, 0.0]]), cfg, duration_s=8.0)
+    t, x = log[:, 0], log[:, 1]
+    later = t > t[0] + 2.0  # after the start-up transient
+    speed = np.diff(x[later]) / np.diff(t[later])  # ground-truth speed from positions
+    assert speed.mean() == pytest.approx(0.6, rel=0.05)
+    assert np.abs(speed - 0.6).max() < 0.05
+    assert np.abs(log[:, 2]).max() < 0.05  # stays on the line
+
+
+def test_pure_pursuit_follows_a_turn_to_the_end():
+    world, rover, data = flat_world(width_m=12.0, height_m=12.0)
+    path = np.array([[-4.0, -4.0], [2.0, -4.0], [2.0, 3.0]])
+    rover.place(data, -4.0, -4.0, 0.0)
+    follower, log = drive_along(rover, data, path, RoverConfig().controller, duration_s=40.0)
+    assert follower.progress_m > follower.length_m - 0.5
+    assert np.hypot(log[-1, 1] - 2.0, log[-1, 2] - 3.0) < 0.35
+    # Cross-track error: distance of each pose to the polyline.
+    xy = log[:, 1:3]
+    to_first = np.abs(xy[:, 1] + 4.0) * (xy[:, 0] <= 2.0) + 1e9 * (xy[:, 0] > 2.0)
+    to_second = np.abs(xy[:, 0] - 2.0) * (xy[:, 1] >= -4.0) + 1e9 * (xy[:, 1] < -4.0)
+    assert np.minimum(to_first, to_second).max() < 0.5
+
+
+def test_wheel_speeds_follow_the_differential_drive_formula():
+    world, rover, _ = flat_world(width_m=4.0, height_m=4.0)
+    cfg = rover.cfg
+    half_track = cfg.wheels.track_m * cfg.controller.track_scale / 2  # 0.7 * 4.5 / 2 = 1.575 m
+    left, right = rover.wheel_speeds_radps(0.6, 0.5)
+    assert left == pytest.approx((0.6 - 0.5 * half_track) / 0.15)  # -1.25 rad/s
+    assert right == pytest.approx((0.6 + 0.5 * half_track) / 0.15)  # 9.25 rad/s
+    assert rover.wheel_speeds_radps(0.6, 0.0) == pytest.approx((4.0, 4.0))
+
+
+def test_pure_pursuit_curvature_by_hand():
+    cfg = ControllerConfig(speed_mps=0.5, lookahead_m=2.0, max_yaw_rate_rps=10.0)
+    straight = PurePursuit(np.array([[0.0, 0.0], [10.0, 0.0]]), cfg)
+    assert straight.command(0.0, 0.0, 0.0).yaw_rate_rps == pytest.approx(0.0)
+    # Rover 1 m left of the line, heading along it: lookahead point (2, 0) is at
+    # ahead = 2, left = -1, so curvature = 2 * (-1) / (2^2 + 1^2) = -0.4 1/m.
+    offset = PurePursuit(np.array([[0.0, 0.0], [10.0, 0.0]]), cfg)
+    assert offset.command(0.0, 1.0, 0.0).yaw_rate_rps == pytest.approx(0.5 * -0.4)
+    with pytest.raises(WorldInputError):
+        PurePursuit(np.array([[0.0, 0.0]]), cfg)
+
+
+def test_rover_neither_flips_nor_sinks_on_bumpy_rocky_ground():
+    rng = np.random.default_rng(3)
+    rows, cols = 160, 320  # 8 m x 16 m
+    y, x = np.mgrid[0:rows, 0:cols] * RES_M
+    elevation = (0.15 * np.sin(x / 0.9) * np.cos(y / 1.1) + 0.04 * np.sin(6 * x + 4 * y)
+                 + 0.01 * rng.standard_normal((rows, cols))).astype(np.float32)
+    rocks = np.array([[-2.0, 1.2, 0.7, 0.3], [1.5, -1.3, 0.8, 0.35], [4.0, 0.9, 0.6, 0.25]])
+    terrain = terrain_from_elevation("bumpy", elevation, RES_M, rocks=rocks)
+    world, rover = build_rover_world(terrain, WorldConfig(), RoverConfig(), SensorsConfig())
+    data = mujoco.MjData(world.model)
+    rover.place(data, -6.0, 0.0, 0.0)
+    path = np.array([[-6.0, 0.0], [6.5, 0.0]])  # between the rocks, over the bumps
+    follower, log = drive_along(rover, data, path, RoverConfig().controller, duration_s=25.0)
+    assert follower.progress_m > follower.length_m - 0.5  # it got through
+    assert log[:, 5].max() < 30.0  # never close to tipping over
+    # No sinking: base_link (wheel-centre height) stays about a wheel radius above the ground.
+    base_z = []
+    wheel = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_BODY, "wheel_front_left")
+    for _ in range(400):
+        rover.drive(data, 0.3, 0.0)
+        mujoco.mj_step(world.model, data)
+        x_w, y_w, z_w = data.xpos[wheel]
+        base_z.append(z_w - float(world.surface.height_m(x_w, y_w)))
+    base_z = np.array(base_z)
+    radius = rover.cfg.wheels.radius_m
+    assert base_z.min() > 0.75 * radius
+    assert np.median(base_z) < 1.5 * radius
+
+
+def test_start_off_the_map_is_refused():
+    world, rover, data = flat_world(width_m=4.0, height_m=4.0)
+    with pytest.raises(ValueError, match="off the terrain"):
+        rover.place(data, 1.9, 0.0, 0.0)
