@@ -34,3 +34,67 @@ stages:
     metrics:
       - ${paths.reports}/terrain.json:
           cache: false
+
+  simulate:
+    foreach: ${terrains}
+    do:
+      cmd: python pipelines/simulate.py ${hydra} only=${key}
+      deps:
+        - pipelines/simulate.py
+        - src/marstrav/sim
+        - src/marstrav/io
+        - src/marstrav/reporting/sim_figure.py
+        - ${paths.terrain}/${key}
+      params:
+        - seed
+        - sim
+        - rover
+        - sensors
+        - routes
+        - collect
+        - topics
+      outs:
+        - ${paths.bags}/${key}
+        - ${paths.figures}/routes_${key}.png:
+            cache: false
+        - ${paths.figures}/sim_${key}.png:
+            cache: false
+      metrics:
+        - ${paths.reports}/metrics/simulate_${key}.json:
+            cache: false
+
+  odometry:
+    cmd: python pipelines/odometry.py ${hydra}
+    deps:
+      - pipelines/odometry.py
+      - src/marstrav/odometry
+      - ${paths.bags}
+    params:
+      - odometry
+      - topics
+    outs:
+      - ${paths.odometry}
+    metrics:
+      - ${paths.reports}/odometry.json:
+          cache: false
+      - ${paths.reports}/metrics/odometry.json:
+          cache: false
+
+  labels:
+    cmd: python pipelines/labels.py ${hydra}
+    deps:
+      - pipelines/labels.py
+      - src/marstrav/labels
+      - ${paths.bags}
+      - ${paths.odometry}
+    params:
+      - labels
+      - odometry.source
+      - topics
+    outs:
+      - ${paths.labels}
+    metrics:
+      - ${paths.reports}/labels.json:
+          cache: false
+      - ${paths.reports}/metrics/labels.json:
+          cache: false

@@ -2,6 +2,9 @@ paths:
   data: data
   terrain: data/terrain
   bags: data/bags
+  odometry: data/odometry
+  labels: data/labels
+  dataset: data/dataset
   reports: reports
   figures: reports/figures
   benchmarks: reports/benchmarks

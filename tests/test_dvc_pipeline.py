@@ -41,17 +41,18 @@ def project(tmp_path):
 
 
 def test_repro_then_noop_then_only_the_changed_terrain(project):
-    first = _run(["dvc", "repro"], project)
+    # the terrain stages only: the whole pipeline runs in the slow end-to-end test
+    first = _run(["dvc", "repro", "terrain_report"], project)
     assert "Running stage 'terrain@plains'" in first and "Running stage 'terrain@rocky'" in first
     assert (project / "reports/terrain.json").is_file()
     assert (project / "reports/figures/terrain_rocky.png").is_file()
 
-    again = _run(["dvc", "repro"], project)
+    again = _run(["dvc", "repro", "terrain_report"], project)
     assert "Running stage" not in again
 
     rocky = project / "conf/terrain/rocky.yaml"
     rocky.write_text(rocky.read_text().replace("rms_slope_deg: 3.5", "rms_slope_deg: 3.8"))
-    changed = _run(["dvc", "exp", "run", "-S", "experiment=smoke"], project)
+    changed = _run(["dvc", "exp", "run", "terrain_report", "-S", "experiment=smoke"], project)
     assert "Running stage 'terrain@rocky'" in changed
     assert "Running stage 'terrain@plains'" not in changed
     assert "rms_slope_deg: 3.8" in (project / "params.yaml").read_text()

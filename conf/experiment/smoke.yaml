@@ -14,3 +14,7 @@ terrains:
   rocky:
     rocks: {diameter_min_m: 0.2}
     craters: {diameter_max_m: 5.0}
+# KISS-ICP needs more than a 24 m map gives it (rays leave the map): label on the
+# simulator's poses here; the default experiment uses KISS-ICP.
+odometry:
+  source: ground_truth

@@ -166,7 +166,23 @@ def run_simulate_stage(cfg: DictConfig) -> dict[str, dict]:
     for name in selected_terrain_names(cfg):
         started = time.perf_counter()
         metrics = collect_terrain(cfg, name)
+        _draw_a_segment(cfg, name)
         metrics["duration_s"] = round(time.perf_counter() - started, 2)
         write_json(Path(cfg.paths.reports) / "metrics" / f"simulate_{name}.json", metrics)
         results[name] = metrics
     return results
+
+
+def _draw_a_segment(cfg: DictConfig, name: str) -> None:
+    """reports/figures/sim_<terrain>.png from the first recorded bag, once complete."""
+    from marstrav.io.bags import Topics
+    from marstrav.reporting.sim_figure import save_sensor_figure
+
+    manifest_path = Path(cfg.paths.bags) / name / "manifest.json"
+    if not manifest_path.is_file():
+        return
+    ok = [e for e in json.loads(manifest_path.read_text())["segments"] if e["status"] == "ok"]
+    if ok:
+        topics = Topics(**{k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")})
+        save_sensor_figure(Path(cfg.paths.bags) / name / ok[0]["bag"], topics,
+                           Path(cfg.paths.figures) / f"sim_{name}.png", f"{name}: segment {ok[0]['route_id']}")

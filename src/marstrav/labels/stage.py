@@ -1,0 +1,118 @@
+"""The labels stage: IMU traversability cost per 0.2 m cell of every bag, normalised on
+the training routes, interpolated onto a fine grid with the sparse kernel.
+
+    data/labels/tc_normalizer.json               fitted on training-route cells only
+    data/labels/<terrain>/<route_id>/cells.csv   x, y, tc_raw, tc, n_samples (poses' frame)
+    data/labels/<terrain>/<route_id>/tc_map.npz  BGK map of tc in the same frame as the
+                                                 bag's poses (data/odometry/.../<source>/)
+    reports/labels.json                          counts, normaliser, speed invariance
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from marstrav.io.bags import Topics
+from marstrav.io.files import atomic_path, write_json
+from marstrav.labels.bgk import BGKConfig, interpolate_tc_grid
+from marstrav.labels.from_bag import label_bag, tc_cells_csv
+from marstrav.labels.normalize import TCNormalizer
+from marstrav.labels.speed_invariance import Drive, speed_invariance
+from marstrav.odometry import read_tum
+from marstrav.odometry.stage import ok_segments
+
+log = logging.getLogger(__name__)
+
+
+def _topics(cfg: DictConfig) -> Topics:
+    return Topics(**{k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")})
+
+
+def poses_for(cfg: DictConfig, terrain: str, route_id: str, source: str | None = None):
+    """The poses the labels use (odometry.source), as written by the odometry stage."""
+    source = source or cfg.odometry.source
+    frame = cfg.odometry.world_frame if source == "kiss_icp" else "map"
+    return read_tum(Path(cfg.paths.odometry) / terrain / source / f"{route_id}.tum", frame,
+                    cfg.odometry.base_frame)
+
+
+def label_all_bags(cfg: DictConfig) -> dict[tuple[str, str], tuple[dict, object]]:
+    """(terrain, route_id) -> (segment, BagLabels) for every OK bag."""
+    from tqdm import tqdm
+
+    topics, out = _topics(cfg), {}
+    for terrain in cfg.terrains:
+        bags_dir = Path(cfg.paths.bags) / terrain
+        for seg in tqdm(ok_segments(bags_dir), desc=f"labels {terrain}", unit="bag"):
+            poses = poses_for(cfg, terrain, seg["route_id"])
+            out[(terrain, seg["route_id"])] = (seg, label_bag(bags_dir / seg["bag"], topics, cfg.labels, poses))
+    return out
+
+
+def fit_normalizer(labelled: dict, percentiles) -> TCNormalizer:
+    """Min-max between percentiles of the training routes' cells only."""
+    train = [labels.cells.tc_raw for seg, labels in labelled.values() if seg["split"] == "train"]
+    return TCNormalizer.fit(np.concatenate(train), tuple(percentiles))
+
+
+def write_bag_labels(folder: Path, labels, normalizer: TCNormalizer, bgk: BGKConfig) -> dict:
+    """cells.csv and tc_map.npz of one bag; returns its labelled-area summary."""
+    cells = labels.cells
+    tc = normalizer.apply(cells.tc_raw)
+    tc_map = interpolate_tc_grid(cells.ix, cells.iy, tc, cells.cell_size_m, bgk)
+    folder.mkdir(parents=True, exist_ok=True)
+    with atomic_path(folder / "cells.csv") as tmp:
+        tmp.write_text(tc_cells_csv(cells, tc))
+    with atomic_path(folder / "tc_map.npz") as tmp:
+        with open(tmp, "wb") as handle:
+            tc_map.save_npz(handle)
+    return {"cells": int(len(cells)), "tc_mean": float(np.mean(tc)),
+            "labelled_area_m2": float(tc_map.mask.sum() * bgk.resolution_m**2), **labels.report}
+
+
+def speed_study(cfg: DictConfig) -> dict:
+    """Per-cell TC correlation between speeds on the test routes (ground-truth poses),
+    spatial domain (the paper) against the time-domain variant."""
+    topics, studies = _topics(cfg), {}
+    for terrain in cfg.terrains:
+        bags_dir = Path(cfg.paths.bags) / terrain
+        by_route: dict[str, list] = {}
+        for seg in ok_segments(bags_dir):
+            if seg["split"] == "test":
+                by_route.setdefault(seg["base_route_id"], []).append(seg)
+        for base, segs in sorted(by_route.items()):
+            if len({s["speed_mps"] for s in segs}) < 2:
+                continue
+            drives = [Drive(s["speed_mps"], bags_dir / s["bag"], poses_for(cfg, terrain, s["route_id"], "ground_truth"))
+                      for s in sorted(segs, key=lambda s: s["speed_mps"])]
+            studies[base] = speed_invariance(drives, topics, cfg.labels)
+    summary = {}
+    for domain in ("spatial", "time"):
+        r = [s[domain]["mean_pearson_r"] for s in studies.values() if s[domain]["mean_pearson_r"] is not None]
+        summary[domain] = {"mean_pearson_r": float(np.mean(r)) if r else None, "routes": len(r)}
+    return {"summary": summary, "routes": studies}
+
+
+def run_labels_stage(cfg: DictConfig) -> dict:
+    started = time.perf_counter()
+    labelled = label_all_bags(cfg)
+    normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
+    labels_dir = Path(cfg.paths.labels)
+    normalizer.save(labels_dir / "tc_normalizer.json")
+    bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
+    bags = {f"{terrain}/{route}": write_bag_labels(labels_dir / terrain / route, labels, normalizer, bgk)
+            for (terrain, route), (_seg, labels) in labelled.items()}
+    report = {"normalizer": {"lo": normalizer.lo, "hi": normalizer.hi,
+                             "percentiles": list(normalizer.percentiles)},
+              "poses": cfg.odometry.source, "speed_invariance": speed_study(cfg), "bags": bags}
+    write_json(Path(cfg.paths.reports) / "labels.json", report)
+    write_json(Path(cfg.paths.reports) / "metrics" / "labels.json",
+               {"duration_s": round(time.perf_counter() - started, 2), "bags": len(bags),
+                "speed_invariance_r_spatial": report["speed_invariance"]["summary"]["spatial"]["mean_pearson_r"],
+                "speed_invariance_r_time": report["speed_invariance"]["summary"]["time"]["mean_pearson_r"]})
+    return report
