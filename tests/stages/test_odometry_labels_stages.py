@@ -1,0 +1,77 @@
+"""The odometry and labels stages on freshly simulated bags (smoke terrain)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from marstrav.config import REPO_ROOT, compose
+from marstrav.labels.bgk import TCMap
+from marstrav.labels.normalize import TCNormalizer
+
+ROUTES = ["routes.training.count=3", "routes.test.count=2", "routes.test.speeds_mps=[0.5,1.0]"]
+
+
+def _overrides(root: Path) -> list[str]:
+    return ["experiment=smoke", "~terrains.plains", *ROUTES,
+            f"paths.data={root}/data", f"paths.terrain={root}/data/terrain", f"paths.bags={root}/data/bags",
+            f"paths.odometry={root}/data/odometry", f"paths.labels={root}/data/labels",
+            f"paths.reports={root}/reports", f"paths.figures={root}/reports/figures",
+            f"tracking.uri=sqlite:///{root}/mlflow.db", f"tracking.artifact_root={root}/art"]
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory):
+    root = tmp_path_factory.mktemp("stages")
+    for script in ("terrain.py", "simulate.py", "odometry.py", "labels.py"):
+        result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / script), *_overrides(root)],
+                                cwd=root, capture_output=True, text=True, timeout=600)
+        assert result.returncode == 0, f"{script}: {result.stderr[-3000:]}"
+    return root
+
+
+def test_odometry_report_scores_every_bag(staged):
+    report = json.loads((staged / "reports/odometry.json").read_text())
+    manifest = json.loads((staged / "data/bags/rocky/manifest.json").read_text())
+    ok = {s["route_id"] for s in manifest["segments"] if s["status"] == "ok"}
+    bags = report["terrains"]["rocky"]["bags"]
+    assert set(bags) == ok
+    for metrics in bags.values():
+        assert metrics["ate_rmse_m"] >= 0 and metrics["distance_m"] > 1.0
+    for route in ok:
+        for source in ("kiss_icp", "ground_truth"):
+            assert (staged / "data/odometry/rocky" / source / f"{route}.tum").is_file()
+    assert (staged / "reports/figures/odometry_rocky.png").is_file()
+
+
+def test_labels_are_normalised_on_training_routes_and_interpolated(staged):
+    normalizer = TCNormalizer.load(staged / "data/labels/tc_normalizer.json")
+    manifest = json.loads((staged / "data/bags/rocky/manifest.json").read_text())
+    train_raw = []
+    for seg in manifest["segments"]:
+        if seg["status"] != "ok":
+            continue
+        folder = staged / "data/labels/rocky" / seg["route_id"]
+        cells = np.genfromtxt(folder / "cells.csv", delimiter=",", names=True)
+        assert np.allclose(cells["tc"], normalizer.apply(cells["tc_raw"]))
+        if seg["split"] == "train":
+            train_raw.append(cells["tc_raw"])
+        tc_map = TCMap.load_npz(folder / "tc_map.npz")
+        assert tc_map.mask.any() and np.all((tc_map.values[tc_map.mask] >= 0) & (tc_map.values[tc_map.mask] <= 1))
+    lo, hi = np.percentile(np.concatenate(train_raw), [1, 99])
+    assert (normalizer.lo, normalizer.hi) == pytest.approx((lo, hi))
+
+
+def test_speed_invariance_is_reported_for_both_domains(staged):
+    study = json.loads((staged / "reports/labels.json").read_text())["speed_invariance"]
+    for domain in ("spatial", "time"):
+        assert study["summary"][domain]["routes"] >= 1
+        assert -1.0 <= study["summary"][domain]["mean_pearson_r"] <= 1.0
+
+
+def test_labels_use_the_configured_poses(staged):
+    report = json.loads((staged / "reports/labels.json").read_text())
+    assert report["poses"] == compose(["experiment=smoke"]).odometry.source
