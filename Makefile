@@ -39,6 +39,10 @@ test-slow: setup
 params: setup
 	$(PY) -m marstrav.config compose --out params.yaml
 
+# Speed figures of each stage -> reports/benchmarks/*.json (run on a quiet machine).
+bench: setup
+	for script in benchmarks/*.py; do $(PY) $$script || exit 1; done
+
 ui: setup
 	$(VENV)/bin/mlflow ui --backend-store-uri $(MLFLOW_TRACKING_URI) --host 127.0.0.1 --port 5000
 
