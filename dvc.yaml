@@ -98,3 +98,30 @@ stages:
           cache: false
       - ${paths.reports}/metrics/labels.json:
           cache: false
+
+  dataset:
+    cmd: python pipelines/dataset.py ${hydra}
+    deps:
+      - pipelines/dataset.py
+      - src/marstrav/data/build.py
+      - src/marstrav/data/colour.py
+      - src/marstrav/data/frames.py
+      - src/marstrav/data/shards.py
+      - src/marstrav/labels/bev.py
+      - ${paths.bags}
+      - ${paths.odometry}
+      - ${paths.labels}
+    params:
+      - seed
+      - dataset
+      - bev
+      - topics
+      - labels.crop
+      - odometry.source
+      - odometry.base_frame
+      - odometry.world_frame
+    outs:
+      - ${paths.dataset}
+    metrics:
+      - ${paths.reports}/metrics/dataset.json:
+          cache: false

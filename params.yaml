@@ -269,6 +269,19 @@ labels:
   crop:
     sampling: nearest
     fill_value: 0.0
+dataset:
+  out_dir: data/dataset
+  metrics_path: reports/metrics/dataset.json
+  lidar_stride: 1
+  image_hw:
+  - 240
+  - 320
+  crop_to_grid: true
+  max_points_per_frame: null
+  deskew: true
+  max_camera_dt_s: 0.15
+  min_camera_depth_m: 0.1
+  frames_per_shard: 256
 model:
   _target_: marstrav.models.costmap_net.CostmapNet
   grid:

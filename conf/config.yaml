@@ -12,6 +12,7 @@ defaults:
   - collect: default
   - odometry: default
   - labels: default
+  - dataset: default
   - model: full
   - loss: default
   - eval: default

@@ -1,0 +1,477 @@
+"""The dataset stage: every used LiDAR frame of every OK bag -> one training sample.
+
+Inputs, per OK segment of each terrain's ``manifest.json`` (``paths.bags``): the bag;
+the base_link poses the labels use (``paths.odometry``, ``odometry.source``, read with
+`marstrav.labels.stage.poses_for`); the bag's normalised TC map
+(``paths.labels/<terrain>/<route_id>/tc_map.npz``, same frame as those poses).
+
+Per frame (every ``lidar_stride``-th scan): the points in base_link at the scan stamp
+(`frames.deskew_to_base`), optionally cropped to the BEV grid's box and capped; their
+colours from the time-nearest camera frame (`colour.point_colours`); that image; the
+ego BEV label and mask cropped from the TC map at the frame's pose
+(`marstrav.labels.bev.bev_label`); the pose. Written with `shards.ShardWriter` (temp
+folder, renamed when complete), split by route as the manifest says.
+
+Scans whose points or stamp the poses do not cover, and scans without a camera frame
+within ``max_camera_dt_s``, are skipped and counted in the summary
+(``reports/metrics/dataset.json``). A missing manifest, no OK segment, a missing pose
+or TC-map file, a bag without camera frames: one-line `InputError`, nothing written.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import Counter
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import closing
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from marstrav.bev_grid import BevGrid
+from marstrav.data.colour import Camera, TimeNearest, point_colours, stored_image
+from marstrav.data.frames import (
+    deskew_to_base,
+    inside_grid_box,
+    motion_since,
+    point_stamps_ns,
+    pose_at,
+    pose_xy_yaw,
+    poses_cover,
+    subsample_indices,
+    to_base,
+)
+from marstrav.data.shards import SPLITS, FrameMeta, ShardWriter
+from marstrav.errors import InputError
+from marstrav.io.bags import (
+    BagError,
+    CameraFrame,
+    PointCloud,
+    PoseSeries,
+    Topics,
+    bag_topics,
+    chain_transform,
+    iter_images,
+    iter_pointclouds,
+    read_camera_info,
+    read_tf_static,
+)
+from marstrav.io.files import write_json
+from marstrav.labels.bev import bev_label
+from marstrav.labels.bgk import TCMap
+
+log = logging.getLogger(__name__)
+
+TC_MAP_NAME = "tc_map.npz"
+NORMALISER_NAME = "tc_normalizer.json"
+
+
+# ---- configuration ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """conf/dataset/default.yaml (unknown keys are refused)."""
+
+    out_dir: str
+    metrics_path: str
+    lidar_stride: int = 1
+    image_hw: tuple[int, int] | None = (240, 320)
+    crop_to_grid: bool = True
+    max_points_per_frame: int | None = None
+    deskew: bool = True
+    max_camera_dt_s: float = 0.15
+    min_camera_depth_m: float = 0.1
+    frames_per_shard: int = 256
+
+    def __post_init__(self) -> None:
+        checks = [(self.lidar_stride >= 1, f"lidar_stride must be >= 1, got {self.lidar_stride}"),
+                  (self.frames_per_shard >= 1, f"frames_per_shard must be >= 1, got {self.frames_per_shard}"),
+                  (self.max_camera_dt_s >= 0, f"max_camera_dt_s must be >= 0, got {self.max_camera_dt_s}"),
+                  (self.max_points_per_frame is None or self.max_points_per_frame >= 1,
+                   f"max_points_per_frame must be null or >= 1, got {self.max_points_per_frame}"),
+                  (self.image_hw is None or (len(self.image_hw) == 2 and min(self.image_hw) >= 1),
+                   f"image_hw must be null or [H, W] >= 1, got {self.image_hw}")]
+        for ok, message in checks:
+            if not ok:
+                raise InputError(None, f"dataset.{message}")
+
+    @classmethod
+    def from_mapping(cls, cfg: Mapping) -> DatasetConfig:
+        cfg = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+        unknown = set(cfg) - {f.name for f in fields(cls)}
+        if unknown:
+            raise InputError(None, f"unknown dataset config keys: {sorted(unknown)}")
+        if cfg.get("image_hw") is not None:
+            cfg["image_hw"] = tuple(int(v) for v in cfg["image_hw"])
+        return cls(**cfg)
+
+
+@dataclass(frozen=True)
+class BuildContext:
+    """Everything a frame needs besides its bag: config, grid, label crop, poses' frames."""
+
+    config: DatasetConfig
+    grid: BevGrid
+    topics: Topics
+    sampling: str
+    fill_value: float
+    seed: int
+    image_hw: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One OK segment of a manifest and where its inputs are."""
+
+    terrain: str
+    route_id: str
+    base_route_id: str
+    split: str
+    speed_mps: float
+    bag: str  # folder name under paths.bags/<terrain>/
+    bag_path: Path
+    tc_map_path: Path
+
+
+# ---- inputs ----------------------------------------------------------------------
+
+
+def terrain_names(cfg: DictConfig) -> list[str]:
+    """Every configured terrain, or just `only` when it is set."""
+    if cfg.get("only") is not None:
+        if cfg.only not in cfg.terrains:
+            raise InputError(None, f"only={cfg.only}: no such terrain (have {', '.join(cfg.terrains)})")
+        return [str(cfg.only)]
+    return [str(name) for name in cfg.terrains]
+
+
+def manifest_segments(bags_dir: Path, labels_dir: Path, terrain: str) -> list[Segment]:
+    """The OK segments of paths.bags/<terrain>/manifest.json, in manifest order."""
+    from marstrav.odometry.stage import ok_segments
+
+    manifest = bags_dir / terrain / "manifest.json"
+    segments = []
+    for entry in ok_segments(bags_dir / terrain):
+        if entry.get("split") not in SPLITS:
+            raise InputError(manifest, f"segment {entry.get('route_id')}: split {entry.get('split')!r} "
+                                       f"is not one of {SPLITS}")
+        if not entry.get("bag"):
+            raise InputError(manifest, f"segment {entry['route_id']} is ok but names no bag")
+        segments.append(Segment(terrain, entry["route_id"], entry["base_route_id"], entry["split"],
+                                float(entry["speed_mps"]), entry["bag"], bags_dir / terrain / entry["bag"],
+                                labels_dir / terrain / entry["route_id"] / TC_MAP_NAME))
+    return segments
+
+
+def segment_poses(cfg: DictConfig, segment: Segment) -> PoseSeries:
+    """The base_link poses the labels of this segment were made with (same file, same frame)."""
+    from marstrav.labels.stage import poses_for
+
+    return poses_for(cfg, segment.terrain, segment.route_id)
+
+
+def count_scans(segment: Segment, topics: Topics) -> int:
+    """LiDAR scans in the bag; an InputError when the bag, its LiDAR or camera stream is missing."""
+    if not segment.bag_path.is_dir():
+        raise InputError(segment.bag_path, f"bag of ok segment {segment.route_id} is missing")
+    counts = bag_topics(segment.bag_path)
+    for topic in (topics.lidar, topics.camera, topics.camera_info):
+        if counts.get(topic, (None, 0))[1] == 0:
+            raise InputError(segment.bag_path, f"no messages on {topic} (a frame needs LiDAR, camera and camera_info)")
+    return counts[topics.lidar][1]
+
+
+def check_inputs(cfg: DictConfig, segments: list[Segment], topics: Topics) -> int:
+    """Every input exists and parses before anything is written; returns the total scan count."""
+    total = 0
+    for segment in segments:
+        total += count_scans(segment, topics)
+        segment_poses(cfg, segment)  # parses the TUM file: InputError naming it
+        if not segment.tc_map_path.is_file():
+            raise InputError(segment.tc_map_path, f"missing TC map of ok segment {segment.route_id} "
+                                                  "(run the labels stage)")
+    return total
+
+
+def load_tc_map(path: Path) -> TCMap:
+    try:
+        return TCMap.load_npz(path)
+    except (OSError, KeyError, ValueError) as err:
+        raise InputError(path, f"cannot read TC map ({err})") from err
+
+
+# ---- one bag ---------------------------------------------------------------------
+
+
+class BagRig:
+    """The bag's static transforms and camera model, from /tf_static and CameraInfo."""
+
+    def __init__(self, bag: Path, topics: Topics, base_frame: str) -> None:
+        self.bag, self.base_frame = bag, base_frame
+        self._tf = read_tf_static(bag, topics.tf_static)
+        info = read_camera_info(bag, topics.camera_info)
+        self.camera = Camera.from_info(info, self.extrinsic(info.frame_id, topics.camera_info), bag)
+
+    def extrinsic(self, child_frame: str, topic: str) -> np.ndarray:
+        """T_base_child (4, 4); InputError when the bag has no chain to it."""
+        if not child_frame:
+            raise InputError(self.bag, f"{topic} messages carry no frame_id: cannot place them on the rover")
+        try:
+            return chain_transform(self._tf, self.base_frame, child_frame)
+        except BagError as err:
+            raise InputError(self.bag, err.cause) from None
+
+
+def scan_points_base(cloud: PointCloud, poses: PoseSeries, T_base_lidar: np.ndarray, deskew: bool) -> np.ndarray:
+    """(n, 3) points of the scan in base_link at its stamp, deskewed when asked and possible."""
+    if not deskew or cloud.time_offset_s is None:
+        return to_base(cloud.xyz, T_base_lidar)
+    stamps = point_stamps_ns(cloud.stamp_ns, cloud.time_offset_s, len(cloud.xyz))
+    return deskew_to_base(cloud.xyz, stamps, cloud.stamp_ns, poses, T_base_lidar)
+
+
+def scan_span_ns(cloud: PointCloud, deskew: bool) -> list[int]:
+    """The stamps a scan needs poses at: its stamp, and its first and last point when deskewed."""
+    span = [int(cloud.stamp_ns)]
+    if deskew and cloud.time_offset_s is not None and len(cloud.time_offset_s):
+        stamps = point_stamps_ns(cloud.stamp_ns, cloud.time_offset_s, len(cloud.xyz))
+        span += [int(stamps.min()), int(stamps.max())]
+    return span
+
+
+def frame_points(cloud: PointCloud, poses: PoseSeries, T_base_lidar: np.ndarray, image: CameraFrame,
+                 camera: Camera, ctx: BuildContext, frame_id: str, counts: BuildCounts) -> np.ndarray:
+    """(n, 7) float32 x, y, z, r, g, b, colour_valid of one scan (shards.POINT_FIELDS)."""
+    xyz = scan_points_base(cloud, poses, T_base_lidar, ctx.config.deskew)
+    n_read = len(xyz)
+    if ctx.config.crop_to_grid:
+        xyz = xyz[inside_grid_box(xyz, ctx.grid)]
+    n_inside = len(xyz)
+    xyz = xyz[subsample_indices(n_inside, ctx.config.max_points_per_frame, ctx.seed, frame_id)]
+    counts.count_points(n_read, n_inside, len(xyz))
+    T_b0_bc = motion_since(poses, int(cloud.stamp_ns), [image.stamp_ns])[0]
+    colours = point_colours(xyz, image.rgb, camera, T_b0_bc, ctx.config.min_camera_depth_m)
+    return np.concatenate([xyz.astype(np.float32), colours], axis=1)
+
+
+def usable_image(nearest: CameraFrame | None, cloud: PointCloud, poses: PoseSeries,
+                 max_dt_s: float) -> CameraFrame | None:
+    """The nearest camera frame if it is close enough in time and the poses cover its stamp."""
+    if nearest is None or abs(nearest.stamp_ns - cloud.stamp_ns) > max_dt_s * 1e9:
+        return None
+    return nearest if poses_cover(poses, [nearest.stamp_ns]) else None
+
+
+def check_image(image: CameraFrame, camera: Camera, bag: Path, topic: str) -> None:
+    if image.rgb.shape[:2] != (camera.height_px, camera.width_px):
+        raise InputError(bag, f"{topic} image is {image.rgb.shape[1]}x{image.rgb.shape[0]} px but camera_info says "
+                              f"{camera.width_px}x{camera.height_px}")
+
+
+def segment_frames(segment: Segment, poses: PoseSeries, tc_map: TCMap, ctx: BuildContext, base_frame: str,
+                   counts: BuildCounts, on_scan: Callable[[], None] = lambda: None) -> Iterator[tuple]:
+    """(FrameMeta, points, image, label, mask, pose) of each used scan of one bag, in bag order."""
+    topics, bag = ctx.topics, segment.bag_path
+    rig = BagRig(bag, topics, base_frame)
+    lidar_extrinsics: dict[str, np.ndarray] = {}
+    with closing(iter_images(bag, topics.camera)) as images, closing(iter_pointclouds(bag, topics.lidar)) as clouds:
+        camera_frames = TimeNearest(images)
+        if camera_frames.empty:
+            raise InputError(bag, f"no camera frames on {topics.camera}")
+        for index, cloud in enumerate(clouds):
+            on_scan()
+            counts.scans += 1
+            if index % ctx.config.lidar_stride:
+                counts.strided_out += 1
+                continue
+            if not poses_cover(poses, scan_span_ns(cloud, ctx.config.deskew)):
+                counts.skipped_pose += 1
+                continue
+            image = usable_image(camera_frames.nearest(int(cloud.stamp_ns)), cloud, poses, ctx.config.max_camera_dt_s)
+            if image is None:
+                counts.skipped_camera += 1
+                continue
+            check_image(image, rig.camera, bag, topics.camera)
+            if cloud.frame_id not in lidar_extrinsics:
+                lidar_extrinsics[cloud.frame_id] = rig.extrinsic(cloud.frame_id, topics.lidar)
+            frame_id = f"{segment.terrain}/{segment.route_id}/{index:06d}"
+            points = frame_points(cloud, poses, lidar_extrinsics[cloud.frame_id], image, rig.camera, ctx, frame_id,
+                                  counts)
+            yield (frame_meta(segment, frame_id, int(cloud.stamp_ns)), points,
+                   stored_image(image.rgb, ctx.image_hw), *frame_label(poses, tc_map, int(cloud.stamp_ns), ctx))
+
+
+def frame_label(poses: PoseSeries, tc_map: TCMap, stamp_ns: int, ctx: BuildContext) -> tuple[np.ndarray, ...]:
+    """(label, mask, pose7): the BEV crop of the TC map at the base pose of stamp_ns."""
+    pose7 = pose_at(poses, stamp_ns)
+    label, mask = bev_label(tc_map, pose_xy_yaw(pose7), ctx.grid, ctx.sampling, ctx.fill_value)
+    return label, mask, pose7
+
+
+def frame_meta(segment: Segment, frame_id: str, stamp_ns: int) -> FrameMeta:
+    return FrameMeta(frame_id=frame_id, split=segment.split, terrain=segment.terrain, route_id=segment.route_id,
+                     base_route_id=segment.base_route_id, speed_mps=segment.speed_mps, bag=segment.bag,
+                     stamp_ns=stamp_ns)
+
+
+# ---- counts and summary ----------------------------------------------------------
+
+
+@dataclass
+class BuildCounts:
+    """What the build read, skipped and wrote; `summary()` is the stage's metrics."""
+
+    segments: int = 0
+    scans: int = 0
+    strided_out: int = 0
+    skipped_pose: int = 0
+    skipped_camera: int = 0
+    points_read: int = 0
+    points_outside_grid: int = 0
+    points_capped: int = 0
+    points_coloured: int = 0
+    cells_labelled: int = 0
+    cells_total: int = 0
+    frames_without_label: int = 0
+    frames_per_split: Counter = field(default_factory=Counter)
+    frames_per_terrain: Counter = field(default_factory=Counter)
+    points_per_frame: list[int] = field(default_factory=list)
+    segments_without_frames: list[str] = field(default_factory=list)
+
+    def count_points(self, n_read: int, n_inside: int, n_kept: int) -> None:
+        self.points_read += n_read
+        self.points_outside_grid += n_read - n_inside
+        self.points_capped += n_inside - n_kept
+
+    def count_frame(self, meta: FrameMeta, points: np.ndarray, mask: np.ndarray) -> None:
+        self.frames_per_split[meta.split] += 1
+        self.frames_per_terrain[meta.terrain] += 1
+        self.points_per_frame.append(len(points))
+        self.points_coloured += int(points[:, 6].sum())
+        self.cells_labelled += int(mask.sum())
+        self.cells_total += int(mask.size)
+        self.frames_without_label += int(not mask.any())
+
+    @property
+    def frames(self) -> int:
+        return len(self.points_per_frame)
+
+    def summary(self) -> dict:
+        points = np.asarray(self.points_per_frame, dtype=np.float64)
+        n_points = int(points.sum())
+        return {
+            "frames": {**{split: self.frames_per_split[split] for split in SPLITS}, "total": self.frames},
+            "frames_per_terrain": dict(sorted(self.frames_per_terrain.items())),
+            "segments": {"ok": self.segments, "without_frames": len(self.segments_without_frames)},
+            "scans": {"read": self.scans, "strided_out": self.strided_out,
+                      "skipped_pose_not_covered": self.skipped_pose,
+                      "skipped_no_camera_frame": self.skipped_camera, "used": self.frames},
+            "points_per_frame": {"mean": round(float(points.mean()), 1) if points.size else 0.0,
+                                 "min": int(points.min()) if points.size else 0,
+                                 "max": int(points.max()) if points.size else 0},
+            "points_outside_grid_fraction": _fraction(self.points_outside_grid, self.points_read),
+            "points_capped_fraction": _fraction(self.points_capped, self.points_read),
+            "coloured_point_fraction": _fraction(self.points_coloured, n_points),
+            "labelled_cell_fraction": _fraction(self.cells_labelled, self.cells_total),
+            "frames_without_labelled_cell": self.frames_without_label,
+        }
+
+
+def _fraction(part: int, whole: int) -> float:
+    return round(part / whole, 6) if whole else 0.0
+
+
+# ---- the stage -------------------------------------------------------------------
+
+
+def _topics(cfg: DictConfig) -> Topics:
+    return Topics(**{k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")})
+
+
+def _image_hw(config: DatasetConfig, segments: list[Segment], topics: Topics) -> tuple[int, int]:
+    """image_hw, or (null) the first bag's camera size: one image size for the whole dataset."""
+    if config.image_hw is not None:
+        return config.image_hw
+    info = read_camera_info(segments[0].bag_path, topics.camera_info)
+    return int(info.height), int(info.width)
+
+
+def build_context(cfg: DictConfig, segments: list[Segment], topics: Topics) -> BuildContext:
+    config = DatasetConfig.from_mapping(cfg.dataset)
+    return BuildContext(config=config, grid=BevGrid.from_mapping(cfg.bev), topics=topics,
+                        sampling=str(cfg.labels.crop.sampling), fill_value=float(cfg.labels.crop.fill_value),
+                        seed=int(cfg.seed), image_hw=_image_hw(config, segments, topics))
+
+
+def _metadata(cfg: DictConfig, ctx: BuildContext, terrains: list[str]) -> dict:
+    config = {k: v for k, v in asdict(ctx.config).items() if k not in ("out_dir", "metrics_path")}
+    return {"builder": "marstrav.data.build", "terrains": terrains, "dataset": config,
+            "image_hw": list(ctx.image_hw), "odometry_source": str(cfg.odometry.source),
+            "label_crop": {"sampling": ctx.sampling, "fill_value": ctx.fill_value}, "seed": ctx.seed}
+
+
+def _normaliser_path(cfg: DictConfig) -> str | None:
+    path = Path(cfg.paths.labels) / NORMALISER_NAME
+    if path.is_file():
+        return str(path)
+    log.warning("no %s: the dataset index records no normaliser", path)
+    return None
+
+
+def write_segment(writer: ShardWriter, cfg: DictConfig, segment: Segment, ctx: BuildContext,
+                  counts: BuildCounts, on_scan: Callable[[], None]) -> int:
+    """Appends the frames of one segment; returns how many."""
+    poses, tc_map = segment_poses(cfg, segment), load_tc_map(segment.tc_map_path)
+    before = counts.frames
+    for meta, points, image, label, mask, pose in segment_frames(segment, poses, tc_map, ctx,
+                                                                 str(cfg.odometry.base_frame), counts, on_scan):
+        writer.append(meta, points, image, label, mask, pose)
+        counts.count_frame(meta, points, mask)
+    counts.segments += 1
+    written = counts.frames - before
+    if written == 0:
+        counts.segments_without_frames.append(f"{segment.terrain}/{segment.route_id}")
+        log.warning("segment %s/%s gave no frame (poses or camera never cover a scan)", segment.terrain,
+                    segment.route_id)
+    return written
+
+
+def build_dataset(cfg: DictConfig) -> dict:
+    """Builds dataset.out_dir from every OK bag of the selected terrains; returns the summary."""
+    from tqdm import tqdm
+
+    terrains = terrain_names(cfg)
+    segments = [s for t in terrains for s in manifest_segments(Path(cfg.paths.bags), Path(cfg.paths.labels), t)]
+    if not segments:
+        raise InputError(None, "no terrain selected: the config's terrains is empty")
+    topics = _topics(cfg)
+    total_scans = check_inputs(cfg, segments, topics)
+    ctx = build_context(cfg, segments, topics)
+    counts = BuildCounts()
+    with ShardWriter(ctx.config.out_dir, OmegaConf.to_container(cfg.bev), ctx.image_hw, _normaliser_path(cfg),
+                     ctx.config.frames_per_shard, _metadata(cfg, ctx, terrains)) as writer, \
+            tqdm(total=total_scans, desc="dataset", unit="scan", disable=None) as bar:
+        for segment in segments:
+            write_segment(writer, cfg, segment, ctx, counts, lambda: bar.update(1))
+        if counts.frames == 0:  # the writer aborts: no empty dataset for training to trip on
+            raise InputError(cfg.paths.bags, f"no frame could be built from {len(segments)} ok segments "
+                                             f"({counts.skipped_pose} scans outside pose coverage, "
+                                             f"{counts.skipped_camera} without a camera frame)")
+    return counts.summary()
+
+
+def run_dataset_stage(cfg: DictConfig) -> dict:
+    """build_dataset, then reports/metrics/dataset.json with the stage's duration."""
+    started = time.perf_counter()
+    summary = build_dataset(cfg)
+    duration_s = time.perf_counter() - started
+    summary["duration_s"] = round(duration_s, 2)
+    summary["frames_per_s"] = round(summary["frames"]["total"] / duration_s, 2) if duration_s > 0 else None
+    write_json(DatasetConfig.from_mapping(cfg.dataset).metrics_path, summary)
+    log.info("dataset: %d frames (%s) in %.1f s -> %s", summary["frames"]["total"],
+             ", ".join(f"{s} {summary['frames'][s]}" for s in SPLITS), duration_s, cfg.dataset.out_dir)
+    return summary
