@@ -125,3 +125,75 @@ stages:
     metrics:
       - ${paths.reports}/metrics/dataset.json:
           cache: false
+
+  train:
+    foreach: [full, no_color, no_image_encoder]
+    do:
+      cmd: python pipelines/train.py ${hydra} variant=${item}
+      deps:
+        - pipelines/train.py
+        - src/marstrav/training.py
+        - src/marstrav/models
+        - src/marstrav/data/datamodule.py
+        - src/marstrav/data/augment.py
+        - src/marstrav/data/embedding_cache.py
+        - ${paths.dataset}
+      params:
+        - seed
+        - bev
+        - models.${item}
+        - loss
+        - train
+        - trainer
+        - datamodule
+      outs:
+        - ${paths.data}/models/${item}
+        - ${paths.figures}/train_costmaps_${item}.png:
+            cache: false
+      metrics:
+        - ${paths.reports}/metrics/train_${item}.json:
+            cache: false
+
+  evaluate:
+    cmd: python pipelines/evaluate.py ${hydra}
+    deps:
+      - pipelines/evaluate.py
+      - src/marstrav/evaluation
+      - ${paths.dataset}
+      - ${paths.data}/models/full
+      - ${paths.data}/models/no_color
+      - ${paths.data}/models/no_image_encoder
+    params:
+      - eval
+      - models
+      - train.batch_size
+    outs:
+      - ${paths.data}/eval
+    metrics:
+      - ${paths.reports}/metrics/ablation.json:
+          cache: false
+      - ${paths.reports}/metrics/evaluate.json:
+          cache: false
+
+  report:
+    cmd: python pipelines/report.py ${hydra}
+    deps:
+      - pipelines/report.py
+      - src/marstrav/reporting
+      - ${paths.reports}/metrics/ablation.json
+      - ${paths.reports}/metrics/evaluate.json
+      - ${paths.data}/models/full/curves.json
+      - ${paths.data}/models/no_color/curves.json
+      - ${paths.data}/models/no_image_encoder/curves.json
+    params:
+      - eval.findings
+    outs:
+      - ${paths.reports}/ablation.md:
+          cache: false
+      - ${paths.reports}/ablation.csv:
+          cache: false
+    plots:
+      - ${paths.figures}/error_vs_speed.png:
+          cache: false
+      - ${paths.figures}/training_curves.png:
+          cache: false

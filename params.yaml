@@ -282,38 +282,148 @@ dataset:
   max_camera_dt_s: 0.15
   min_camera_depth_m: 0.1
   frames_per_shard: 256
-model:
-  _target_: marstrav.models.costmap_net.CostmapNet
-  grid:
-    x_min_m: -2.0
-    x_max_m: 18.0
-    y_min_m: -10.0
-    y_max_m: 10.0
-    z_min_m: -3.0
-    z_max_m: 3.0
-    cell_size_m: 0.2
-  use_color: true
-  use_image_encoder: true
-  pillar_channels: 64
-  max_points_per_pillar: 32
-  max_pillars: 12000
-  backbone_depth: 18
-  fpn_channels: 128
-  film_levels:
-  - 3
-  - 4
-  film_hidden_channels: 256
-  head_channels: 64
-  image_encoder:
-    weights_path: null
-    hidden_size: 384
-    num_hidden_layers: 12
-    num_attention_heads: 6
-    intermediate_size: 1536
-    patch_size: 16
-    num_register_tokens: 4
-    image_size_px: 224
-    seed: 0
+models:
+  full:
+    _target_: marstrav.models.costmap_net.CostmapNet
+    grid:
+      x_min_m: -2.0
+      x_max_m: 18.0
+      y_min_m: -10.0
+      y_max_m: 10.0
+      z_min_m: -3.0
+      z_max_m: 3.0
+      cell_size_m: 0.2
+    use_color: true
+    use_image_encoder: true
+    pillar_channels: 64
+    max_points_per_pillar: 32
+    max_pillars: 12000
+    backbone_depth: 18
+    fpn_channels: 128
+    film_levels:
+    - 3
+    - 4
+    film_hidden_channels: 256
+    head_channels: 64
+    image_encoder:
+      weights_path: null
+      hidden_size: 384
+      num_hidden_layers: 12
+      num_attention_heads: 6
+      intermediate_size: 1536
+      patch_size: 16
+      num_register_tokens: 4
+      image_size_px: 224
+      seed: 0
+  no_color:
+    _target_: marstrav.models.costmap_net.CostmapNet
+    grid:
+      x_min_m: -2.0
+      x_max_m: 18.0
+      y_min_m: -10.0
+      y_max_m: 10.0
+      z_min_m: -3.0
+      z_max_m: 3.0
+      cell_size_m: 0.2
+    use_color: false
+    use_image_encoder: true
+    pillar_channels: 64
+    max_points_per_pillar: 32
+    max_pillars: 12000
+    backbone_depth: 18
+    fpn_channels: 128
+    film_levels:
+    - 3
+    - 4
+    film_hidden_channels: 256
+    head_channels: 64
+    image_encoder:
+      weights_path: null
+      hidden_size: 384
+      num_hidden_layers: 12
+      num_attention_heads: 6
+      intermediate_size: 1536
+      patch_size: 16
+      num_register_tokens: 4
+      image_size_px: 224
+      seed: 0
+  no_image_encoder:
+    _target_: marstrav.models.costmap_net.CostmapNet
+    grid:
+      x_min_m: -2.0
+      x_max_m: 18.0
+      y_min_m: -10.0
+      y_max_m: 10.0
+      z_min_m: -3.0
+      z_max_m: 3.0
+      cell_size_m: 0.2
+    use_color: true
+    use_image_encoder: false
+    pillar_channels: 64
+    max_points_per_pillar: 32
+    max_pillars: 12000
+    backbone_depth: 18
+    fpn_channels: 128
+    film_levels:
+    - 3
+    - 4
+    film_hidden_channels: 256
+    head_channels: 64
+    image_encoder:
+      weights_path: null
+      hidden_size: 384
+      num_hidden_layers: 12
+      num_attention_heads: 6
+      intermediate_size: 1536
+      patch_size: 16
+      num_register_tokens: 4
+      image_size_px: 224
+      seed: 0
+variant: full
+train:
+  seed: 0
+  optimizer:
+    _target_: torch.optim.Adam
+    _partial_: true
+    lr: 0.0001
+  batch_size: 4
+  max_epochs: 30
+  patience_epochs: 5
+  max_time_s: 720
+  checkpoint_every_n_steps: 50
+  figure_frames: 4
+  models_dir: data/models
+  metrics_dir: reports/metrics
+  figures_dir: reports/figures
+  augment:
+    rotation_max_deg: 10.0
+    translation_max_m: 0.5
+    point_noise_std_m: 0.02
+    image_noise_std: 0.02
+    image_noise_prob: 0.5
+trainer:
+  _target_: lightning.Trainer
+  accelerator: cpu
+  devices: 1
+  precision: 32-true
+  deterministic: true
+  log_every_n_steps: 10
+  num_sanity_val_steps: 0
+  enable_progress_bar: true
+datamodule:
+  _target_: marstrav.data.datamodule.CostmapDataModule
+  dataset_dir: data/dataset
+  batch_size: 4
+  num_workers: 0
+  seed: 0
+  augment:
+    rotation_max_deg: 10.0
+    translation_max_m: 0.5
+    point_noise_std_m: 0.02
+    image_noise_std: 0.02
+    image_noise_prob: 0.5
+  pin_memory: false
+  embedding_cache_dir: data/cache/embeddings
 loss:
   _target_: marstrav.models.loss.CostmapLoss
   delta: 0.1

@@ -13,7 +13,12 @@ defaults:
   - odometry: default
   - labels: default
   - dataset: default
-  - model: full
+  - model@models.full: full
+  - model@models.no_color: no_color
+  - model@models.no_image_encoder: no_image_encoder
+  - train: default
+  - trainer: cpu
+  - datamodule: default
   - loss: default
   - eval: default
   - terrain@terrains.plains: plains

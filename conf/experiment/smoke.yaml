@@ -18,3 +18,29 @@ terrains:
 # simulator's poses here; the default experiment uses KISS-ICP.
 odometry:
   source: ground_truth
+# A small network and a short run: the smoke pipeline checks wiring, not accuracy.
+dataset:
+  lidar_stride: 3
+train:
+  max_epochs: 1
+  max_time_s: 30
+  batch_size: 4
+models:
+  full:
+    pillar_channels: 16
+    fpn_channels: 32
+    film_hidden_channels: 32
+    head_channels: 32
+    image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}
+  no_color:
+    pillar_channels: 16
+    fpn_channels: 32
+    film_hidden_channels: 32
+    head_channels: 32
+    image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}
+  no_image_encoder:
+    pillar_channels: 16
+    fpn_channels: 32
+    film_hidden_channels: 32
+    head_channels: 32
+    image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}

@@ -1,0 +1,75 @@
+"""`make report`: the ablation table, findings and figures from stored metrics alone."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from marstrav.errors import InputError
+from marstrav.io.files import atomic_path
+from marstrav.reporting.findings import FindingsConfig
+from marstrav.reporting.tables import ROW_LABELS, AblationResults, write_ablation_report
+
+
+def _figure():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_error_vs_speed(evaluate_metrics: dict, path: Path) -> Path:
+    """Test MAE per driving speed, one line per row."""
+    plt = _figure()
+    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    for row, groups in evaluate_metrics["groups"].items():
+        speeds = sorted(groups["per_speed"], key=float)
+        ax.plot([float(s) for s in speeds], [groups["per_speed"][s]["mae"] for s in speeds], "o-",
+                label=ROW_LABELS.get(row, row))
+    ax.set_xlabel("driving speed [m/s]")
+    ax.set_ylabel("MAE on [0, 1] TC")
+    ax.set_title("test error vs speed")
+    ax.legend(fontsize=7)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return path
+
+
+def save_training_curves(models_dir: Path, path: Path, variants=("full", "no_color", "no_image_encoder")) -> Path:
+    """Train loss and validation MAE per epoch (each variant's curves.json), one colour each."""
+    plt = _figure()
+    fig, (ax_loss, ax_mae) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    for variant in variants:
+        source = models_dir / variant / "curves.json"
+        if not source.is_file():
+            continue
+        curves = json.loads(source.read_text())
+        epochs = [c["epoch"] for c in curves]
+        ax_loss.plot(epochs, [c.get("train_loss") for c in curves], "o-", label=variant)
+        ax_mae.plot(epochs, [c.get("val_mae") for c in curves], "o-", label=variant)
+    ax_loss.set(xlabel="epoch", ylabel="train loss (Huber + smoothness)", title="training")
+    ax_mae.set(xlabel="epoch", ylabel="validation MAE", title="validation")
+    ax_loss.legend()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return path
+
+
+def write_report(cfg: DictConfig) -> None:
+    reports = Path(cfg.paths.reports)
+    source = reports / "metrics" / "ablation.json"
+    if not source.is_file():
+        raise InputError(source, "missing: run the evaluate stage first (dvc repro)")
+    results = AblationResults.from_json(source)
+    write_ablation_report(results, reports / "ablation.md", reports / "ablation.csv",
+                          FindingsConfig.from_mapping(cfg.eval.findings))
+    evaluate = reports / "metrics" / "evaluate.json"
+    if evaluate.is_file():
+        save_error_vs_speed(json.loads(evaluate.read_text()), Path(cfg.paths.figures) / "error_vs_speed.png")
+    save_training_curves(Path(cfg.train.models_dir), Path(cfg.paths.figures) / "training_curves.png")

@@ -1,0 +1,401 @@
+"""Training the costmap network (paper, "Training and Optimization"): Lightning + MLflow.
+
+`CostmapModule` holds the training logic only; the network, loss and optimizer come
+from config. `train(cfg)` is the stage: a short list of named steps, below.
+Validation MAE/MSE are pooled over the labelled cells of the whole split
+(sum |e| / n_cells), as the paper's metric, not averaged over batches.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import shutil
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from datetime import timedelta
+from pathlib import Path
+from typing import NamedTuple
+
+import lightning as L
+import torch
+import torchmetrics
+from hydra.utils import instantiate
+from lightning.pytorch.callbacks import Callback, EarlyStopping, ModelCheckpoint
+from lightning.pytorch.loggers import MLFlowLogger
+from lightning.pytorch.utilities import rank_zero_only
+from omegaconf import DictConfig, OmegaConf
+
+from marstrav.data.datamodule import CostmapBatch, CostmapDataModule, collate_frames
+from marstrav.data.shards import read_index
+from marstrav.errors import InputError
+from marstrav.io.files import atomic_path, write_json
+from marstrav.models.costmap_net import CostmapNet
+from marstrav.tracking import flatten, git_commit
+
+log = logging.getLogger(__name__)
+
+_FROZEN_PREFIX = "network.image_encoder."
+RUN_STATE = "run.json"  # beside the checkpoints: what they were trained from, and the MLflow run
+
+
+class PooledCellError(torchmetrics.Metric):
+    """MAE and MSE pooled over labelled cells of every batch seen (summed across ranks)."""
+
+    full_state_update = False
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.add_state("abs_sum", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("sq_sum", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
+        self.add_state("n_cells", torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
+
+    def update(self, predicted: torch.Tensor, label: torch.Tensor, mask: torch.Tensor) -> None:
+        error = (predicted.detach() - label)[mask].double()
+        self.abs_sum += error.abs().sum()
+        self.sq_sum += error.square().sum()
+        self.n_cells += error.numel()
+
+    def compute(self) -> tuple[torch.Tensor, torch.Tensor]:
+        n = self.n_cells.double()  # 0 cells: NaN, which EarlyStopping reports as not finite
+        return (self.abs_sum / n).float(), (self.sq_sum / n).float()
+
+
+class CostmapModule(L.LightningModule):
+    """Trains an injected CostmapNet with an injected loss and optimizer factory.
+
+    `optimizer` is a partial (``_partial_: true``) called with the trainable
+    parameters. The frozen image encoder is left out of checkpoints (it is rebuilt
+    from config); its cache key is stored instead and checked on load.
+    """
+
+    def __init__(self, network: CostmapNet, loss: torch.nn.Module,
+                 optimizer: Callable[..., torch.optim.Optimizer]) -> None:
+        super().__init__()
+        self.network = network
+        self.loss = loss
+        self.optimizer_factory = optimizer
+        self.val_error = PooledCellError()
+        self._encoder_key: str | None = None
+
+    def forward(self, batch: CostmapBatch) -> torch.Tensor:
+        if self.network.image_encoder is None:
+            return self.network(batch.points, batch.point_valid)
+        return self.network(batch.points, batch.point_valid, image_embedding=self.image_embedding(batch))
+
+    def image_embedding(self, batch: CostmapBatch) -> torch.Tensor:
+        """Cached embeddings where the image is clean, the encoder's where it was augmented."""
+        if batch.image_embedding is None:
+            return self.network.encode_image(batch.image)
+        embedding = batch.image_embedding.clone()
+        fresh = ~batch.embedding_valid
+        if fresh.any():
+            embedding[fresh] = self.network.encode_image(batch.image[fresh]).to(embedding.dtype)
+        return embedding
+
+    def training_step(self, batch: CostmapBatch, batch_idx: int) -> torch.Tensor:
+        terms = self.loss(self(batch), batch.label, batch.mask)
+        size = len(batch)
+        self.log("train/loss", terms.total, on_step=True, on_epoch=True, prog_bar=True, batch_size=size)
+        self.log("train/huber", terms.huber, on_step=False, on_epoch=True, batch_size=size)
+        self.log("train/smoothness", terms.smoothness, on_step=False, on_epoch=True, batch_size=size)
+        return terms.total
+
+    def validation_step(self, batch: CostmapBatch, batch_idx: int) -> None:
+        predicted = self(batch)
+        self.val_error.update(predicted, batch.label, batch.mask)
+        terms = self.loss(predicted, batch.label, batch.mask)
+        self.log("val/loss", terms.total, on_epoch=True, batch_size=len(batch), sync_dist=True)
+
+    def on_validation_epoch_end(self) -> None:
+        mae, mse = self.val_error.compute()  # already summed over ranks
+        self.log("val/mae", mae, prog_bar=True)
+        self.log("val/mse", mse)
+        self.val_error.reset()
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
+
+    def encoder_key(self) -> str | None:
+        if self.network.image_encoder is None:
+            return None
+        if self._encoder_key is None:  # hashing the weights takes a moment: once
+            self._encoder_key = self.network.image_encoder.cache_key()
+        return self._encoder_key
+
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        strip_frozen_encoder(checkpoint, self.encoder_key())
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        restore_frozen_encoder(checkpoint, self.network, self.encoder_key())
+
+
+def strip_frozen_encoder(checkpoint: dict, encoder_key: str | None) -> None:
+    if encoder_key is None:
+        return
+    state = checkpoint["state_dict"]
+    for key in [k for k in state if k.startswith(_FROZEN_PREFIX)]:
+        del state[key]
+    checkpoint["image_encoder_cache_key"] = encoder_key
+
+
+def restore_frozen_encoder(checkpoint: dict, network: CostmapNet, encoder_key: str | None) -> None:
+    saved_key = checkpoint.get("image_encoder_cache_key")
+    if saved_key is None:
+        return
+    if saved_key != encoder_key:
+        raise ValueError("checkpoint was trained with another image encoder (weights or preprocessing "
+                         f"differ: cache key {saved_key[:12]} vs {str(encoder_key)[:12]})")
+    encoder_state = network.image_encoder.state_dict()
+    checkpoint["state_dict"].update({_FROZEN_PREFIX + k: v for k, v in encoder_state.items()})
+
+
+def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> CostmapNet:
+    """Loads a training checkpoint's weights into a network built from the same config."""
+    path = Path(checkpoint_path)
+    if not path.is_file():
+        raise InputError(path, "checkpoint does not exist")
+    checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    key = None if network.image_encoder is None else network.image_encoder.cache_key()
+    restore_frozen_encoder(checkpoint, network, key)
+    prefix = "network."
+    network.load_state_dict({k[len(prefix):]: v for k, v in checkpoint["state_dict"].items()
+                             if k.startswith(prefix)}, strict=True)
+    return network
+
+
+class EpochCurves(Callback):
+    """Per-epoch train loss and validation metrics in curves.csv / curves.json (rank 0)."""
+
+    def __init__(self, folder: str | Path) -> None:
+        self.folder = Path(folder)
+        self.rows: list[dict] = []
+        self._losses: list[float] = []
+        self._started = time.monotonic()
+
+    def on_train_epoch_start(self, trainer, pl_module) -> None:
+        self._losses = []
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        self._losses.append(float(outputs["loss"]))
+
+    def on_train_epoch_end(self, trainer, pl_module) -> None:
+        if not trainer.is_global_zero:
+            return
+        metrics = trainer.callback_metrics
+        row = {"epoch": trainer.current_epoch, "step": trainer.global_step,
+               "train_loss": sum(self._losses) / max(len(self._losses), 1),
+               "val_mae": float(metrics["val/mae"]) if "val/mae" in metrics else None,
+               "val_mse": float(metrics["val/mse"]) if "val/mse" in metrics else None,
+               "elapsed_s": round(time.monotonic() - self._started, 3)}
+        self.rows.append(row)
+        write_json(self.folder / "curves.json", self.rows)
+        with atomic_path(self.folder / "curves.csv") as tmp:
+            lines = [",".join(row)] + [",".join("" if v is None else str(v) for v in r.values()) for r in self.rows]
+            tmp.write_text("\n".join(lines) + "\n")
+
+    def state_dict(self) -> dict:
+        return {"rows": self.rows, "losses": self._losses}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.rows, self._losses = list(state["rows"]), list(state["losses"])
+
+
+# ---------------------------------------------------------------------------- the stage
+
+
+def train(cfg: DictConfig, extra_callbacks: Sequence[Callback] = ()) -> dict:
+    """Trains `models[variant]` on the dataset; returns the final metrics.
+
+    Resumes from last.ckpt when the checkpoints were made by the same recipe (model,
+    loss, optimizer, augmentation, data); the epoch and time budget may differ.
+    """
+    _check_inputs(cfg)
+    L.seed_everything(cfg.train.seed, workers=True)
+    network = _network(cfg)
+    datamodule = _datamodule(cfg, network)
+    module = CostmapModule(network, instantiate(cfg.loss), instantiate(cfg.train.optimizer))
+    paths = run_paths(cfg)
+    fingerprint = _run_fingerprint(cfg, datamodule)
+    resume_ckpt, run_id = _resume_point(paths.checkpoints, fingerprint)
+    logger = _logger(cfg, network, datamodule, run_id)
+    with _torch_flags_restored():
+        trainer = _trainer(cfg, paths, _callbacks(cfg, paths) + list(extra_callbacks), logger)
+        _start_run(cfg, trainer, logger, paths, fingerprint, resumed=resume_ckpt is not None)
+        trainer.fit(module, datamodule=datamodule, ckpt_path=resume_ckpt)
+    return _finish(cfg, paths, trainer, module, datamodule, logger)
+
+
+class RunPaths(NamedTuple):
+    """Where one variant's training writes (the variant is a command-line choice)."""
+
+    output: Path  # curves.csv, curves.json
+    checkpoints: Path  # best.ckpt, last.ckpt, run.json
+    metrics_file: Path
+    figure_file: Path
+
+
+def run_paths(cfg: DictConfig, variant: str | None = None) -> RunPaths:
+    """The files of `variant` (default: cfg.variant), e.g. for evaluation to find best.ckpt."""
+    variant = variant or cfg.variant
+    output = Path(cfg.train.models_dir) / variant
+    return RunPaths(output, output / "checkpoints", Path(cfg.train.metrics_dir) / f"train_{variant}.json",
+                    Path(cfg.train.figures_dir) / f"train_costmaps_{variant}.png")
+
+
+def variant_model_config(cfg: DictConfig) -> DictConfig:
+    """The network config of the variant being trained: `models.<variant>`."""
+    models = cfg.get("models") or {}
+    if cfg.variant not in models:
+        raise InputError("config", f"variant {cfg.variant!r} has no models.{cfg.variant} "
+                                   f"(known: {sorted(models)})")
+    return models[cfg.variant]
+
+
+def _check_inputs(cfg: DictConfig) -> None:
+    """Bad variant or dataset: one line now, before building anything."""
+    variant_model_config(cfg)
+    read_index(Path(cfg.datamodule.dataset_dir))
+
+
+def _network(cfg: DictConfig) -> CostmapNet:
+    network = instantiate(variant_model_config(cfg))
+    if network.image_encoder_pretrained is False:
+        log.warning("!!! variant %s trains with a RANDOM-INIT DINOv3 image encoder (no weights_path): "
+                    "its image features carry no pretrained semantics; the MLflow run is tagged "
+                    "image_encoder_pretrained=false !!!", cfg.variant)
+    return network
+
+
+def _datamodule(cfg: DictConfig, network: CostmapNet) -> CostmapDataModule:
+    encoder = network.image_encoder if cfg.datamodule.get("embedding_cache_dir") else None
+    return instantiate(cfg.datamodule, image_encoder=encoder)
+
+
+def _run_fingerprint(cfg: DictConfig, datamodule: CostmapDataModule) -> str:
+    """What a checkpoint depends on: all of cfg.train but the budget and where files go."""
+    not_recipe = {"max_epochs", "max_time_s", "patience_epochs", "figure_frames",
+                  "models_dir", "metrics_dir", "figures_dir"}
+
+    def plain(node):  # resolved inside cfg, where its interpolations point
+        return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
+    recipe = {"data": datamodule.fingerprint(), "model": plain(variant_model_config(cfg)), "loss": plain(cfg.loss),
+              "train": {k: plain(v) for k, v in cfg.train.items() if k not in not_recipe},
+              "batch_size": cfg.datamodule.batch_size, "augment": plain(cfg.datamodule.augment)}
+    return hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()
+
+
+def _resume_point(checkpoint_dir: Path, fingerprint: str) -> tuple[str | None, str | None]:
+    """(last.ckpt, MLflow run id) when the checkpoints there match this run, else fresh."""
+    last = checkpoint_dir / "last.ckpt"
+    state_file = checkpoint_dir / RUN_STATE
+    if last.is_file() and state_file.is_file():
+        state = json.loads(state_file.read_text())
+        if state.get("fingerprint") == fingerprint:
+            log.info("resuming from %s", last)
+            return str(last), state.get("mlflow_run_id")
+    if checkpoint_dir.exists() and rank_zero_only.rank == 0:
+        log.warning("%s holds no checkpoint of this config and dataset: starting afresh", checkpoint_dir)
+        shutil.rmtree(checkpoint_dir)
+    return None, None
+
+
+def _logger(cfg: DictConfig, network: CostmapNet, datamodule: CostmapDataModule,
+            run_id: str | None) -> MLFlowLogger:
+    sha, dirty = git_commit()
+    pretrained = network.image_encoder_pretrained
+    tags = {"marstrav.stage": "train", "variant": cfg.variant, "git_commit": sha, "git_dirty": str(dirty),
+            "mlflow.source.git.commit": sha, "input_data_hash": datamodule.fingerprint(),
+            "experiment_config": str(cfg.get("experiment_name", "unknown")),
+            "image_encoder_pretrained": "none" if pretrained is None else str(pretrained).lower()}
+    artifact_root = Path(cfg.tracking.artifact_root).absolute().as_uri()
+    return MLFlowLogger(experiment_name=cfg.tracking.experiment, run_name=cfg.variant,
+                        tracking_uri=cfg.tracking.uri, tags=tags, artifact_location=artifact_root,
+                        run_id=run_id, log_model=False)
+
+
+def _callbacks(cfg: DictConfig, paths: RunPaths) -> list[Callback]:
+    # last.ckpt comes from two unmonitored writers (every epoch, every n steps), not
+    # from save_last, which Lightning 2.6 skips in epochs that set no new best. No
+    # version counter: both must overwrite the one file.
+    best = ModelCheckpoint(dirpath=paths.checkpoints, filename="best", monitor="val/mae", mode="min",
+                           save_top_k=1, auto_insert_metric_name=False, enable_version_counter=False)
+    latest = [ModelCheckpoint(dirpath=paths.checkpoints, filename="last", save_top_k=1, enable_version_counter=False,
+                              **trigger)
+              for trigger in ({"every_n_epochs": 1},
+                              {"every_n_train_steps": cfg.train.checkpoint_every_n_steps})]
+    stop = EarlyStopping(monitor="val/mae", mode="min", patience=cfg.train.patience_epochs, check_finite=True)
+    return [best, *latest, stop, EpochCurves(paths.output)]
+
+
+def _trainer(cfg: DictConfig, paths: RunPaths, callbacks: list[Callback], logger: MLFlowLogger) -> L.Trainer:
+    max_time = None if cfg.train.max_time_s is None else timedelta(seconds=cfg.train.max_time_s)
+    # use_distributed_sampler=False: EpochSampler already shards by rank (and resumes).
+    return instantiate(cfg.trainer, max_epochs=cfg.train.max_epochs, max_time=max_time,
+                       callbacks=callbacks, logger=logger, default_root_dir=paths.output,
+                       use_distributed_sampler=False)
+
+
+@contextmanager
+def _torch_flags_restored() -> Iterator[None]:
+    # Trainer(deterministic=True) switches torch's global flags; hand them back.
+    saved = (torch.are_deterministic_algorithms_enabled(), torch.backends.cudnn.benchmark,
+             torch.backends.cudnn.deterministic)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(saved[0])
+        torch.backends.cudnn.benchmark, torch.backends.cudnn.deterministic = saved[1:]
+
+
+def _start_run(cfg: DictConfig, trainer: L.Trainer, logger: MLFlowLogger, paths: RunPaths,
+               fingerprint: str, resumed: bool) -> None:
+    """Records which recipe and MLflow run the checkpoints belong to; logs the config once."""
+    if not trainer.is_global_zero:
+        return
+    write_json(paths.checkpoints / RUN_STATE, {"fingerprint": fingerprint, "mlflow_run_id": logger.run_id})
+    if not resumed:  # MLflow refuses to change a logged param, and the budget may change
+        logger.log_hyperparams(flatten(cfg))
+        logger.experiment.log_text(logger.run_id, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
+
+
+def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: CostmapModule,
+            datamodule: CostmapDataModule, logger: MLFlowLogger) -> dict:
+    best = trainer.checkpoint_callback
+    wanted = ("train/loss_epoch", "val/loss", "val/mae", "val/mse")
+    metrics = {k: float(trainer.callback_metrics[k]) for k in wanted if k in trainer.callback_metrics}
+    metrics.update(best_val_mae=None if best.best_model_score is None else float(best.best_model_score),
+                   epochs=trainer.current_epoch, global_step=trainer.global_step,
+                   best_checkpoint=best.best_model_path, mlflow_run_id=logger.run_id)
+    if not trainer.is_global_zero:
+        return metrics
+    figure = _costmap_figure(cfg, paths, module, datamodule, best.best_model_path)
+    run, client = logger.run_id, logger.experiment
+    for path, folder in ((best.best_model_path, "checkpoints"), (figure, "figures"),
+                         (paths.output / "curves.csv", "curves"), (paths.output / "curves.json", "curves")):
+        if path and Path(path).is_file():
+            client.log_artifact(run, str(path), folder)
+    write_json(paths.metrics_file, metrics)
+    return metrics
+
+
+@torch.no_grad()
+def _costmap_figure(cfg: DictConfig, paths: RunPaths, module: CostmapModule, datamodule: CostmapDataModule,
+                    best_checkpoint: str) -> Path:
+    from marstrav.reporting.costmap_figure import save_costmap_figure
+
+    network = module.network.cpu()
+    if best_checkpoint:
+        load_network_weights(network, best_checkpoint)
+    network.eval()
+    samples = datamodule.splits["val"]
+    n = min(cfg.train.figure_frames, len(samples))
+    batch = collate_frames([samples[i] for i in range(n)])
+    predicted = module(batch)
+    grid = samples.frames.grid
+    titles = [samples.frames.frames[i]["frame_id"] for i in range(n)]
+    return save_costmap_figure(predicted.numpy(), batch.label.numpy(), batch.mask.numpy(), titles,
+                               (grid.x_min_m, grid.x_max_m, grid.y_min_m, grid.y_max_m), paths.figure_file)
