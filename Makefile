@@ -43,6 +43,10 @@ params: setup
 bench: setup
 	for script in benchmarks/*.py; do $(PY) $$script || exit 1; done
 
+# The ablation table, findings and figures from the stored metrics alone (seconds).
+report: setup
+	$(PY) pipelines/report.py -cd . -cn params hydra.run.dir=. hydra.output_subdir=null hydra/job_logging=stdout
+
 ui: setup
 	$(VENV)/bin/mlflow ui --backend-store-uri $(MLFLOW_TRACKING_URI) --host 127.0.0.1 --port 5000
 

@@ -193,9 +193,9 @@ routes:
     attempts_per_route: 30
   training:
     _target_: marstrav.sim.routes.SegmentConfig
-    count: 40
+    count: 16
     length_min_m: 8.0
-    length_max_m: 25.0
+    length_max_m: 15.0
     speeds_mps:
     - 0.3
     - 0.6
@@ -205,8 +205,8 @@ routes:
   test:
     _target_: marstrav.sim.routes.SegmentConfig
     count: 8
-    length_min_m: 8.0
-    length_max_m: 15.0
+    length_min_m: 6.0
+    length_max_m: 10.0
     speeds_mps:
     - 0.3
     - 0.6
@@ -272,7 +272,7 @@ labels:
 dataset:
   out_dir: data/dataset
   metrics_path: reports/metrics/dataset.json
-  lidar_stride: 1
+  lidar_stride: 3
   image_hw:
   - 240
   - 320
@@ -389,7 +389,7 @@ train:
   batch_size: 4
   max_epochs: 30
   patience_epochs: 5
-  max_time_s: 720
+  max_time_s: 240
   checkpoint_every_n_steps: 50
   figure_frames: 4
   models_dir: data/models

@@ -1,7 +1,46 @@
 # @package _global_
-# The paper's scale (for a GPU): larger terrains, finer grid, paper-size sensors and
-# network (ResNet-50, DINOv3 ViT-S/16 weights from a local path).
+# The paper's scale, for a GPU machine: 1,432 segments over two terrains, a MID-360 at
+# 200,000 points/s, a 1280 x 720 camera at 30 Hz, labels interpolated at 0.01 m,
+# ResNet-50 + FPN, DINOv3 ViT-S/16 with pretrained weights (required: pass
+# a Hugging Face folder at data/weights/dinov3-vits16, or set models.*.image_encoder.weights_path),
+# Adam at 1e-4 with batch size 8 on one GPU.
+defaults:
+  - override /trainer: gpu
+
 experiment_name: paper
 world:
-  extent_m: 200.0
-  resolution_m: 0.025
+  extent_m: 100.0       # a 0.05 m ray mesh of 200 m would not fit in memory (see README)
+  resolution_m: 0.05
+routes:
+  training: {count: 716}
+sensors:
+  lidar: {points_per_s: 200000.0}
+  camera: {width_px: 1280, height_px: 720, rate_hz: 30.0}
+sim:
+  visual: {near_stride: 1}
+labels:
+  bgk: {resolution_m: 0.01}
+bev:
+  cell_size_m: 0.1
+dataset:
+  lidar_stride: 1
+  image_hw: [720, 1280]
+train:
+  batch_size: 8
+  max_epochs: 100
+  patience_epochs: 10
+  max_time_s: null
+models:
+  full:
+    backbone_depth: 50
+    fpn_channels: 256
+    image_encoder:
+      weights_path: ${paths.data}/weights/dinov3-vits16
+  no_color:
+    backbone_depth: 50
+    fpn_channels: 256
+    image_encoder:
+      weights_path: ${paths.data}/weights/dinov3-vits16
+  no_image_encoder:
+    backbone_depth: 50
+    fpn_channels: 256
