@@ -352,7 +352,9 @@ def overrides(root: Path, *extra: str) -> list[str]:
             f"paths.data={data}", f"paths.bags={data}/bags", f"paths.odometry={data}/odometry",
             f"paths.labels={data}/labels", f"paths.dataset={data}/dataset", f"paths.reports={root}/reports",
             f"paths.figures={root}/reports/figures", f"tracking.uri=sqlite:///{root}/mlflow.db",
-            f"tracking.artifact_root={root}/mlartifacts", "dataset.image_hw=[60,80]", *extra]
+            f"tracking.artifact_root={root}/mlartifacts", "dataset.image_hw=[60,80]",
+            *([] if any(e.startswith("dataset.lidar_stride=") for e in extra) else ["dataset.lidar_stride=1"]),
+            *extra]
 
 
 @pytest.fixture(scope="module")
