@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
+from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.bev_grid import BevGrid
@@ -389,7 +390,7 @@ def _fraction(part: int, whole: int) -> float:
 
 
 def _topics(cfg: DictConfig) -> Topics:
-    return Topics(**{k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")})
+    return instantiate(cfg.topics)  # conf/topics names its own _target_
 
 
 def _image_hw(config: DatasetConfig, segments: list[Segment], topics: Topics) -> tuple[int, int]:

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.io.bags import Topics
@@ -30,7 +31,7 @@ log = logging.getLogger(__name__)
 
 
 def _topics(cfg: DictConfig) -> Topics:
-    return Topics(**{k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")})
+    return instantiate(cfg.topics)  # conf/topics names its own _target_
 
 
 def poses_for(cfg: DictConfig, terrain: str, route_id: str, source: str | None = None):

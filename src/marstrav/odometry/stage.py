@@ -38,10 +38,6 @@ def ok_segments(bags_dir: Path) -> list[dict]:
     return segments
 
 
-def _topics(cfg: DictConfig) -> Topics:
-    return Topics(**{k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")})
-
-
 def _odometry_one(bag: str, topics: dict, odometry: dict, out: dict) -> dict:
     """Worker: both trajectories of one bag to TUM, and the metrics."""
     from marstrav.odometry import (OdometryConfig, ground_truth_trajectory, kiss_icp_trajectory,

@@ -175,7 +175,8 @@ def run_simulate_stage(cfg: DictConfig) -> dict[str, dict]:
 
 def _draw_a_segment(cfg: DictConfig, name: str) -> None:
     """reports/figures/sim_<terrain>.png from the first recorded bag, once complete."""
-    from marstrav.io.bags import Topics
+    from hydra.utils import instantiate
+
     from marstrav.reporting.sim_figure import save_sensor_figure
 
     manifest_path = Path(cfg.paths.bags) / name / "manifest.json"
@@ -183,6 +184,5 @@ def _draw_a_segment(cfg: DictConfig, name: str) -> None:
         return
     ok = [e for e in json.loads(manifest_path.read_text())["segments"] if e["status"] == "ok"]
     if ok:
-        topics = Topics(**{k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")})
-        save_sensor_figure(Path(cfg.paths.bags) / name / ok[0]["bag"], topics,
+        save_sensor_figure(Path(cfg.paths.bags) / name / ok[0]["bag"], instantiate(cfg.topics),
                            Path(cfg.paths.figures) / f"sim_{name}.png", f"{name}: segment {ok[0]['route_id']}")
