@@ -121,13 +121,14 @@ sensors:
       - 15.0
       - 0.0
     rate_hz: 10.0
-    points_per_s: 40000.0
+    points_per_s: 200000.0
     elevation_min_deg: -7.0
     elevation_max_deg: 52.0
     range_min_m: 0.1
     range_max_m: 70.0
     range_noise_std_m: 0.02
     slice_s: 0.01
+    ray_backend: embree
   camera:
     frame_id: camera_optical
     link_frame_id: camera_link
@@ -233,7 +234,7 @@ odometry:
   min_range_m: 0.5
   voxel_size_m: null
   deskew: true
-  max_threads: 0
+  max_threads: 1
   gravity_init_s: 0.5
   min_frames: 2
   base_frame: base_link
@@ -313,7 +314,7 @@ models:
       intermediate_size: 1536
       patch_size: 16
       num_register_tokens: 4
-      image_size_px: 224
+      image_size_px: 112
       seed: 0
   no_color:
     _target_: marstrav.models.costmap_net.CostmapNet
@@ -345,7 +346,7 @@ models:
       intermediate_size: 1536
       patch_size: 16
       num_register_tokens: 4
-      image_size_px: 224
+      image_size_px: 112
       seed: 0
   no_image_encoder:
     _target_: marstrav.models.costmap_net.CostmapNet
@@ -377,7 +378,7 @@ models:
       intermediate_size: 1536
       patch_size: 16
       num_register_tokens: 4
-      image_size_px: 224
+      image_size_px: 112
       seed: 0
 variant: full
 train:

@@ -6,10 +6,10 @@ Builds the experiment's terrain (procedural, rocks baked into the 0.05 m DTM, la
 rocks as bodies), the world with the rover and sensors from conf/{sim,rover,sensors},
 then measures, in CPU seconds of this process (llvmpipe pinned to one thread):
 
-- LiDAR rays/s: whole scans through ``Lidar`` (pattern, mj_multiRay on the mesh twin
-  and the rocks, noise, intensity) at paper scale (200k points/s, 1,000-ray slices)
-  and at the default rate, plus bare mj_multiRay on the same rays, from several
-  start poses;
+- LiDAR rays/s: whole scans through ``Lidar`` (pattern, ray casting, noise,
+  intensity) at the configured rate and backend (Embree ground + MuJoCo rocks), and
+  with the ``mujoco`` backend (mj_multiRay on the mesh twin and the rocks), plus each
+  backend bare on the same rays, from several start poses;
 - physics steps/s: the rover following a path (controller included);
 - camera frames/s at the default and at the paper's 1280 x 720 resolution;
 - real-time factor of the whole loop (physics, controller, every sensor at its
@@ -38,6 +38,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from marstrav.io.files import write_json
+from marstrav.sim.raycast import Raycaster
 from marstrav.sim.rover import PurePursuit, RoverConfig, build_rover_world
 from marstrav.sim.sensors import Lidar, RgbCamera, SensorsConfig, SensorSuite, state_time_s
 from marstrav.sim.world import WorldConfig
@@ -75,12 +76,15 @@ def start_poses(world, count: int, rng: np.random.Generator, path_m: float) -> l
 
 
 def bench_lidar(world, rover, data, poses, cfg, seed: int) -> dict:
-    """Rays/s of whole scans, through the sensor and through bare mj_multiRay."""
+    """Rays/s of whole scans, through the sensor, its bare backend and bare mj_multiRay."""
     rays = hits = 0
-    lidar_s = bare_s = 0.0
+    lidar_s = bare_s = mujoco_s = 0.0
+    mujoco_rays = Raycaster(world, cfg.range_max_m, "mujoco")
     for i, pose in enumerate(poses):
         rover.place(data, *pose)
         lidar = Lidar(world, cfg, np.random.default_rng(seed + i))
+        mujoco.mj_forward(world.model, data)
+        lidar.raycaster.cast(data, np.zeros(3), np.array([[0.0, 0.0, -1.0]]))  # BVH build (once) outside the timing
         scan = None
         while scan is None:
             mujoco.mj_step(world.model, data)
@@ -89,20 +93,23 @@ def bench_lidar(world, rover, data, poses, cfg, seed: int) -> dict:
             lidar_s += cpu_s() - start
         rays += scan.rays_cast
         hits += len(scan.points_m)
-        # The same rays once more, bare: the ray casting alone, without the sensor's numpy work.
+        # The same rays once more, bare: the ray casting alone, without the sensor's numpy work,
+        # through the configured backend and through mj_multiRay on mesh + rocks.
         dirs = lidar.pattern.directions(0, scan.rays_cast) @ data.site_xmat[lidar.site_id].reshape(3, 3).T
         origin = data.site_xpos[lidar.site_id].copy()
         slice_n = max(1, int(round(cfg.points_per_s * cfg.slice_s)))
-        dist, geom = np.empty(slice_n), np.empty(slice_n, np.int32)
-        start = cpu_s()
-        for k in range(0, scan.rays_cast, slice_n):
-            chunk = np.ascontiguousarray(dirs[k:k + slice_n])
-            mujoco.mj_multiRay(world.model, data, origin, chunk.ravel(), world.ray_geomgroup, 1, -1,
-                               geom[:len(chunk)], dist[:len(chunk)], None, len(chunk), cfg.range_max_m)
-        bare_s += cpu_s() - start
+        for caster, key in ((lidar.raycaster, "bare"), (mujoco_rays, "mujoco")):
+            start = cpu_s()
+            for k in range(0, scan.rays_cast, slice_n):
+                caster.cast(data, origin, dirs[k:k + slice_n])
+            if key == "bare":
+                bare_s += cpu_s() - start
+            else:
+                mujoco_s += cpu_s() - start
     return {"points_per_s": cfg.points_per_s, "rays_per_slice": int(round(cfg.points_per_s * cfg.slice_s)),
-            "rays": rays, "hit_fraction": hits / rays, "lidar_rays_per_s": rays / lidar_s,
-            "multiray_rays_per_s": rays / bare_s}
+            "ray_backend": cfg.ray_backend, "rays": rays, "hit_fraction": hits / rays,
+            "lidar_rays_per_s": rays / lidar_s, "backend_rays_per_s": rays / bare_s,
+            "mujoco_multiray_rays_per_s": rays / mujoco_s}
 
 
 def drive_path(pose, length_m: float = 12.0) -> np.ndarray:
@@ -189,7 +196,7 @@ def main() -> None:
     data = mujoco.MjData(world.model)
     poses = start_poses(world, args.poses, np.random.default_rng(args.seed), path_m=0.6 * args.sim_s + 5.0)
 
-    paper_lidar = dataclasses.replace(sensors.lidar, points_per_s=200_000.0)
+    mujoco_lidar = dataclasses.replace(sensors.lidar, ray_backend="mujoco")
     physics = bench_physics(world, rover, data, poses[0], steps=2000)
     paper_camera = dataclasses.replace(sensors.camera, width_px=1280, height_px=720)
     result = {
@@ -198,8 +205,8 @@ def main() -> None:
                     "build_cpu_s": terrain_s},
         "world": {"build_cpu_s": build_s, "ngeom": int(world.model.ngeom),
                   "ray_mesh_triangles": int(world.model.nmeshface)},
-        "lidar_paper_scale": bench_lidar(world, rover, data, poses, paper_lidar, args.seed),
         "lidar_default": bench_lidar(world, rover, data, poses, sensors.lidar, args.seed),
+        "lidar_mujoco_backend": bench_lidar(world, rover, data, poses, mujoco_lidar, args.seed),
         "physics": physics,
         "camera_default": bench_camera(world, rover, data, poses[1 % len(poses)], sensors.camera, frames=20),
         "camera_paper_scale": bench_camera(world, rover, data, poses[1 % len(poses)], paper_camera, frames=3),
@@ -209,7 +216,7 @@ def main() -> None:
                     "timing": "process CPU seconds, LP_NUM_THREADS=1"},
         "wall_s": None,
     }
-    rays = result["lidar_paper_scale"]["lidar_rays_per_s"]
+    rays = result["lidar_default"]["lidar_rays_per_s"]
     rtf = result["collection_default_rates"]["real_time_factor"]
     result["targets"] = {"lidar_rays_per_s": TARGET_RAYS_PER_S, "lidar_met": rays >= TARGET_RAYS_PER_S,
                          "real_time_factor": TARGET_REAL_TIME_FACTOR, "real_time_factor_met": rtf >= TARGET_REAL_TIME_FACTOR}
@@ -218,10 +225,11 @@ def main() -> None:
 
     print(f"terrain {terrain.name}: {terrain.shape[0]}x{terrain.shape[1]} at {terrain.resolution_m} m, "
           f"{len(terrain.rocks)} large rocks; world built in {build_s:.1f} s CPU")
-    for key in ("lidar_paper_scale", "lidar_default"):
+    for key in ("lidar_default", "lidar_mujoco_backend"):
         r = result[key]
-        print(f"LiDAR {key}: {r['lidar_rays_per_s']:,.0f} rays/s through the sensor, "
-              f"{r['multiray_rays_per_s']:,.0f} bare mj_multiRay ({r['rays_per_slice']} rays/slice, "
+        print(f"LiDAR {key} ({r['ray_backend']}, {r['points_per_s']:,.0f} points/s): {r['lidar_rays_per_s']:,.0f} "
+              f"rays/s through the sensor, {r['backend_rays_per_s']:,.0f} bare backend, "
+              f"{r['mujoco_multiray_rays_per_s']:,.0f} bare mj_multiRay ({r['rays_per_slice']} rays/slice, "
               f"{100 * r['hit_fraction']:.0f} % hits)")
     print(f"physics: {physics['steps_per_s']:,.0f} steps/s ({physics['physics_real_time_factor']:.0f}x real time)")
     for key in ("camera_default", "camera_paper_scale"):

@@ -36,11 +36,13 @@ models:
     fpn_channels: 256
     image_encoder:
       weights_path: ${paths.data}/weights/dinov3-vits16
+      image_size_px: 224
   no_color:
     backbone_depth: 50
     fpn_channels: 256
     image_encoder:
       weights_path: ${paths.data}/weights/dinov3-vits16
+      image_size_px: 224
   no_image_encoder:
     backbone_depth: 50
     fpn_channels: 256

@@ -27,5 +27,5 @@ image_encoder:               # DINOv3 ViT-S/16, frozen
   intermediate_size: 1536
   patch_size: 16
   num_register_tokens: 4
-  image_size_px: 224
+  image_size_px: 112         # CPU default: 7 x 7 patches, 34 ms/image here; the paper experiment uses 224
   seed: 0

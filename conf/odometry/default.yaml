@@ -7,7 +7,7 @@ max_range_m: 40.0         # points beyond are dropped (the MID-360's rated range
 min_range_m: 0.5          # closer points are dropped (rover body, dust)
 voxel_size_m: null        # null: KISS-ICP's own rule, max_range_m / 100
 deskew: true              # motion compensation with the per-point times (stamp + offset)
-max_threads: 0            # 0: KISS-ICP uses every core
+max_threads: 1            # per bag; the stage runs collect.n_jobs bags at once (0: every core)
 gravity_init_s: 0.5       # mean IMU specific force over this long after the first scan sets roll/pitch
 min_frames: 2             # fewer scans on the LiDAR topic is an error
 base_frame: base_link

@@ -4,13 +4,14 @@ lidar:  # Livox MID-360
   frame_id: lidar_link
   extrinsic: {xyz_m: [0.25, 0.0, 0.45], rpy_deg: [0.0, 15.0, 0.0]}
   rate_hz: 10.0  # the MID-360 default; the paper's text says 30 Hz
-  points_per_s: 40000.0  # 200000 at paper scale
+  points_per_s: 200000.0  # the MID-360's rate, as in the paper; sparser scans leave KISS-ICP without geometry
   elevation_min_deg: -7.0
   elevation_max_deg: 52.0
   range_min_m: 0.1
   range_max_m: 70.0
   range_noise_std_m: 0.02
   slice_s: 0.01  # rays cast per time slice (two physics steps), each from the pose of its time
+  ray_backend: embree  # embree (ground BVH) + MuJoCo (rocks) | mujoco: same hits, embree ~10x faster
 camera:  # RealSense D455 colour stream
   frame_id: camera_optical
   link_frame_id: camera_link

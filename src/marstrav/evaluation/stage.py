@@ -3,8 +3,9 @@ held-out test routes, pooled MAE/MSE with route-bootstrap intervals.
 
 Trained rows (full, no_color, no_image_encoder) run their own checkpoints on clean
 inputs; test-time rows (occluded, sparse, noisy) run the full model's weights on
-corrupted inputs, as the paper says. A clean image's embedding is computed once per
-batch and shared; a corrupted image is always encoded afresh.
+corrupted inputs, as the paper says. A clean image's embedding comes from the
+training stage's embedding cache (encoded once, the encoder is frozen) and is shared by
+every row; a corrupted image is always encoded afresh.
 
     data/eval/predictions/<row>.npy   float16 (n_test, H', W') predictions, test order
     reports/metrics/ablation.json     AblationResults: rows, intervals, settings
@@ -24,6 +25,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.data.datamodule import FrameSamples, collate_frames
+from marstrav.data.embedding_cache import load_embedding_cache, write_embedding_cache
 from marstrav.data.shards import ShardedDataset
 from marstrav.errors import InputError
 from marstrav.evaluation.baselines import ConstantPredictor, GeometricCostmap, predict_batch
@@ -71,7 +73,9 @@ class RowAccumulators:
 def predict_rows(batch, networks: dict, corruption: Corruption, rng: np.random.Generator) -> dict[str, np.ndarray]:
     """Every network row's prediction for one batch."""
     full = networks["full"]
-    clean = full.encode_image(batch.image) if full.image_encoder is not None else None
+    clean = None
+    if full.image_encoder is not None:
+        clean = batch.image_embedding if batch.image_embedding is not None else full.encode_image(batch.image)
     out = {"full": full(batch.points, batch.point_valid, image_embedding=clean),
            "no_color": networks["no_color"](batch.points, batch.point_valid, image_embedding=clean),
            "no_image_encoder": networks["no_image_encoder"](batch.points, batch.point_valid)}
@@ -82,6 +86,15 @@ def predict_rows(batch, networks: dict, corruption: Corruption, rng: np.random.G
         else:
             out[name] = full(inputs.points, inputs.point_valid, image_embedding=clean)
     return {k: v.numpy() for k, v in out.items()}
+
+
+def clean_embeddings(cfg: DictConfig, full, test: ShardedDataset) -> dict | None:
+    """The full model's cached clean-image embeddings of the test frames (written if missing)."""
+    cache_root = cfg.datamodule.get("embedding_cache_dir")
+    if full.image_encoder is None or not cache_root:
+        return None
+    folder = write_embedding_cache(test.folder, full.image_encoder, cache_root)
+    return load_embedding_cache(folder, test)
 
 
 def _stage_durations(reports_dir: Path) -> dict[str, float]:
@@ -108,7 +121,8 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     accumulators = RowAccumulators(rows)
     predictions = {r: np.zeros((len(test), *test.grid.shape), np.float16) for r in rows}
     rng = np.random.default_rng(int(cfg.eval.seed))
-    loader = torch.utils.data.DataLoader(FrameSamples(test), batch_size=int(cfg.train.batch_size),
+    samples = FrameSamples(test, embeddings=clean_embeddings(cfg, networks["full"], test))
+    loader = torch.utils.data.DataLoader(samples, batch_size=int(cfg.train.batch_size),
                                          shuffle=False, collate_fn=collate_frames)
     from tqdm import tqdm
 

@@ -33,7 +33,7 @@ class OdometryConfig:
     min_range_m: float = 0.5
     voxel_size_m: float | None = None  # None: KISS-ICP's own default, max_range_m / 100
     deskew: bool = True
-    max_threads: int = 0  # 0: KISS-ICP uses every core
+    max_threads: int = 1  # per bag (the stage runs bags in parallel); 0: KISS-ICP uses every core
     gravity_init_s: float = 0.5
     min_frames: int = 2
     base_frame: str = "base_link"

@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from marstrav.sim.world import VISIBLE_GROUPS, World, WorldInputError, from_mapping
+from marstrav.sim.raycast import Raycaster
 
 # Camera link (x forward, y left, z up) -> optical frame (z forward, x right, y down).
 LINK_TO_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -72,13 +73,14 @@ class LidarConfig:
     frame_id: str = "lidar_link"
     extrinsic: Extrinsic = field(default_factory=lambda: Extrinsic((0.25, 0.0, 0.45), (0.0, 15.0, 0.0)))
     rate_hz: float = 10.0
-    points_per_s: float = 40_000.0
+    points_per_s: float = 200_000.0
     elevation_min_deg: float = -7.0
     elevation_max_deg: float = 52.0
     range_min_m: float = 0.1
     range_max_m: float = 70.0
     range_noise_std_m: float = 0.02
     slice_s: float = 0.01  # rays of one time slice share the sensor pose of that slice
+    ray_backend: str = "embree"  # embree | mujoco: same hits (raycast.py), embree about 10x faster
 
 
 @dataclass(frozen=True)
@@ -257,7 +259,7 @@ class Lidar:
         self.start_s: float | None = None
         self.next_point = 0
         self.buffer = _ScanBuffer(0)
-        self.mask = world.ray_geomgroup
+        self.raycaster = Raycaster(world, cfg.range_max_m, cfg.ray_backend)
         # Return strength follows the ground's brightness: a grey level per texture cell.
         self.albedo = (world.texture_rgb.astype(np.float32).mean(axis=2) / 255.0).astype(np.float32)
 
@@ -288,22 +290,17 @@ class Lidar:
         return finished
 
     def _cast(self, data: mujoco.MjData, first: int, count: int) -> None:
-        model = self.world.model
         dirs_sensor = self.pattern.directions(first, count)
         rotation = data.site_xmat[self.site_id].reshape(3, 3)
         origin = data.site_xpos[self.site_id].copy()
         dirs_world = np.ascontiguousarray(dirs_sensor @ rotation.T)
-        dist = np.empty(count)
-        geom = np.empty(count, np.int32)
-        normal = np.empty(3 * count)
-        mujoco.mj_multiRay(model, data, origin, dirs_world.ravel(), self.mask, 1, -1, geom, dist, normal,
-                           count, self.cfg.range_max_m)
+        dist, normal = self.raycaster.cast(data, origin, dirs_world)
         hit = (dist >= self.cfg.range_min_m) & (dist <= self.cfg.range_max_m)
         idx = np.flatnonzero(hit)
         noisy = dist[idx] + self.rng.normal(0.0, self.cfg.range_noise_std_m, len(idx))
         buf = self.buffer
         buf.points.append((dirs_sensor[idx] * noisy[:, None]).astype(np.float32))
-        buf.intensity.append(self._intensity(origin, dirs_world[idx], dist[idx], normal.reshape(-1, 3)[idx]))
+        buf.intensity.append(self._intensity(origin, dirs_world[idx], dist[idx], normal[idx]))
         buf.times.append(self.start_s + (first + idx) / self.cfg.points_per_s)
         buf.rays += count
 

@@ -188,6 +188,7 @@ class World:
     name: str = "world"
     build_light_spec: Callable[[], mujoco.MjSpec] | None = field(default=None, repr=False)
     _render_model: mujoco.MjModel | None = field(default=None, repr=False)
+    _embree_scene: object | None = field(default=None, repr=False)  # raycast.Raycaster's BVH, built once
 
     def render_model(self) -> mujoco.MjModel:
         """The model cameras draw: the same bodies and geoms as ``model``, light assets.
