@@ -90,7 +90,7 @@ rover:
     wheelbase_m: 0.5
     track_m: 0.7
     friction:
-    - 1.0
+    - 1.5
     - 0.005
     - 0.0001
   drive:
@@ -273,7 +273,7 @@ labels:
 dataset:
   out_dir: data/dataset
   metrics_path: reports/metrics/dataset.json
-  lidar_stride: 3
+  lidar_stride: 5
   image_hw:
   - 240
   - 320
@@ -390,7 +390,7 @@ train:
   batch_size: 4
   max_epochs: 30
   patience_epochs: 5
-  max_time_s: 240
+  max_time_s: 200
   checkpoint_every_n_steps: 50
   figure_frames: 4
   models_dir: data/models

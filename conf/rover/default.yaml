@@ -11,7 +11,10 @@ wheels:  # spheres: cleaner contact on an hfield than cylinders
   mass_kg: 1.5
   wheelbase_m: 0.50
   track_m: 0.70
-  friction: [1.0, 0.005, 0.0001]
+  # sliding, torsional, rolling; MuJoCo takes the larger of wheel and ground. 1.5 stands in
+  # for grousers: at 1.0 the rover stalled at 0.3 m/s on bumps it crossed at 0.6-0.9 m/s
+  # (12 of 80 default segments 'stuck'), though planned within the slope and step limits.
+  friction: [1.5, 0.005, 0.0001]
 drive:  # one velocity actuator per wheel
   velocity_gain_nms: 10.0
   max_torque_nm: 12.0

@@ -362,6 +362,16 @@ def _start_run(cfg: DictConfig, trainer: L.Trainer, logger: MLFlowLogger, paths:
         logger.experiment.log_text(logger.run_id, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
 
 
+def _relative(path: str) -> str:
+    """A path under the working directory as relative (metrics are committed and diffed)."""
+    if not path:
+        return path
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return path
+
+
 def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: CostmapModule,
             datamodule: CostmapDataModule, logger: MLFlowLogger) -> dict:
     best = trainer.checkpoint_callback
@@ -369,7 +379,7 @@ def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: Costma
     metrics = {k: float(trainer.callback_metrics[k]) for k in wanted if k in trainer.callback_metrics}
     metrics.update(best_val_mae=None if best.best_model_score is None else float(best.best_model_score),
                    epochs=trainer.current_epoch, global_step=trainer.global_step,
-                   best_checkpoint=best.best_model_path, mlflow_run_id=logger.run_id)
+                   best_checkpoint=_relative(best.best_model_path), mlflow_run_id=logger.run_id)
     if not trainer.is_global_zero:
         return metrics
     figure = _costmap_figure(cfg, paths, module, datamodule, best.best_model_path)

@@ -37,7 +37,7 @@ class WheelConfig:
     mass_kg: float = 1.5
     wheelbase_m: float = 0.50  # front to rear axle
     track_m: float = 0.70  # left to right wheel centres
-    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
+    friction: tuple[float, float, float] = (1.5, 0.005, 0.0001)  # grousered wheels (see conf)
 
 
 @dataclass(frozen=True)
