@@ -90,3 +90,23 @@ def test_report_files_are_written_with_table_findings_and_notes(tmp_path):
     assert float(table[0]["paper_mae"]) == 0.0775 and table[6]["paper_mae"] == ""
     assert float(table[4]["delta_mae_low"]) <= float(table[4]["delta_mae"]) <= float(table[4]["delta_mae_high"])
     assert csv_table(results()) == csv_path.read_text()
+
+
+def test_write_report_adds_the_evaluate_duration_to_the_stage_sum(tmp_path):
+    import dataclasses
+    import json
+
+    from omegaconf import OmegaConf
+
+    from marstrav.reporting.report import write_report
+
+    metrics = tmp_path / "reports" / "metrics"
+    metrics.mkdir(parents=True)
+    dataclasses.replace(results(), stage_durations_s={"simulate": 300.0, "train": 100.0}).to_json(
+        metrics / "ablation.json")
+    (metrics / "evaluate.json").write_text(json.dumps({"duration_s": 45.0, "groups": {}}))
+    cfg = OmegaConf.create({"paths": {"reports": str(tmp_path / "reports"), "figures": str(tmp_path / "figures")},
+                            "train": {"models_dir": str(tmp_path / "models")}, "eval": {"findings": {}}})
+    write_report(cfg)
+    text = (tmp_path / "reports" / "ablation.md").read_text()
+    assert "simulate 300 s, train 100 s, evaluate 45 s; total 445 s." in text

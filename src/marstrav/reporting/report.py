@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -67,9 +68,14 @@ def write_report(cfg: DictConfig) -> None:
     if not source.is_file():
         raise InputError(source, "missing: run the evaluate stage first (dvc repro)")
     results = AblationResults.from_json(source)
+    evaluate = reports / "metrics" / "evaluate.json"
+    evaluate_metrics = json.loads(evaluate.read_text()) if evaluate.is_file() else {}
+    if isinstance(evaluate_metrics.get("duration_s"), (int, float)):
+        # ablation.json is written inside evaluate, before its duration is known
+        durations = {**results.stage_durations_s, "evaluate": float(evaluate_metrics["duration_s"])}
+        results = dataclasses.replace(results, stage_durations_s=durations)
     write_ablation_report(results, reports / "ablation.md", reports / "ablation.csv",
                           FindingsConfig.from_mapping(cfg.eval.findings))
-    evaluate = reports / "metrics" / "evaluate.json"
-    if evaluate.is_file():
-        save_error_vs_speed(json.loads(evaluate.read_text()), Path(cfg.paths.figures) / "error_vs_speed.png")
+    if evaluate_metrics:
+        save_error_vs_speed(evaluate_metrics, Path(cfg.paths.figures) / "error_vs_speed.png")
     save_training_curves(Path(cfg.train.models_dir), Path(cfg.paths.figures) / "training_curves.png")
