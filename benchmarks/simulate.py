@@ -78,7 +78,8 @@ def start_poses(world, count: int, rng: np.random.Generator, path_m: float) -> l
 def bench_lidar(world, rover, data, poses, cfg, seed: int) -> dict:
     """Rays/s of whole scans, through the sensor, its bare backend and bare mj_multiRay."""
     rays = hits = 0
-    lidar_s = bare_s = mujoco_s = 0.0
+    lidar_s = 0.0
+    cast_s = [0.0, 0.0]  # the sensor's backend, bare; mj_multiRay
     mujoco_rays = Raycaster(world, cfg.range_max_m, "mujoco")
     for i, pose in enumerate(poses):
         rover.place(data, *pose)
@@ -98,14 +99,12 @@ def bench_lidar(world, rover, data, poses, cfg, seed: int) -> dict:
         dirs = lidar.pattern.directions(0, scan.rays_cast) @ data.site_xmat[lidar.site_id].reshape(3, 3).T
         origin = data.site_xpos[lidar.site_id].copy()
         slice_n = max(1, int(round(cfg.points_per_s * cfg.slice_s)))
-        for caster, key in ((lidar.raycaster, "bare"), (mujoco_rays, "mujoco")):
+        for caster in (lidar.raycaster, mujoco_rays):
             start = cpu_s()
             for k in range(0, scan.rays_cast, slice_n):
                 caster.cast(data, origin, dirs[k:k + slice_n])
-            if key == "bare":
-                bare_s += cpu_s() - start
-            else:
-                mujoco_s += cpu_s() - start
+            cast_s[caster is mujoco_rays] += cpu_s() - start
+    bare_s, mujoco_s = cast_s
     return {"points_per_s": cfg.points_per_s, "rays_per_slice": int(round(cfg.points_per_s * cfg.slice_s)),
             "ray_backend": cfg.ray_backend, "rays": rays, "hit_fraction": hits / rays,
             "lidar_rays_per_s": rays / lidar_s, "backend_rays_per_s": rays / bare_s,

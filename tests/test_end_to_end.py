@@ -5,8 +5,6 @@ paper's numbers beside them, that the metrics equal a recomputation from the sav
 predictions, and that a second `dvc repro` does nothing."""
 
 import json
-import shutil
-import sys
 
 import numpy as np
 import pytest
@@ -17,40 +15,10 @@ from marstrav.reporting.tables import PAPER_ABLATION, ROW_LABELS
 pytestmark = pytest.mark.slow
 
 
-def _project(tmp_path):
-    import os
-    import subprocess
-    from pathlib import Path
-
-    from marstrav.config import REPO_ROOT
-
-    for name in ["conf", "pipelines", "src", "dvc.yaml", ".dvc/config", ".dvcignore"]:
-        source, target = REPO_ROOT / name, tmp_path / name
-        target.parent.mkdir(parents=True, exist_ok=True)
-        if source.is_dir():
-            shutil.copytree(source, target, ignore=shutil.ignore_patterns("__pycache__"))
-        else:
-            shutil.copy(source, target)
-    (tmp_path / ".gitignore").write_text("/data/\nmlflow.db*\nmlartifacts/\n")
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-               GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t", GIT_COMMITTER_NAME="t", GIT_COMMITTER_EMAIL="t@t")
-
-    def run(*args):
-        result = subprocess.run(list(args), cwd=tmp_path, env=env, capture_output=True, text=True, timeout=3000)
-        assert result.returncode == 0, f"{args}: {result.stdout[-4000:]}\n{result.stderr[-4000:]}"
-        return result.stdout + result.stderr
-
-    run(sys.executable, "-m", "marstrav.config", "compose", "--out", "params.yaml", "experiment=smoke")
-    run("git", "init", "-q")
-    run("git", "add", "-A")
-    run("git", "commit", "-qm", "init")
-    return run
-
-
 @pytest.fixture(scope="module")
-def project(tmp_path_factory):
+def project(tmp_path_factory, project_copy):
     root = tmp_path_factory.mktemp("e2e")
-    run = _project(root)
+    run = project_copy(root, timeout_s=3000)
     run("dvc", "repro")
     return root, run
 

@@ -29,12 +29,6 @@ log = logging.getLogger(__name__)
 BACKENDS = ("embree", "mujoco")
 
 
-def _group_mask(*groups: int) -> np.ndarray:
-    mask = np.zeros(mujoco.mjNGROUP, np.uint8)
-    mask[list(groups)] = 1
-    return mask
-
-
 def ray_mesh_world(world: World, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (n, 3) float64 in world coordinates, faces (m, 3) int32) of the ray mesh.
 
@@ -58,16 +52,18 @@ class Raycaster:
         if backend not in BACKENDS:
             raise ValueError(f"ray backend {backend!r}: expected one of {', '.join(BACKENDS)}")
         self.world, self.max_range_m, self.backend = world, float(max_range_m), backend
-        self._scene = None
+        self._mesh_and_rocks = world.ray_geomgroup  # a property that builds the mask: keep one
+        self._rocks_only = np.zeros(mujoco.mjNGROUP, np.uint8)
+        self._rocks_only[GeomGroup.ROCKS] = 1
 
     def cast(self, data: mujoco.MjData, origin: np.ndarray, dirs_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.backend == "mujoco":
-            return self._mujoco(data, origin, dirs_world, _group_mask(GeomGroup.RAY_TERRAIN, GeomGroup.ROCKS))
+            return self._mujoco(data, origin, dirs_world, self._mesh_and_rocks)
         dist, normal = self._embree_ground(data, origin, dirs_world)
         box = self._embree_distance(self._scenes(data)[1], origin, dirs_world)
         candidate = np.flatnonzero((box >= 0) & ((dist < 0) | (box < dist)))
         if len(candidate):
-            rock_dist, rock_normal = self._mujoco(data, origin, dirs_world[candidate], _group_mask(GeomGroup.ROCKS))
+            rock_dist, rock_normal = self._mujoco(data, origin, dirs_world[candidate], self._rocks_only)
             nearer = (rock_dist >= 0) & ((dist[candidate] < 0) | (rock_dist < dist[candidate]))
             dist[candidate[nearer]] = rock_dist[nearer]
             normal[candidate[nearer]] = rock_normal[nearer]
@@ -107,7 +103,7 @@ class Raycaster:
 
     def _scenes(self, data):
         # BVHs built once per world (about 7 CPU s for 5 M triangles), shared by every LiDAR on it.
-        scenes = getattr(self.world, "_embree_scene", None)
+        scenes = self.world._embree_scene
         if scenes is None:
             vertices, faces = ray_mesh_world(self.world, data)
             boxes = rock_boxes(self.world, data)
