@@ -8,6 +8,9 @@ export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 export MLFLOW_TRACKING_URI ?= sqlite:///mlflow.db
+# torch's OpenMP threads spin while waiting; on a shared 2-core machine that made a
+# forward ~9x slower (python -m marstrav.evaluation.benchmark). Sleep instead.
+export OMP_WAIT_POLICY ?= PASSIVE
 DEB_PACKAGES := libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
 
 .PHONY: setup repro test test-slow ui report bench clean-venv params

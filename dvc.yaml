@@ -85,6 +85,7 @@ stages:
     deps:
       - pipelines/labels.py
       - src/marstrav/labels
+      - src/marstrav/odometry/smoothing.py
       - ${paths.bags}
       - ${paths.odometry}
     params:
@@ -104,6 +105,8 @@ stages:
     deps:
       - pipelines/dataset.py
       - src/marstrav/data/build.py
+      - src/marstrav/data/accumulate.py
+      - src/marstrav/odometry/smoothing.py
       - src/marstrav/data/colour.py
       - src/marstrav/data/frames.py
       - src/marstrav/data/shards.py
@@ -124,6 +127,33 @@ stages:
       - ${paths.dataset}
     metrics:
       - ${paths.reports}/metrics/dataset.json:
+          cache: false
+
+  label_quality:
+    cmd: python pipelines/label_quality.py ${hydra}
+    deps:
+      - pipelines/label_quality.py
+      - src/marstrav/labels
+      - src/marstrav/odometry/smoothing.py
+      - src/marstrav/reporting/label_quality_figure.py
+      - ${paths.terrain}
+      - ${paths.bags}
+      - ${paths.odometry}
+      - ${paths.labels}
+      - ${paths.reports}/metrics/dataset.json
+    params:
+      - seed
+      - labels
+      - label_quality
+      - odometry.source
+      - topics
+    metrics:
+      - ${paths.reports}/label_quality.json:
+          cache: false
+      - ${paths.reports}/metrics/label_quality.json:
+          cache: false
+    plots:
+      - ${paths.figures}/label_quality.png:
           cache: false
 
   train:

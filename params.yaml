@@ -187,14 +187,14 @@ routes:
   path:
     _target_: marstrav.sim.routes.PathConfig
     waypoint_spacing_m: 0.25
-    min_turn_radius_m: 2.5
+    min_turn_radius_m: 10.0
     curvature_rate_per_m2: 0.3
-    curvature_wander_per_m: 0.1
+    curvature_wander_per_m: 0.02
     lookahead_m: 2.5
     attempts_per_route: 30
   training:
     _target_: marstrav.sim.routes.SegmentConfig
-    count: 16
+    count: 24
     length_min_m: 8.0
     length_max_m: 15.0
     speeds_mps:
@@ -209,7 +209,6 @@ routes:
     length_min_m: 6.0
     length_max_m: 10.0
     speeds_mps:
-    - 0.3
     - 0.6
     - 0.9
     val_fraction: 0.0
@@ -232,7 +231,7 @@ odometry:
   source: kiss_icp
   max_range_m: 40.0
   min_range_m: 0.5
-  voxel_size_m: null
+  voxel_size_m: 0.6
   deskew: true
   max_threads: 1
   gravity_init_s: 0.5
@@ -270,6 +269,21 @@ labels:
   crop:
     sampling: nearest
     fill_value: 0.0
+  pose_smoothing:
+    bandwidth_s: 2.0
+label_quality:
+  variants:
+    kiss_icp_linear:
+      source: kiss_icp
+      bandwidth_s: 0.0
+    ground_truth:
+      source: ground_truth
+      bandwidth_s: 0.0
+  targets:
+    cross_drive_to_constant_max: 0.6
+    curvature_spearman_abs_max: 0.25
+    oracle_to_constant_max: 0.8
+    observed_fraction_min: 0.8
 dataset:
   out_dir: data/dataset
   metrics_path: reports/metrics/dataset.json
@@ -283,6 +297,11 @@ dataset:
   max_camera_dt_s: 0.15
   min_camera_depth_m: 0.1
   frames_per_shard: 256
+  accumulate:
+    window_m: 4.0
+    scan_spacing_m: 0.1
+    voxel_m: 0.1
+    odometer_bandwidth_s: 2.0
 models:
   full:
     _target_: marstrav.models.costmap_net.CostmapNet
@@ -383,14 +402,22 @@ models:
 variant: full
 train:
   seed: 0
+  num_threads: 2
   optimizer:
     _target_: torch.optim.Adam
     _partial_: true
     lr: 0.0001
+    fused: true
+  lr_schedule:
+    _target_: marstrav.training.warmup_cosine
+    _partial_: true
+    warmup_steps: 100
+    final_lr_ratio: 0.0
   batch_size: 4
-  max_epochs: 30
-  patience_epochs: 5
-  max_time_s: 200
+  max_steps: 500
+  max_epochs: null
+  val_every_n_steps: 50
+  patience_checks: null
   checkpoint_every_n_steps: 50
   figure_frames: 4
   models_dir: data/models
@@ -444,6 +471,7 @@ eval:
     image_noise_sigma: 0.05
     point_noise_sigma_m: 0.02
   seed: 0
+  torch_threads: null
   bootstrap:
     n_boot: 1000
     alpha: 0.05

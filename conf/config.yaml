@@ -12,6 +12,7 @@ defaults:
   - collect: default
   - odometry: default
   - labels: default
+  - label_quality: default
   - dataset: default
   - model@models.full: full
   - model@models.no_color: no_color

@@ -1,14 +1,20 @@
 """DVC stage `evaluate`: the ablation rows and baselines on the test routes."""
 
-import json
-from pathlib import Path
+import os
 
-import mlflow
-from omegaconf import DictConfig
+# Before torch loads OpenMP: idle threads sleep instead of spinning. On a shared machine
+# spinning threads get descheduled mid-barrier: 2 threads ran the rows ~9x slower than 1.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from marstrav.config import stage_main
-from marstrav.evaluation.stage import TRAINED_ROWS, run_evaluate_stage
-from marstrav.tracking import stage_run
+import json  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import mlflow  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from marstrav.config import stage_main  # noqa: E402
+from marstrav.evaluation.stage import TRAINED_ROWS, run_evaluate_stage  # noqa: E402
+from marstrav.tracking import stage_run  # noqa: E402
 
 
 def _model_runs(cfg: DictConfig) -> dict[str, str]:
@@ -29,7 +35,10 @@ def main(cfg: DictConfig) -> None:
         results = run_evaluate_stage(cfg)
         for row, result in results.rows.items():
             mlflow.log_metrics({f"{row}.mae": result.mae, f"{row}.mse": result.mse})
-        mlflow.log_artifact(str(Path(cfg.paths.reports) / "metrics" / "ablation.json"))
+        for row, result in results.observed_rows.items():
+            mlflow.log_metrics({f"{row}.mae_observed": result.mae, f"{row}.mse_observed": result.mse})
+        for name in ("ablation.json", "evaluate.json"):
+            mlflow.log_artifact(str(Path(cfg.paths.reports) / "metrics" / name))
 
 
 if __name__ == "__main__":

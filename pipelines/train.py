@@ -4,19 +4,21 @@
     python pipelines/train.py -m variant=full,no_color         # a Hydra sweep
     python pipelines/train.py trainer=ddp                      # every GPU of the node
 
-Resumes from <train.output_dir>/checkpoints/last.ckpt when it was made by the same
-config and dataset.
+Resumes from <train.models_dir>/<variant>/checkpoints/last.ckpt when it was made by the
+same config and dataset. The metrics go to <train.metrics_dir>/train_<variant>.json; the
+MLflow run id and the stage's duration to checkpoints/run.json.
 """
 
 import json
 import logging
 import time
 
+from lightning.pytorch.utilities import rank_zero_only
 from omegaconf import DictConfig
 
 from marstrav.config import stage_main
 from marstrav.io.files import write_json
-from marstrav.training import run_paths, train
+from marstrav.training import RUN_STATE, run_paths, train
 
 log = logging.getLogger("marstrav")
 
@@ -25,10 +27,14 @@ log = logging.getLogger("marstrav")
 def main(cfg: DictConfig) -> None:
     started = time.perf_counter()
     metrics = train(cfg)
-    metrics_file = run_paths(cfg).metrics_file  # the stage's own duration, beside its metrics
-    write_json(metrics_file, {**json.loads(metrics_file.read_text()),
-                              "duration_s": round(time.perf_counter() - started, 2)})
-    log.info("train %s: best val/mae %s after %s epochs", cfg.variant, metrics["best_val_mae"], metrics["epochs"])
+    if rank_zero_only.rank != 0:
+        return
+    # The stage's duration is run-specific: in run.json (beside the MLflow run id), so the
+    # metrics file repeats exactly.
+    state_file = run_paths(cfg).checkpoints / RUN_STATE
+    write_json(state_file, {**json.loads(state_file.read_text()), "duration_s": round(time.perf_counter() - started, 2)})
+    log.info("train %s: best val/mae %s at step %s of %s", cfg.variant, metrics["best_val_mae"], metrics["best_step"],
+             metrics["global_step"])
 
 
 if __name__ == "__main__":

@@ -122,7 +122,9 @@ def write_normalizer(path, lo=3.0, hi=43.0):
 
 
 def label(bag, out, *extra, normalizer=None):
-    argv = ["label", str(bag), "--out", str(out), "--imu-topic", IMU_TOPIC, "--odom-topic", ODOM_TOPIC, "--poses", "odom"]
+    # Linear positions between the poses: the hand-worked cells assume them.
+    argv = ["label", str(bag), "--out", str(out), "--imu-topic", IMU_TOPIC, "--odom-topic", ODOM_TOPIC, "--poses", "odom",
+            "--config-override", "labels.pose_smoothing.bandwidth_s=0"]
     if normalizer is not None:
         argv += ["--normalizer", str(normalizer)]
     return main(argv + list(extra))

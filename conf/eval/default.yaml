@@ -1,6 +1,7 @@
 # Evaluation (paper, "Ablation Study"), read by marstrav.evaluation and marstrav.reporting:
 # corruptions -> corruptions.Corruption, bootstrap -> metrics.BootstrapConfig,
 # findings -> reporting.findings.FindingsConfig, baselines.geometric -> baselines.GeometricCostmap.
+# torch_threads -> stage.set_torch_threads.
 corruptions:                        # test-time rows; they run the full model's weights
   occlusion_fraction: 0.25          # share of each image's pixels masked, exact to the pixel
   occlusion_fill: zero              # zero (black) | mean (the image's mean colour per channel)
@@ -10,6 +11,8 @@ corruptions:                        # test-time rows; they run the full model's 
   image_noise_sigma: 0.05           # on pixels in [0, 1], then clipped
   point_noise_sigma_m: 0.02         # on x, y, z of every valid point
 seed: ${seed}                       # corruption draws
+torch_threads: null                 # intra-op threads; null: torch's default (one per core). Outputs
+                                    # are bit-identical only at the same count (GEMM/conv blocking)
 
 bootstrap:                          # intervals over test routes
   n_boot: 1000

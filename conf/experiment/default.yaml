@@ -1,13 +1,18 @@
 # @package _global_
 # What `dvc repro` runs on a 2-core CPU, sized for the whole table in under 45 minutes
-# (install included): 16 training segments and 8 test routes x 3 speeds per terrain,
+# (install included): 24 training segments and 8 test routes x 2 speeds per terrain,
 # every fifth LiDAR frame (2 Hz, 0.15-0.45 m apart at 0.3-0.9 m/s), ResNet-18 and a
-# 200 s training budget per variant.
+# budget of 500 optimiser steps per variant.
 experiment_name: default
 routes:
-  training: {count: 16, length_min_m: 8.0, length_max_m: 15.0}
-  test: {count: 8, length_min_m: 6.0, length_max_m: 10.0}
+  training: {count: 24, length_min_m: 8.0, length_max_m: 15.0}
+  # two test speeds, not three: a 0.3 m/s drive costs as much simulation, odometry and
+  # evaluation as 0.6 and 0.9 together; that time trains the networks instead
+  test: {count: 8, length_min_m: 6.0, length_max_m: 10.0, speeds_mps: [0.6, 0.9]}
 dataset:
   lidar_stride: 5
 train:
-  max_time_s: 200
+  # optimiser steps per variant (batch 4: ~1 epoch of ~1,800 training frames). At ~0.9 s
+  # a step and ~20 s a validation, 1,500 steps would not fit the 45 minutes.
+  max_steps: 500
+  val_every_n_steps: 50       # 10 validation checks

@@ -27,9 +27,11 @@ dataset:
   image_hw: [720, 1280]
 train:
   batch_size: 8
-  max_epochs: 100
-  patience_epochs: 10
-  max_time_s: null
+  max_steps: 100000           # 800k samples at batch 8
+  val_every_n_steps: 2000     # 50 checks
+  patience_checks: 10         # stop after 20k steps without a better val/mae
+  checkpoint_every_n_steps: 500
+  lr_schedule: {warmup_steps: 2000}
 models:
   full:
     backbone_depth: 50

@@ -18,12 +18,16 @@ terrains:
 # simulator's poses here; the default experiment uses KISS-ICP.
 odometry:
   source: ground_truth
+labels:
+  pose_smoothing: {bandwidth_s: 0.0}   # ground-truth poses are smooth already
 # A small network and a short run: the smoke pipeline checks wiring, not accuracy.
 dataset:
   lidar_stride: 3
 train:
-  max_epochs: 1
-  max_time_s: 30
+  max_steps: 20
+  val_every_n_steps: 10
+  checkpoint_every_n_steps: 10
+  lr_schedule: {warmup_steps: 5}
   batch_size: 4
 models:
   full:

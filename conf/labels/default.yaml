@@ -25,3 +25,11 @@ bgk:
 crop:
   sampling: nearest       # nearest | bilinear sampling of the fine map at BEV cell centres
   fill_value: 0.0         # label value of unlabelled BEV cells (mask false)
+
+# Positions at IMU stamps from the poses (odometry.source): a cubic smoothing spline
+# per axis with this equivalent-kernel bandwidth (s); 0 = linear between poses.
+# KISS-ICP's 10 Hz poses jitter by centimetres against 3-9 cm true steps: linear
+# interpolation made the training routes' paths 2.4x their true length, 2 s smoothing
+# 1.00x (0.5 s: 1.20x, 5 s: 0.95x; README, "Pose smoothing").
+pose_smoothing:
+  bandwidth_s: 2.0

@@ -2,10 +2,12 @@
 # Output: pose of base_frame in world_frame, gravity-aligned (z up), origin at the first
 # base pose, first heading = x (yaw 0).
 source: kiss_icp          # kiss_icp | ground_truth (the bag's nav_msgs/Odometry, for comparison)
-# KISS-ICP 1.3.0: load_config(None) defaults, then these. Nothing is tuned on ground truth.
+# KISS-ICP 1.3.0: load_config(None) defaults, then these; the voxel was chosen against ground
+# truth on training routes only (README, "Odometry settings").
 max_range_m: 40.0         # points beyond are dropped (the MID-360's rated range at 10 % reflectivity)
 min_range_m: 0.5          # closer points are dropped (rover body, dust)
-voxel_size_m: null        # null: KISS-ICP's own rule, max_range_m / 100
+voxel_size_m: 0.6         # KISS-ICP map voxel (its own rule, max_range_m / 100, gives 0.4): on 6 training
+                          # routes 0.6 m halved ms/scan, ATE 0.24 vs 0.22 m, final drift 3.1 vs 4.6 % (README)
 deskew: true              # motion compensation with the per-point times (stamp + offset)
 max_threads: 1            # per bag; the stage runs collect.n_jobs bags at once (0: every core)
 gravity_init_s: 0.5       # mean IMU specific force over this long after the first scan sets roll/pitch

@@ -21,9 +21,9 @@ regions:
 path:
   _target_: marstrav.sim.routes.PathConfig
   waypoint_spacing_m: 0.25
-  min_turn_radius_m: 2.5    # the rover turns no tighter
+  min_turn_radius_m: 10.0   # the rover turns no tighter
   curvature_rate_per_m2: 0.3  # max change of curvature (1/m) per metre driven
-  curvature_wander_per_m: 0.1 # random-walk std of curvature per sqrt(m): how much paths wind
+  curvature_wander_per_m: 0.02 # random-walk std of curvature per sqrt(m): how much paths wind
   lookahead_m: 2.5          # free run-out checked ahead of every step
   attempts_per_route: 30    # give up when fewer than 1 in this many start poses succeeds
 training:

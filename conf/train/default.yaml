@@ -1,19 +1,28 @@
 # @package _global_
-# Training (paper, "Training and Optimization"): Adam at 1e-4, batch 8 in the paper.
+# Training (paper, "Training and Optimization"): Adam at 1e-4, batch 8 in the paper; here
+# 1e-4 is the peak of a warm-up + cosine schedule over a budget of optimiser steps.
 # `variant` picks the network: models.<variant> (full | no_color | no_image_encoder).
 variant: full
 
 train:
   seed: ${seed}
+  num_threads: 2              # torch CPU threads (intra- and inter-op); fixes the bits of CPU runs. null: torch's choice
   optimizer:                  # called with the trainable parameters
     _target_: torch.optim.Adam
     _partial_: true
-    lr: 1.0e-4                # the paper's value
+    lr: 1.0e-4                # the peak lr (after warm-up); the paper's value
+    fused: true               # one kernel for the whole update: 5-8x faster step on the CPU, same Adam
+  lr_schedule:                # called with the optimizer and total_steps = max_steps; stepped every step
+    _target_: marstrav.training.warmup_cosine
+    _partial_: true
+    warmup_steps: 100         # linear ramp to the peak lr
+    final_lr_ratio: 0.0       # cosine decay to this fraction of the peak at max_steps
   batch_size: 4               # paper: 8; 4 on the 2-core CPU default (the paper experiment sets 8)
-  max_epochs: 30
-  patience_epochs: 5          # early stopping on val/mae
-  max_time_s: 720             # time budget per variant (null: none); the run stops cleanly
-  checkpoint_every_n_steps: 50  # last.ckpt mid-epoch too, so an interrupted run resumes there
+  max_steps: 1500             # the budget, in optimiser steps, the same for every variant
+  max_epochs: null            # optional upper bound; null: max_steps alone
+  val_every_n_steps: 100      # validation checks (curves.json rows, best.ckpt by val/mae); the last step always
+  patience_checks: null       # early stopping after this many checks without a better val/mae; null: none
+  checkpoint_every_n_steps: 50  # last.ckpt between checks too, so an interrupted run resumes there
   figure_frames: 4            # validation frames in the predicted-vs-label figure
   # Per variant, named in code (params.yaml is resolved, so ${variant} here would
   # freeze one variant's paths): <models_dir>/<variant>/{checkpoints/,curves.csv,curves.json},

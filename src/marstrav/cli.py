@@ -187,7 +187,9 @@ def run_label(args) -> int:
         poses = _poses(args.bag, topics, cfg, args.poses)
         bar.update()
         bar.set_postfix_str("IMU cells")
-        labels = label_bag(args.bag, topics, config, poses)
+        bandwidth_s = float(cfg.labels.pose_smoothing.bandwidth_s)
+        labels = label_bag(args.bag, topics, config, poses, bandwidth_s)
+        labels.report["pose_bandwidth_s"] = bandwidth_s
         bar.update()
         normalizer, source = _normalizer(args, cfg, labels.cells)
         tc = normalizer.apply(labels.cells.tc_raw)

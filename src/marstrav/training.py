@@ -4,6 +4,12 @@
 from config. `train(cfg)` is the stage: a short list of named steps, below.
 Validation MAE/MSE are pooled over the labelled cells of the whole split
 (sum |e| / n_cells), as the paper's metric, not averaged over batches.
+
+The budget is a number of optimiser steps (`train.max_steps`), never wall-clock time,
+and validation runs every `train.val_every_n_steps` steps: a run's metrics depend on
+its config and seed only. On the CPU it is bit-for-bit repeatable (fixed thread
+count, deterministic algorithms); run-specific facts (MLflow run id, duration) live
+in run.json beside the checkpoints, not in the metrics file.
 """
 
 from __future__ import annotations
@@ -11,11 +17,10 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import shutil
-import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from datetime import timedelta
 from pathlib import Path
 from typing import NamedTuple
 
@@ -23,10 +28,11 @@ import lightning as L
 import torch
 import torchmetrics
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import Callback, EarlyStopping, ModelCheckpoint
+from lightning.pytorch.callbacks import Callback, EarlyStopping, LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.loggers import MLFlowLogger
 from lightning.pytorch.utilities import rank_zero_only
 from omegaconf import DictConfig, OmegaConf
+from torch.optim.lr_scheduler import LambdaLR
 
 from marstrav.data.datamodule import CostmapBatch, CostmapDataModule, collate_frames
 from marstrav.data.shards import read_index
@@ -63,21 +69,56 @@ class PooledCellError(torchmetrics.Metric):
         return (self.abs_sum / n).float(), (self.sq_sum / n).float()
 
 
+class WarmupCosine:
+    """lr factor after `step` optimiser steps: linear warm-up, then cosine decay.
+
+    Steps 0 .. warmup_steps - 1 ramp (step + 1) / warmup_steps up to 1 (step 0 already
+    moves the weights); from warmup_steps the factor falls along half a cosine to
+    `final_lr_ratio` at `total_steps`, and stays there. A plain object, not a
+    lambda, so LambdaLR keeps it in its (checkpointed) state.
+    """
+
+    def __init__(self, total_steps: int, warmup_steps: int = 0, final_lr_ratio: float = 0.0) -> None:
+        if total_steps < 1 or not 0 <= warmup_steps <= total_steps:
+            raise ValueError(f"lr schedule needs 0 <= warmup_steps ({warmup_steps}) <= total_steps ({total_steps})")
+        if not 0.0 <= final_lr_ratio <= 1.0:
+            raise ValueError(f"final_lr_ratio must be in [0, 1], got {final_lr_ratio}")
+        self.total_steps, self.warmup_steps, self.final_lr_ratio = total_steps, warmup_steps, final_lr_ratio
+
+    def __call__(self, step: int) -> float:
+        if step < self.warmup_steps:
+            return (step + 1) / self.warmup_steps
+        decay_steps = self.total_steps - self.warmup_steps
+        progress = 1.0 if decay_steps == 0 else min((step - self.warmup_steps) / decay_steps, 1.0)
+        return self.final_lr_ratio + (1.0 - self.final_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def warmup_cosine(optimizer: torch.optim.Optimizer, total_steps: int, warmup_steps: int = 0,
+                  final_lr_ratio: float = 0.0) -> LambdaLR:
+    """The config's lr schedule (``_partial_``): peak lr = the optimizer's lr."""
+    return LambdaLR(optimizer, WarmupCosine(total_steps, warmup_steps, final_lr_ratio))
+
+
 class CostmapModule(L.LightningModule):
-    """Trains an injected CostmapNet with an injected loss and optimizer factory.
+    """Trains an injected CostmapNet with an injected loss, optimizer and lr schedule.
 
     `optimizer` is a partial (``_partial_: true``) called with the trainable
-    parameters. The frozen image encoder is left out of checkpoints (it is rebuilt
-    from config); its cache key is stored instead and checked on load.
+    parameters; `lr_schedule` (optional) a partial called with the optimizer and
+    ``total_steps`` (the trainer's max_steps), stepped after every optimiser step.
+    The frozen image encoder is left out of checkpoints (it is rebuilt from config);
+    its cache key is stored instead and checked on load.
     """
 
     def __init__(self, network: CostmapNet, loss: torch.nn.Module,
-                 optimizer: Callable[..., torch.optim.Optimizer]) -> None:
+                 optimizer: Callable[..., torch.optim.Optimizer],
+                 lr_schedule: Callable[..., torch.optim.lr_scheduler.LRScheduler] | None = None) -> None:
         super().__init__()
         self.network = network
         self.loss = loss
         self.optimizer_factory = optimizer
+        self.schedule_factory = lr_schedule
         self.val_error = PooledCellError()
+        self.val_loss = torchmetrics.MeanMetric()  # weighted by frames, summed across ranks
         self._encoder_key: str | None = None
 
     def forward(self, batch: CostmapBatch) -> torch.Tensor:
@@ -98,25 +139,35 @@ class CostmapModule(L.LightningModule):
     def training_step(self, batch: CostmapBatch, batch_idx: int) -> torch.Tensor:
         terms = self.loss(self(batch), batch.label, batch.mask)
         size = len(batch)
-        self.log("train/loss", terms.total, on_step=True, on_epoch=True, prog_bar=True, batch_size=size)
-        self.log("train/huber", terms.huber, on_step=False, on_epoch=True, batch_size=size)
-        self.log("train/smoothness", terms.smoothness, on_step=False, on_epoch=True, batch_size=size)
+        self.log("train/loss", terms.total, on_step=True, prog_bar=True, batch_size=size)
+        self.log("train/huber", terms.huber, on_step=True, batch_size=size)
+        self.log("train/smoothness", terms.smoothness, on_step=True, batch_size=size)
         return terms.total
 
     def validation_step(self, batch: CostmapBatch, batch_idx: int) -> None:
         predicted = self(batch)
         self.val_error.update(predicted, batch.label, batch.mask)
-        terms = self.loss(predicted, batch.label, batch.mask)
-        self.log("val/loss", terms.total, on_epoch=True, batch_size=len(batch), sync_dist=True)
+        self.val_loss.update(self.loss(predicted, batch.label, batch.mask).total.detach(), weight=len(batch))
 
     def on_validation_epoch_end(self) -> None:
         mae, mse = self.val_error.compute()  # already summed over ranks
-        self.log("val/mae", mae, prog_bar=True)
-        self.log("val/mse", mse)
+        values = {"val/mae": mae, "val/mse": mse, "val/loss": self.val_loss.compute()}
+        for key, value in values.items():  # for the callbacks (best.ckpt, early stopping, curves)
+            self.log(key, value, prog_bar=key == "val/mae", logger=False)
+        if self.logger is not None and not self.trainer.sanity_checking:
+            # MLflow at the global step (Lightning's own logging step lags it by one here)
+            self.logger.log_metrics({key: float(value) for key, value in values.items()}, step=self.global_step)
         self.val_error.reset()
+        self.val_loss.reset()
 
-    def configure_optimizers(self) -> torch.optim.Optimizer:
-        return self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
+    def configure_optimizers(self):
+        optimizer = self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
+        if self.schedule_factory is None:
+            return optimizer
+        if self.trainer.max_steps < 1:
+            raise ValueError("an lr schedule needs the step budget: set train.max_steps")
+        scheduler = self.schedule_factory(optimizer, total_steps=self.trainer.max_steps)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step", "frequency": 1}}
 
     def encoder_key(self) -> str | None:
         if self.network.image_encoder is None:
@@ -166,34 +217,44 @@ def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> Co
     return network
 
 
-class EpochCurves(Callback):
-    """Per-epoch train loss and validation metrics in curves.csv / curves.json (rank 0)."""
+class ValidationCurves(Callback):
+    """One row per validation check in curves.csv / curves.json (written by rank 0).
+
+    A row: global step, epoch, mean train loss over the steps since the previous
+    check, validation loss / MAE / MSE, and the lr of the next step. No wall-clock
+    fields, so the files repeat exactly. The rows travel in checkpoints, so a resumed
+    run continues the same table, and the final metrics are read from it.
+    """
 
     def __init__(self, folder: str | Path) -> None:
         self.folder = Path(folder)
         self.rows: list[dict] = []
         self._losses: list[float] = []
-        self._started = time.monotonic()
-
-    def on_train_epoch_start(self, trainer, pl_module) -> None:
-        self._losses = []
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         self._losses.append(float(outputs["loss"]))
 
-    def on_train_epoch_end(self, trainer, pl_module) -> None:
-        if not trainer.is_global_zero:
+    def on_validation_end(self, trainer, pl_module) -> None:
+        if trainer.sanity_checking:
             return
         metrics = trainer.callback_metrics
-        row = {"epoch": trainer.current_epoch, "step": trainer.global_step,
-               "train_loss": sum(self._losses) / max(len(self._losses), 1),
-               "val_mae": float(metrics["val/mae"]) if "val/mae" in metrics else None,
-               "val_mse": float(metrics["val/mse"]) if "val/mse" in metrics else None,
-               "elapsed_s": round(time.monotonic() - self._started, 3)}
-        self.rows.append(row)
+
+        def value(key):
+            return float(metrics[key]) if key in metrics else None
+
+        self.rows.append({"step": trainer.global_step, "epoch": trainer.current_epoch,
+                          "train_loss": math.fsum(self._losses) / len(self._losses) if self._losses else None,
+                          "val_loss": value("val/loss"), "val_mae": value("val/mae"), "val_mse": value("val/mse"),
+                          "lr": trainer.optimizers[0].param_groups[0]["lr"] if trainer.optimizers else None})
+        self._losses = []
+        if trainer.is_global_zero:
+            self._write()
+
+    def _write(self) -> None:
         write_json(self.folder / "curves.json", self.rows)
         with atomic_path(self.folder / "curves.csv") as tmp:
-            lines = [",".join(row)] + [",".join("" if v is None else str(v) for v in r.values()) for r in self.rows]
+            lines = [",".join(self.rows[0])] + [",".join("" if v is None else str(v) for v in r.values())
+                                                for r in self.rows]
             tmp.write_text("\n".join(lines) + "\n")
 
     def state_dict(self) -> dict:
@@ -203,6 +264,37 @@ class EpochCurves(Callback):
         self.rows, self._losses = list(state["rows"]), list(state["losses"])
 
 
+class ValidateLastStep(Callback):
+    """Validates the final step even when the budget is no multiple of the interval.
+
+    Lightning validates on a step where `should_stop` is set; setting it on the last
+    step (max_steps, or the last batch of max_epochs) ends fit there anyway.
+    """
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        last_epoch = trainer.max_epochs not in (None, -1) and trainer.current_epoch + 1 >= trainer.max_epochs
+        if (0 < trainer.max_steps <= trainer.global_step
+                or (last_epoch and trainer.fit_loop.epoch_loop.batch_progress.is_last_batch)):
+            trainer.should_stop = True
+
+
+class StepCheckpoint(ModelCheckpoint):
+    """last.ckpt every n steps, except on steps that get validated.
+
+    Those are saved after their check instead (by the validation-end writer): a
+    checkpoint from before the check would make a resumed run skip it.
+    """
+
+    def __init__(self, val_every_n_steps: int, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self.val_every_n_steps = val_every_n_steps
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if trainer.global_step % self.val_every_n_steps == 0 or trainer.should_stop:
+            return
+        super().on_train_batch_end(trainer, pl_module, outputs, batch, batch_idx)
+
+
 # ---------------------------------------------------------------------------- the stage
 
 
@@ -210,22 +302,27 @@ def train(cfg: DictConfig, extra_callbacks: Sequence[Callback] = ()) -> dict:
     """Trains `models[variant]` on the dataset; returns the final metrics.
 
     Resumes from last.ckpt when the checkpoints were made by the same recipe (model,
-    loss, optimizer, augmentation, data); the epoch and time budget may differ.
+    loss, optimizer, lr schedule and step budget, augmentation, data); the validation
+    interval, patience and epoch bound may differ.
     """
     _check_inputs(cfg)
-    L.seed_everything(cfg.train.seed, workers=True)
-    network = _network(cfg)
-    datamodule = _datamodule(cfg, network)
-    module = CostmapModule(network, instantiate(cfg.loss), instantiate(cfg.train.optimizer))
-    paths = run_paths(cfg)
-    fingerprint = _run_fingerprint(cfg, datamodule)
-    resume_ckpt, run_id = _resume_point(paths.checkpoints, fingerprint)
-    logger = _logger(cfg, network, datamodule, run_id)
     with _torch_flags_restored():
+        _fix_threads(cfg.train.get("num_threads"))
+        L.seed_everything(cfg.train.seed, workers=True)
+        network = _network(cfg)
+        datamodule = _datamodule(cfg, network)
+        label_mean = datamodule.train_label_mean()
+        network.head.start_at(label_mean)  # step 0 predicts the best constant, not sigmoid(~0) = 0.5
+        module = CostmapModule(network, instantiate(cfg.loss), instantiate(cfg.train.optimizer),
+                               instantiate(cfg.train.get("lr_schedule")))
+        paths = run_paths(cfg)
+        fingerprint = _run_fingerprint(cfg, datamodule)
+        resume_ckpt, run_id = _resume_point(paths.checkpoints, fingerprint)
+        logger = _logger(cfg, network, datamodule, run_id)
         trainer = _trainer(cfg, paths, _callbacks(cfg, paths) + list(extra_callbacks), logger)
         _start_run(cfg, trainer, logger, paths, fingerprint, resumed=resume_ckpt is not None)
         trainer.fit(module, datamodule=datamodule, ckpt_path=resume_ckpt)
-    return _finish(cfg, paths, trainer, module, datamodule, logger)
+        return _finish(cfg, paths, trainer, module, datamodule, logger, label_mean)
 
 
 class RunPaths(NamedTuple):
@@ -255,9 +352,25 @@ def variant_model_config(cfg: DictConfig) -> DictConfig:
 
 
 def _check_inputs(cfg: DictConfig) -> None:
-    """Bad variant or dataset: one line now, before building anything."""
+    """Bad variant, dataset or budget: one line now, before building anything."""
     variant_model_config(cfg)
     read_index(Path(cfg.datamodule.dataset_dir))
+    for key in ("max_steps", "val_every_n_steps", "checkpoint_every_n_steps"):
+        value = cfg.train.get(key)
+        if not isinstance(value, int) or value < 1:
+            raise InputError("config", f"train.{key} must be a positive number of optimiser steps, got {value!r}")
+
+
+def _fix_threads(num_threads: int | None) -> None:
+    """torch's CPU thread count from config: reductions split by thread, so it sets the bits."""
+    if num_threads is None:
+        return
+    torch.set_num_threads(num_threads)
+    if torch.get_num_interop_threads() != num_threads:
+        try:  # allowed once per process, before any inter-op work; it does not change results
+            torch.set_num_interop_threads(num_threads)
+        except RuntimeError:
+            log.debug("inter-op threads stay at %d", torch.get_num_interop_threads())
 
 
 def _network(cfg: DictConfig) -> CostmapNet:
@@ -275,8 +388,9 @@ def _datamodule(cfg: DictConfig, network: CostmapNet) -> CostmapDataModule:
 
 
 def _run_fingerprint(cfg: DictConfig, datamodule: CostmapDataModule) -> str:
-    """What a checkpoint depends on: all of cfg.train but the budget and where files go."""
-    not_recipe = {"max_epochs", "max_time_s", "patience_epochs", "figure_frames",
+    """What a checkpoint depends on: all of cfg.train but when to validate or stop early and
+    where files go. max_steps is recipe: the lr schedule decays over it."""
+    not_recipe = {"max_epochs", "val_every_n_steps", "patience_checks", "figure_frames",
                   "models_dir", "metrics_dir", "figures_dir"}
 
     def plain(node):  # resolved inside cfg, where its interpolations point
@@ -318,37 +432,45 @@ def _logger(cfg: DictConfig, network: CostmapNet, datamodule: CostmapDataModule,
 
 
 def _callbacks(cfg: DictConfig, paths: RunPaths) -> list[Callback]:
-    # last.ckpt comes from two unmonitored writers (every epoch, every n steps), not
-    # from save_last, which Lightning 2.6 skips in epochs that set no new best. No
-    # version counter: both must overwrite the one file.
+    # best.ckpt is the first ModelCheckpoint: trainer.checkpoint_callback. last.ckpt
+    # comes from two unmonitored writers (after every validation check, and every n
+    # steps in between), not from save_last, which Lightning 2.6 skips on checks that
+    # set no new best. No version counter: both must overwrite the one file.
     best = ModelCheckpoint(dirpath=paths.checkpoints, filename="best", monitor="val/mae", mode="min",
                            save_top_k=1, auto_insert_metric_name=False, enable_version_counter=False)
-    latest = [ModelCheckpoint(dirpath=paths.checkpoints, filename="last", save_top_k=1, enable_version_counter=False,
-                              **trigger)
-              for trigger in ({"every_n_epochs": 1},
-                              {"every_n_train_steps": cfg.train.checkpoint_every_n_steps})]
-    stop = EarlyStopping(monitor="val/mae", mode="min", patience=cfg.train.patience_epochs, check_finite=True)
-    return [best, *latest, stop, EpochCurves(paths.output)]
+    after_check = ModelCheckpoint(dirpath=paths.checkpoints, filename="last", save_top_k=1,
+                                  enable_version_counter=False, every_n_epochs=1)  # on validation end
+    between = StepCheckpoint(cfg.train.val_every_n_steps, dirpath=paths.checkpoints, filename="last", save_top_k=1,
+                             enable_version_counter=False, every_n_train_steps=cfg.train.checkpoint_every_n_steps)
+    callbacks = [best, after_check, between, ValidateLastStep(), ValidationCurves(paths.output),
+                 LearningRateMonitor(logging_interval="step")]
+    if cfg.train.get("patience_checks") is not None:  # counts validation checks, not epochs
+        callbacks.append(EarlyStopping(monitor="val/mae", mode="min", patience=cfg.train.patience_checks,
+                                       check_finite=True))
+    return callbacks
 
 
 def _trainer(cfg: DictConfig, paths: RunPaths, callbacks: list[Callback], logger: MLFlowLogger) -> L.Trainer:
-    max_time = None if cfg.train.max_time_s is None else timedelta(seconds=cfg.train.max_time_s)
+    # check_val_every_n_epoch=None: val_check_interval counts steps across epochs.
     # use_distributed_sampler=False: EpochSampler already shards by rank (and resumes).
-    return instantiate(cfg.trainer, max_epochs=cfg.train.max_epochs, max_time=max_time,
+    return instantiate(cfg.trainer, max_steps=cfg.train.max_steps, max_epochs=cfg.train.get("max_epochs"),
+                       val_check_interval=cfg.train.val_every_n_steps, check_val_every_n_epoch=None,
                        callbacks=callbacks, logger=logger, default_root_dir=paths.output,
                        use_distributed_sampler=False)
 
 
 @contextmanager
 def _torch_flags_restored() -> Iterator[None]:
-    # Trainer(deterministic=True) switches torch's global flags; hand them back.
+    # Trainer(deterministic=True) switches torch's global flags, _fix_threads the
+    # thread count; hand them back.
     saved = (torch.are_deterministic_algorithms_enabled(), torch.backends.cudnn.benchmark,
-             torch.backends.cudnn.deterministic)
+             torch.backends.cudnn.deterministic, torch.get_num_threads())
     try:
         yield
     finally:
         torch.use_deterministic_algorithms(saved[0])
-        torch.backends.cudnn.benchmark, torch.backends.cudnn.deterministic = saved[1:]
+        torch.backends.cudnn.benchmark, torch.backends.cudnn.deterministic = saved[1:3]
+        torch.set_num_threads(saved[3])
 
 
 def _start_run(cfg: DictConfig, trainer: L.Trainer, logger: MLFlowLogger, paths: RunPaths,
@@ -357,7 +479,7 @@ def _start_run(cfg: DictConfig, trainer: L.Trainer, logger: MLFlowLogger, paths:
     if not trainer.is_global_zero:
         return
     write_json(paths.checkpoints / RUN_STATE, {"fingerprint": fingerprint, "mlflow_run_id": logger.run_id})
-    if not resumed:  # MLflow refuses to change a logged param, and the budget may change
+    if not resumed:  # MLflow refuses to change a logged param, and the val interval may change
         logger.log_hyperparams(flatten(cfg))
         logger.experiment.log_text(logger.run_id, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
 
@@ -372,14 +494,27 @@ def _relative(path: str) -> str:
         return path
 
 
-def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: CostmapModule,
-            datamodule: CostmapDataModule, logger: MLFlowLogger) -> dict:
+def final_metrics(trainer: L.Trainer, label_mean: float) -> dict:
+    """The metrics file: the last validation check, the best one, the budget used.
+
+    Read from the curves and checkpoint state (both restored on resume), not from
+    callback_metrics, which a resumed run that has nothing left to train lacks.
+    """
     best = trainer.checkpoint_callback
-    wanted = ("train/loss_epoch", "val/loss", "val/mae", "val/mse")
-    metrics = {k: float(trainer.callback_metrics[k]) for k in wanted if k in trainer.callback_metrics}
-    metrics.update(best_val_mae=None if best.best_model_score is None else float(best.best_model_score),
-                   epochs=trainer.current_epoch, global_step=trainer.global_step,
-                   best_checkpoint=_relative(best.best_model_path), mlflow_run_id=logger.run_id)
+    rows = next(c for c in trainer.callbacks if isinstance(c, ValidationCurves)).rows
+    last = rows[-1] if rows else {}
+    best_score = None if best.best_model_score is None else float(best.best_model_score)
+    best_steps = [r["step"] for r in rows if r["val_mae"] == best_score]
+    return {"train/loss": last.get("train_loss"), "val/loss": last.get("val_loss"), "val/mae": last.get("val_mae"),
+            "val/mse": last.get("val_mse"), "best_val_mae": best_score, "best_step": best_steps[0] if best_steps else None,
+            "validation_checks": len(rows), "epochs": trainer.current_epoch, "global_step": trainer.global_step,
+            "train_label_mean": label_mean, "best_checkpoint": _relative(best.best_model_path)}
+
+
+def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: CostmapModule,
+            datamodule: CostmapDataModule, logger: MLFlowLogger, label_mean: float) -> dict:
+    best = trainer.checkpoint_callback
+    metrics = final_metrics(trainer, label_mean)
     if not trainer.is_global_zero:
         return metrics
     figure = _costmap_figure(cfg, paths, module, datamodule, best.best_model_path)

@@ -357,11 +357,15 @@ def overrides(root: Path, *extra: str) -> list[str]:
             *extra]
 
 
+# Single-scan frames, as before accumulation: the tests below check one scan's numbers.
+SINGLE_SCAN = "dataset.accumulate.window_m=0"
+
+
 @pytest.fixture(scope="module")
 def world(tmp_path_factory):
     root = tmp_path_factory.mktemp("world")
     truth = write_world(root)
-    cfg = compose(overrides(root))
+    cfg = compose(overrides(root, SINGLE_SCAN))
     summary = run_dataset_stage(cfg)
     return root, cfg, truth, summary
 
@@ -474,10 +478,16 @@ def _tree_bytes(folder: Path) -> dict[str, str]:
 
 def test_same_inputs_give_byte_identical_shards(world, tmp_path):
     root, cfg, _, _ = world
-    again = compose(overrides(root, f"dataset.out_dir={tmp_path}/again", f"dataset.metrics_path={tmp_path}/m.json"))
-    build_dataset(again)
+    # window_m = 0 is the single-scan dataset whatever the other accumulate keys say.
+    again = compose(overrides(root, SINGLE_SCAN, "dataset.accumulate.voxel_m=1.0",
+                              "dataset.accumulate.scan_spacing_m=0.01", f"dataset.out_dir={tmp_path}/again",
+                              f"dataset.metrics_path={tmp_path}/m.json"))
+    summary = build_dataset(again)
     first, second = _tree_bytes(Path(cfg.dataset.out_dir)), _tree_bytes(tmp_path / "again")
     assert first == second and "index.json" in first and len(first) > 5
+    # The index the builder wrote before accumulation existed: no accumulate entry.
+    assert "accumulate" not in json.loads((tmp_path / "again/index.json").read_text())["metadata"]["dataset"]
+    assert summary["past_scans_per_frame"] == 0 and summary["points_voxel_merged_fraction"] == 0
 
 
 def test_stride_and_point_cap(world, tmp_path):
@@ -488,6 +498,111 @@ def test_stride_and_point_cap(world, tmp_path):
     # scans 0, 3, 6, ... of each bag: 7 of 20, 5 of 15 (minus 0 and 3: before the val poses), 5 of 15
     assert summary["frames"] == {"train": 7, "val": 3, "test": 5, "total": 15}
     assert summary["points_per_frame"]["max"] == 200 and summary["points_capped_fraction"] > 0
+
+
+# ---- accumulated frames ----------------------------------------------------------------------
+
+# At 2 m/s and 10 Hz scans are 0.2 m apart: a 0.9 m window holds the last 4 scans.
+WINDOW_M, PAST_SCANS = 0.9, 4
+
+
+@pytest.fixture(scope="module")
+def accumulated(world):
+    root = world[0]
+    out = root / "accumulated"
+    cfg = compose(overrides(root, f"dataset.accumulate.window_m={WINDOW_M}", f"dataset.out_dir={out}/dataset",
+                            f"dataset.metrics_path={out}/dataset.json"))
+    return cfg, build_dataset(cfg)
+
+
+def _by_id(cfg) -> dict:
+    return {frame.meta.frame_id: frame for frame in _frames(cfg)[1]}
+
+
+def test_accumulated_frames_hold_their_scan_and_past_points_on_true_ray_hits(world, accumulated):
+    _, single_cfg, truth, _ = world
+    cfg, _ = accumulated
+    grid = BevGrid.from_mapping(cfg.bev)
+    single, worst_m, n_past = _by_id(single_cfg), 0.0, 0
+    for frame_id, frame in _by_id(cfg).items():
+        own = single[frame_id].points
+        # The frame's own scan stays as the single-scan dataset has it, first.
+        np.testing.assert_array_equal(frame.points[:len(own)], own)
+        scans = truth[frame.meta.route_id]
+        past = [stamp for stamp in scans
+                if 0 < frame.meta.stamp_ns - stamp <= PAST_SCANS * S / LIDAR_HZ + S // 100]
+        past_xyz = _world_points(frame)[len(own):]
+        n_past += len(past_xyz)
+        if len(past_xyz):
+            distance_m, _ = cKDTree(np.concatenate([scans[t] for t in past])).query(past_xyz)
+            worst_m = max(worst_m, float(distance_m.max()))
+        assert inside_grid_box(frame.points[:, :3].astype(np.float64), grid).all()
+    # Moved with the wrong pose (e.g. the current one), a point 0.2 m per scan off.
+    assert n_past > 10_000 and worst_m < 2e-3
+
+
+def test_past_points_keep_the_paint_their_own_camera_frame_saw(world, accumulated):
+    single = _by_id(world[1])
+    errors, valid = [], []
+    for frame_id, frame in _by_id(accumulated[0]).items():
+        past = frame.points[len(single[frame_id].points):]
+        ok = past[:, 6] == 1.0
+        assert np.all(past[~ok, 3:6] == 0.0)
+        world_xy = _world_points(frame)[len(single[frame_id].points):][ok, :2]
+        errors.append(np.abs(past[ok, 3:5] - paint_rgb(world_xy[:, 0], world_xy[:, 1])[:, :2]))
+        valid.append(ok)
+    errors, valid = np.concatenate(errors), np.concatenate(valid)
+    assert 0.1 < valid.mean() < 0.9
+    assert np.median(errors) < 0.004 and np.percentile(errors, 95) < 0.012  # as for the scan's own points
+
+
+def test_every_frame_merges_the_scans_of_its_window(accumulated):
+    _, summary = accumulated
+    # min(k, 4) past scans for the k-th usable scan of a bag: train 20 frames 0+1+2+3+16*4 = 70,
+    # val 9 (from 0.6 s, the first pose at 0.55 s) 6+5*4 = 26, test 15 6+11*4 = 50: 146 / 44.
+    assert summary["frames"]["total"] == 44 and summary["past_scans_per_frame"] == round(146 / 44, 2)
+    assert 0.3 < summary["past_point_fraction"] < 0.9 and summary["points_voxel_merged_fraction"] > 0.1
+
+
+def test_strided_out_scans_still_serve_as_past_scans(world, tmp_path):
+    cfg = compose(overrides(world[0], f"dataset.accumulate.window_m={WINDOW_M}", "dataset.lidar_stride=2",
+                            f"dataset.out_dir={tmp_path}/d", f"dataset.metrics_path={tmp_path}/m.json"))
+    summary = build_dataset(cfg)
+    # Frames at scans 0, 2, 4, ...: train 10 frames 0+2+8*4 = 34, val 5 (scans 6-14) 0+2+3*4 = 14,
+    # test 8 0+2+6*4 = 26: 74 / 23. Without the strided-out scans it would be 2 past scans at most.
+    assert summary["frames"]["total"] == 23 and summary["past_scans_per_frame"] == round(74 / 23, 2)
+
+
+def test_observed_fraction_is_the_share_of_labelled_cells_with_a_point(world, accumulated):
+    from marstrav.labels.bev import observed_cells
+
+    _, single_cfg, _, single_summary = world
+    cfg, summary = accumulated
+    grid = BevGrid.from_mapping(cfg.bev)
+    behind = grid.centres_x_m() < 0
+    for frames_cfg, fractions in ((single_cfg, single_summary["observed_fraction"]),
+                                  (cfg, summary["observed_fraction"])):
+        seen, labelled, seen_behind, labelled_behind = 0, 0, 0, 0
+        for frame in _frames(frames_cfg)[1]:
+            hit = frame.mask & observed_cells(frame.points, grid)
+            seen, labelled = seen + hit.sum(), labelled + frame.mask.sum()
+            seen_behind, labelled_behind = seen_behind + hit[behind].sum(), labelled_behind + frame.mask[behind].sum()
+        assert fractions["total"] == round(seen / labelled, 6)
+        assert fractions["behind_x_lt_0m"] == round(seen_behind / labelled_behind, 6)
+    # The painted world's LiDAR sees most cells in one scan; the last 4 scans fill many of the rest.
+    single, merged = single_summary["observed_fraction"], summary["observed_fraction"]
+    assert merged["total"] > single["total"] + 0.1 and merged["behind_x_lt_0m"] > single["behind_x_lt_0m"]
+
+
+def test_accumulated_builds_are_byte_identical_and_record_their_window(world, accumulated, tmp_path):
+    cfg, _ = accumulated
+    again = compose(overrides(world[0], f"dataset.accumulate.window_m={WINDOW_M}", f"dataset.out_dir={tmp_path}/a",
+                              f"dataset.metrics_path={tmp_path}/m.json"))
+    build_dataset(again)
+    assert _tree_bytes(Path(cfg.dataset.out_dir)) == _tree_bytes(tmp_path / "a")
+    metadata = json.loads((tmp_path / "a/index.json").read_text())["metadata"]["dataset"]
+    assert metadata["accumulate"] == {"window_m": WINDOW_M, "scan_spacing_m": 0.1, "voxel_m": 0.1,
+                                      "odometer_bandwidth_s": 2.0}
 
 
 # ---- bad inputs --------------------------------------------------------------------------------

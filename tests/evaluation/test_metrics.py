@@ -1,6 +1,7 @@
 """Pooled cell metrics, groups, accumulated route TC and the (paired) bootstrap, by hand."""
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -9,8 +10,10 @@ from omegaconf import OmegaConf
 from marstrav.bev_grid import BevGrid
 from marstrav.config import CONF_DIR, compose
 from marstrav.evaluation.metrics import (BootstrapConfig, ErrorAccumulator, ErrorSums, accumulated_route_tc,
-                                         bootstrap_interval, error_sums, paired_bootstrap_delta, pooled_error,
-                                         resample_counts)
+                                         bootstrap_interval, error_sums, observed_masks, paired_bootstrap_delta,
+                                         pooled_error, resample_counts)
+from marstrav.evaluation.stage import RowAccumulators
+from marstrav.reporting.tables import RowResult
 
 
 def two_frames():
@@ -52,6 +55,45 @@ def test_metrics_per_group_and_streamed_batches_agree():
     accumulator.add(predicted[1:], label[1:], mask[1:], ["plains"])
     by_terrain = accumulator.sums().per_key()
     assert by_terrain["plains"].mae == pytest.approx(0.15) and by_terrain["plains"].n_cells == 4
+
+
+def test_observed_cell_metrics_by_hand():
+    """two_frames() on a 2 x 2 grid of 0.2 m cells, scored on all and on observed labelled cells."""
+    predicted, label, mask = two_frames()
+    grid = BevGrid(x_min_m=0.0, x_max_m=0.4, y_min_m=0.0, y_max_m=0.4, cell_size_m=0.2)
+    # (B, N, 6) padded clouds. Frame 0: one point, in its unlabelled cell (0, 1). Frame 1: points in
+    # cells (0, 1) and (1, 0); cell (0, 0) gets only a padding point and one above z_max (3 m): unobserved.
+    points = np.zeros((2, 4, 6), np.float32)
+    valid = np.zeros((2, 4), bool)
+    points[0, 0, :3], valid[0, 0] = (0.1, 0.3, 0.0), True
+    points[1, :3, :3], valid[1, :3] = [(0.05, 0.25, 0.0), (0.3, 0.1, 0.1), (0.1, 0.1, 5.0)], True
+    points[1, 3, :3] = (0.1, 0.1, 0.0)  # padding
+    observed = observed_masks(points, valid, grid)
+    assert observed.tolist() == [[[False, True], [False, False]], [[False, True], [True, False]]]
+    # Row "worse": frame 1's labelled but unobserved cell (0, 0) errs by 0.3 instead of 0.
+    worse = predicted.copy()
+    worse[1, 0, 0] = 0.8
+    metas = [SimpleNamespace(base_route_id="a", speed_mps=0.5, terrain="plains"),
+             SimpleNamespace(base_route_id="b", speed_mps=1.0, terrain="plains")]
+    accumulators = RowAccumulators(("full", "worse"))
+    for row, values in (("full", predicted), ("worse", worse)):
+        accumulators.add(row, values, label, mask, observed, metas, "base_route_id")
+    config = BootstrapConfig(n_boot=50)
+    full_all, full_observed = (accumulators.by_unit["full"].sums(), accumulators.by_unit_observed["full"].sums())
+    # All labelled cells: |e| = 0.4; 0, 0.1, 0.1 -> MAE 0.6 / 4 = 0.15. Observed: frame 0 has none,
+    # frame 1 keeps (0, 1) and (1, 0): |e| = 0.1, 0.1 -> MAE 0.1, MSE 0.01 over 2 cells.
+    assert full_all.pooled() == pytest.approx(pooled_error(predicted, label, mask))
+    assert full_all.pooled().mae == pytest.approx(0.15)
+    assert full_observed.pooled().mae == pytest.approx(0.1) and full_observed.pooled().mse == pytest.approx(0.01)
+    assert full_observed.n_cells.tolist() == [0, 2]  # routes a, b
+    worse_all = RowResult.from_error_sums(accumulators.by_unit["worse"].sums(), full_all, config)
+    worse_observed = RowResult.from_error_sums(accumulators.by_unit_observed["worse"].sums(), full_observed, config)
+    # All cells: MAE (0.4 + 0.3 + 0.1 + 0.1) / 4 = 0.225, ΔMAE +0.075; observed cells: unchanged, ΔMAE 0.
+    assert worse_all.mae == pytest.approx(0.225) and worse_all.delta_mae == pytest.approx(0.075)
+    assert (worse_observed.mae, worse_observed.delta_mae) == (pytest.approx(0.1), 0.0)
+    assert worse_observed.delta_mae_ci == (0.0, 0.0) and worse_observed.n_routes == 1
+    # The speed and terrain groups stay on all labelled cells.
+    assert accumulators.by_speed["worse"].sums().per_key()[1.0].mae == pytest.approx(0.5 / 3)
 
 
 def test_error_sums_round_trip_through_json():

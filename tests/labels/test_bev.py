@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from marstrav.labels.bev import BevGrid, bev_centres_in_world, bev_label
+from marstrav.labels.bev import BevGrid, bev_centres_in_world, bev_label, observed_cells
 from marstrav.labels.bgk import BGKConfig, GridGeometry, TCMap, interpolate_tc_grid
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -107,3 +107,38 @@ def test_bad_grid_and_sampling():
         bev_label(_hand_map(), (0.0, 0.0, 0.0), GRID, sampling="cubic")
     crop = yaml.safe_load((ROOT / "conf" / "labels" / "default.yaml").read_text())["crop"]
     bev_label(_hand_map(), (2.0, 2.0, 0.0), GRID, **crop)
+
+
+def test_observed_cells_bins_points_as_the_pillars_do():
+    # GRID: 1 m cells, x and y in [-1.5, 1.5), z in [-3, 3). Cell (i, j) holds x in
+    # [-1.5 + i, -0.5 + i): (-1.5, -1.5) is cell (0, 0), (1.49, 0.0) is (2, 1),
+    # (0.0, 1.2) is (1, 2). Out: x = 1.5 (the box is half open), z = 3.0, and NaN.
+    points = np.array([[-1.5, -1.5, 0.0], [1.49, 0.0, 0.0], [0.0, 1.2, -2.9], [0.1, 1.3, 0.0],
+                       [1.5, 0.0, 0.0], [0.0, 0.0, 3.0], [np.nan, 0.0, 0.0]], dtype=np.float32)
+    expected = np.zeros((3, 3), bool)
+    expected[0, 0] = expected[2, 1] = expected[1, 2] = True
+    np.testing.assert_array_equal(observed_cells(points, GRID), expected)
+    # x, y only: no z box, so (0, 0, 3.0) now observes the centre cell (1, 1).
+    expected[1, 1] = True
+    np.testing.assert_array_equal(observed_cells(points[:, :2], GRID), expected)
+    assert not observed_cells(np.zeros((0, 3)), GRID).any()
+
+
+def test_observed_cells_are_the_cells_the_pillar_net_makes_pillars_of():
+    import torch
+
+    from marstrav.models.pillars import PillarFeatureNet
+
+    grid = BevGrid(x_min_m=-2.0, x_max_m=18.0, y_min_m=-10.0, y_max_m=10.0, z_min_m=-3.0, z_max_m=3.0,
+                   cell_size_m=0.2)
+    rng = np.random.default_rng(0)
+    # Points across and just beyond the box, a quarter of them on cell edges (k * 0.2 m).
+    points = rng.uniform([-3, -11, -4], [19, 11, 4], size=(4000, 3)).astype(np.float32)
+    points[::4, :2] = (np.round(points[::4, :2] / 0.2) * 0.2).astype(np.float32)
+    cells = PillarFeatureNet(grid, use_color=False).point_features(
+        torch.from_numpy(points)[None], torch.ones(1, len(points), dtype=torch.bool)).flat_cell_index.numpy()
+    pillars = np.zeros(grid.num_cells_x * grid.num_cells_y, bool)
+    pillars[cells] = True
+    observed = observed_cells(points, grid)
+    assert 1000 < observed.sum() < 4000
+    np.testing.assert_array_equal(observed.ravel(), pillars)

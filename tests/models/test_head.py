@@ -2,6 +2,7 @@
 
 import math
 
+import pytest
 import torch
 
 from marstrav.models.head import CostmapHead, merge_pyramid
@@ -43,3 +44,18 @@ def test_costmap_in_unit_range_at_grid_size_and_every_level_reaches_it():
     assert costmap.min() >= 0.0 and costmap.max() <= 1.0
     costmap.sum().backward()
     assert all(level.grad.abs().sum() > 0 for level in features)
+
+
+def test_start_at_the_train_mean_zeroes_the_output_weights_and_sets_the_logit_bias():
+    torch.manual_seed(0)
+    head = CostmapHead(in_channels=8, output_shape=(12, 9))
+    reduce_before = head.reduce.weight.clone()
+    head.start_at(0.25)
+    # logit(0.25) = log(0.25 / 0.75) = -log 3 = -1.0986
+    assert head.predict.bias.item() == pytest.approx(-1.0986123, abs=1e-6)
+    assert not head.predict.weight.any()
+    assert torch.equal(head.reduce.weight, reduce_before)  # the hidden layer keeps its random init
+    features = [torch.randn(3, 8, s, s) * 10 for s in (6, 3, 2, 1)]
+    torch.testing.assert_close(head(features), torch.full((3, 12, 9), 0.25))
+    head.start_at(0.0)  # a split labelled all zero: a finite bias, output ~0
+    assert math.isfinite(head.predict.bias.item()) and head(features).max() < 1e-5

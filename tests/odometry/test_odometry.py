@@ -106,10 +106,11 @@ def test_level_rotation_recovers_roll_and_pitch_with_zero_yaw():
 
 
 def test_kiss_config_overrides_and_derives_voxel_size():
-    kiss = kiss_config(OdometryConfig(max_range_m=30.0, min_range_m=1.0, deskew=False))
+    kiss = kiss_config(OdometryConfig(max_range_m=30.0, min_range_m=1.0, deskew=False, voxel_size_m=None))
     assert (kiss.data.max_range, kiss.data.min_range, kiss.data.deskew) == (30.0, 1.0, False)
     assert kiss.mapping.voxel_size == pytest.approx(0.3)
     assert kiss_config(OdometryConfig(voxel_size_m=0.25)).mapping.voxel_size == 0.25
+    assert kiss_config(OdometryConfig()).mapping.voxel_size == 0.6  # the default (README, "Odometry settings")
 
 
 # ---- config and source choice --------------------------------------------------------

@@ -98,3 +98,36 @@ def test_missing_rows_are_not_testable():
     assert found["Point colour adds little (removing it does not hurt)"] is Outcome.NOT_TESTABLE
     assert found["The learned full model beats both baselines"] is Outcome.NOT_TESTABLE
     assert "row not run: Constant predictor (ours), Geometric costmap (ours)" in findings_paragraph(res)
+
+
+def with_observed(all_cells, observed_cells):
+    res = results(all_cells)
+    return AblationResults(res.rows, True, observed_rows=results(observed_cells).rows)
+
+
+def test_a_verdict_that_differs_on_observed_cells_gets_one_sentence():
+    # On observed cells sparse improves (REVERSED's -0.01); everything else as on all cells.
+    res = with_observed(PAPER_LIKE, {**PAPER_LIKE, "sparse_pointcloud": -0.01})
+    assert outcomes(res) == [Outcome.HOLDS] * 6  # the verdicts stay those of all cells
+    text = findings_paragraph(res)
+    assert text.endswith(
+        "On the observed cells alone (labelled cells holding a LiDAR point of the clean frame) the verdict differs: "
+        "Sparse points hurt most: does not hold (Sparse Point Cloud (test) ΔMAE -0.0100 [-0.0120, -0.0080]), "
+        "against holds on all cells.")
+    assert text.count("On the observed cells alone") == 1
+    both = findings_paragraph(with_observed(PAPER_LIKE, {**PAPER_LIKE, "sparse_pointcloud": -0.01,
+                                                         "constant": -0.01}))
+    assert ("; The learned full model beats both baselines: does not hold (Constant predictor (ours) ΔMAE -0.0100 "
+            "[-0.0120, -0.0080], Geometric costmap (ours) ΔMAE +0.0200 [+0.0180, +0.0220]), against holds on all "
+            "cells.") in both
+
+
+def test_no_observed_sentence_when_the_verdicts_agree_or_are_missing():
+    assert "observed cells" not in findings_paragraph(with_observed(PAPER_LIKE, PAPER_LIKE))
+    assert "observed cells" not in findings_paragraph(results(PAPER_LIKE))
+
+
+def test_every_claim_names_the_rows_that_decide_it():
+    from marstrav.reporting.findings import CLAIM_ROWS
+
+    assert [f.claim for f in paper_findings(results(PAPER_LIKE))] == list(CLAIM_ROWS) == list(CLAIMS)

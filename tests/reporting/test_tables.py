@@ -1,7 +1,9 @@
 """The ablation table: the paper's rows and numbers, our intervals, JSON and file output."""
 
 import csv
+import dataclasses
 import io
+import json
 
 import numpy as np
 import pytest
@@ -21,14 +23,24 @@ def route_sums(level, n_routes=8, seed=0):
     return ErrorSums(tuple(f"r{r}" for r in range(n_routes)), per_route * n_cells, per_route**2 * n_cells, n_cells)
 
 
-def results(pretrained=True, levels=None):
+def results(pretrained=True, levels=None, observed_offset=-0.02):
+    """Observed-cell rows: every level shifted by `observed_offset`, on 8 fewer cells a route."""
     levels = levels or {"full": 0.06, "no_color": 0.061, "no_image_encoder": 0.06, "occluded_image": 0.06,
                         "sparse_pointcloud": 0.08, "noisy_inputs": 0.07, "constant": 0.15, "geometric": 0.10}
     config = BootstrapConfig(n_boot=200)
     full = route_sums(levels["full"])
     rows = {k: RowResult.from_error_sums(route_sums(v), full, config) for k, v in levels.items()}
+    full_observed = observed_sums(levels["full"] + observed_offset)
+    observed = {k: RowResult.from_error_sums(observed_sums(v + observed_offset), full_observed, config)
+                for k, v in levels.items()}
     return AblationResults(rows, pretrained, config, {"occlusion_fraction": 0.25}, True,
-                           {"train": 100.0, "evaluate": 20.0}, ("route-level accumulated TC: see metrics",))
+                           {"train": 100.0, "evaluate": 20.0}, ("route-level accumulated TC: see metrics",), observed)
+
+
+def observed_sums(level):
+    sums = route_sums(level)
+    n_cells = sums.n_cells - 8
+    return ErrorSums(sums.keys, sums.sum_abs / sums.n_cells * n_cells, sums.sum_sq / sums.n_cells * n_cells, n_cells)
 
 
 def test_the_paper_constant_holds_the_table_of_the_paper():
@@ -74,7 +86,15 @@ def test_row_result_of_the_full_model_has_a_zero_delta():
 def test_results_round_trip_through_json(tmp_path):
     original = results(pretrained=False)
     path = original.to_json(tmp_path / "ablation.json")
+    # Durations are run-specific: not in ablation.json, read back from the evaluate.json beside it.
+    assert "stage_durations_s" not in path.read_text() and "rows_observed_cells" in path.read_text()
+    assert AblationResults.from_json(path) == dataclasses.replace(original, stage_durations_s={})
+    (tmp_path / "evaluate.json").write_text(json.dumps({"stage_durations_s": original.stage_durations_s}))
     assert AblationResults.from_json(path) == original
+    back = AblationResults.from_json(path)
+    assert back.observed_rows["sparse_pointcloud"].n_cells == back.rows["sparse_pointcloud"].n_cells - 8 * 8
+    with pytest.raises(ValueError, match="format_version 1, expected 2"):
+        AblationResults.from_dict({**original.to_dict(), "format_version": 1})
     with pytest.raises(ValueError, match="unknown rows"):
         AblationResults.from_dict({**original.to_dict(), "rows": {"bogus": original.rows["full"].to_dict()}})
 
@@ -93,20 +113,56 @@ def test_report_files_are_written_with_table_findings_and_notes(tmp_path):
 
 
 def test_write_report_adds_the_evaluate_duration_to_the_stage_sum(tmp_path):
-    import dataclasses
-    import json
-
     from omegaconf import OmegaConf
 
     from marstrav.reporting.report import write_report
 
     metrics = tmp_path / "reports" / "metrics"
     metrics.mkdir(parents=True)
-    dataclasses.replace(results(), stage_durations_s={"simulate": 300.0, "train": 100.0}).to_json(
-        metrics / "ablation.json")
-    (metrics / "evaluate.json").write_text(json.dumps({"duration_s": 45.0, "groups": {}}))
+    results().to_json(metrics / "ablation.json")
+    # The evaluate stage stores the earlier stages' durations beside its own, not in ablation.json.
+    (metrics / "evaluate.json").write_text(json.dumps({"duration_s": 45.0, "groups": {},
+                                                       "stage_durations_s": {"simulate": 300.0, "train": 100.0}}))
     cfg = OmegaConf.create({"paths": {"reports": str(tmp_path / "reports"), "figures": str(tmp_path / "figures")},
                             "train": {"models_dir": str(tmp_path / "models")}, "eval": {"findings": {}}})
     write_report(cfg)
     text = (tmp_path / "reports" / "ablation.md").read_text()
     assert "simulate 300 s, train 100 s, evaluate 45 s; total 445 s." in text
+
+
+def test_observed_cell_columns_in_the_table_and_the_csv():
+    res = results()
+    lines = markdown_table(res).splitlines()
+    header = [c.strip() for c in lines[0].split("|")[1:-1]]
+    assert header[7:] == ["MAE (observed) [95% CI]", "ΔMAE (observed) [paired 95% CI]"]
+    for line, key in zip(lines[2:], ROW_LABELS):
+        cells = [c.strip() for c in line.split("|")[1:-1]]
+        observed = res.observed_rows[key]
+        assert cells[7] == f"{observed.mae:.4f} [{observed.mae_ci[0]:.4f}, {observed.mae_ci[1]:.4f}]"
+        assert cells[8] == ("reference" if key == "full" else f"{observed.delta_mae:+.4f} "
+                            f"[{observed.delta_mae_ci[0]:+.4f}, {observed.delta_mae_ci[1]:+.4f}]")
+    # Observed levels are the all-cell levels - 0.02: sparse 0.06 on observed cells, ΔMAE about +0.02 both ways.
+    sparse = [c.strip() for c in lines[6].split("|")[1:-1]]
+    assert sparse[7].startswith("0.06") and sparse[8].startswith("+0.02")
+    without = markdown_table(dataclasses.replace(res, observed_rows={})).splitlines()
+    assert without[2].endswith("| — | — |")
+    table = list(csv.DictReader(io.StringIO(csv_table(res))))
+    assert list(table[0])[:19] == ["row", "experiment", "mae", "mae_low", "mae_high", "mse", "mse_low", "mse_high",
+                                   "paper_mae", "paper_mse", "delta_mae", "delta_mae_low", "delta_mae_high",
+                                   "paper_delta_mae", "delta_mse", "delta_mse_low", "delta_mse_high", "n_cells",
+                                   "n_routes"]  # the paper's columns keep their place
+    sparse_csv = table[4]
+    assert float(sparse_csv["mae_observed"]) == res.observed_rows["sparse_pointcloud"].mae
+    assert float(sparse_csv["delta_mae_observed_low"]) == res.observed_rows["sparse_pointcloud"].delta_mae_ci[0]
+    assert int(sparse_csv["n_cells_observed"]) == int(sparse_csv["n_cells"]) - 64
+    assert table[6]["paper_mae"] == "" and float(table[6]["mae_observed"]) == pytest.approx(0.13, abs=0.01)
+
+
+def test_notes_give_the_share_of_observed_cells():
+    from marstrav.reporting.tables import report_notes
+
+    res = results()
+    n_all, n_observed = res.rows["full"].n_cells, res.observed_rows["full"].n_cells
+    note = next(n for n in report_notes(res) if n.startswith("MAE (observed)"))
+    assert f"{n_observed} of {n_all} labelled cells ({100 * n_observed / n_all:.1f} %)" in note
+    assert not any(n.startswith("MAE (observed)") for n in report_notes(dataclasses.replace(res, observed_rows={})))

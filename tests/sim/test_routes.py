@@ -192,8 +192,16 @@ def slope_only(cfg: RouteConfig, max_slope_deg: float) -> RouteConfig:
     return dataclasses.replace(with_training_count(cfg, 6), hazards=hazards)
 
 
+def winding(cfg: RouteConfig) -> RouteConfig:
+    """Paths that may turn at 2.5 m radius (the default keeps 10 m, to spare the labels
+    skid-steer scrubbing): a small crater field needs them to weave at all."""
+    return dataclasses.replace(cfg, path=dataclasses.replace(cfg.path, min_turn_radius_m=2.5,
+                                                             curvature_wander_per_m=0.1))
+
+
 def test_routes_weave_between_crater_walls_under_the_slope_limit(default_cfg):
     craters, window_m = crater_field(), default_cfg.hazards.slope_window_m
+    default_cfg = winding(default_cfg)
     plan = plan_routes(craters, slope_only(default_cfg, 15.0), seed=0)
     slopes = [plane_fit_slope_deg(craters, x, y, window_m) for x, y in all_waypoints(plan.routes)]
     assert max(slopes) <= 15.0
@@ -287,8 +295,9 @@ def test_training_routes_cover_units_in_proportion_to_the_drivable_map(planned):
     assert [plan.unit_share_drivable["training"][u] for u in TERRAIN_UNITS] == pytest.approx(share, abs=1e-9)
     lengths = sum(np.array([r.unit_coverage[u] for u in TERRAIN_UNITS]) * r.length_m
                   for r in plan.routes_in("train") + plan.routes_in("val"))
-    # Seed 0: the coverage-balanced pick is 0.010 off in L1; the first 12 grown, 0.066.
-    assert np.abs(lengths / lengths.sum() - share).sum() < 0.03
+    # Seed 0: the coverage-balanced pick is 0.034 off in L1 with the default straight
+    # routes (0.010 when they could turn at 2.5 m radius).
+    assert np.abs(lengths / lengths.sum() - share).sum() < 0.04
 
 
 def test_greedy_selection_matches_the_target_shares_by_hand():

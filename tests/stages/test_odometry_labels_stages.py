@@ -1,4 +1,4 @@
-"""The odometry and labels stages on freshly simulated bags (smoke terrain)."""
+"""The odometry, labels and label_quality stages on freshly simulated bags (smoke terrain)."""
 
 import json
 import subprocess
@@ -26,7 +26,7 @@ def _overrides(root: Path) -> list[str]:
 @pytest.fixture(scope="module")
 def staged(tmp_path_factory):
     root = tmp_path_factory.mktemp("stages")
-    for script in ("terrain.py", "simulate.py", "odometry.py", "labels.py"):
+    for script in ("terrain.py", "simulate.py", "odometry.py", "labels.py", "label_quality.py"):
         result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / script), *_overrides(root)],
                                 cwd=root, capture_output=True, text=True, timeout=600)
         assert result.returncode == 0, f"{script}: {result.stderr[-3000:]}"
@@ -65,8 +65,27 @@ def test_labels_are_normalised_on_training_routes_and_interpolated(staged):
     assert (normalizer.lo, normalizer.hi) == pytest.approx((lo, hi))
 
 
+QUALITY_KEYS = ("cross_drive_mae", "constant_mae", "cross_drive_r", "curvature_spearman", "oracle_mae",
+                "oracle_constant_mae")
+
+
+def test_label_quality_reports_every_figure_for_default_and_each_variant(staged):
+    report = json.loads((staged / "reports/label_quality.json").read_text())
+    variants = compose(["experiment=smoke"]).label_quality.variants
+    for name in ("default", *variants):
+        for key in QUALITY_KEYS:
+            assert key in report[name], f"{name} lacks {key}"
+        assert report[name]["constant_mae"] > 0 and report[name]["oracle_constant_mae"] > 0
+        assert -1 <= report[name]["curvature_spearman"] <= 1
+    # the smoke experiment labels on ground truth: the ground_truth variant relabels the
+    # same bags with the same poses, so it must agree with the stored labels
+    assert report["ground_truth"]["cross_drive_mae"] == pytest.approx(report["default"]["cross_drive_mae"])
+    assert "observed_fraction" in report["default"]
+    assert (staged / "reports/figures/label_quality.png").is_file()
+
+
 def test_speed_invariance_is_reported_for_both_domains(staged):
-    study = json.loads((staged / "reports/labels.json").read_text())["speed_invariance"]
+    study = json.loads((staged / "reports/label_quality.json").read_text())["speed_invariance"]
     for domain in ("spatial", "time"):
         assert study["summary"][domain]["routes"] >= 1
         assert -1.0 <= study["summary"][domain]["mean_pearson_r"] <= 1.0

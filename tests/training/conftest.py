@@ -37,15 +37,20 @@ def tiny_model(variant: str) -> list[str]:
 
 
 def training_overrides(root, dataset, variant: str = "full", store=None, trainer: str = "cpu") -> list[str]:
-    """Every output under `root`; the MLflow store under `store` (default: root)."""
+    """Every output under `root`; the MLflow store under `store` (default: root).
+
+    4 steps of batch 7 (2 per epoch of 14 frames), validated at steps 2 and 4, last.ckpt
+    after every step in between too (steps 1, 3), so the resume tests meet both writers.
+    """
     store = store or root
     return [*missing_defaults(trainer), f"variant={variant}",
             *[f"bev.{key}={value}" for key, value in SYNTHETIC_GRID.items()], *tiny_model(variant),
             f"paths.data={root}/data", f"paths.reports={root}/reports", f"paths.figures={root}/reports/figures",
             f"paths.cache={root}/cache", f"tracking.uri=sqlite:///{store}/mlflow.db",
             f"tracking.artifact_root={store}/mlartifacts", "tracking.experiment=test",
-            f"datamodule.dataset_dir={dataset}", "train.batch_size=7", "train.max_epochs=2",
-            "train.max_time_s=null", "train.checkpoint_every_n_steps=3", "train.figure_frames=1",
+            f"datamodule.dataset_dir={dataset}", "train.batch_size=7", "train.max_steps=4",
+            "train.val_every_n_steps=2", "train.checkpoint_every_n_steps=1", "train.lr_schedule.warmup_steps=2",
+            "train.figure_frames=1",
             "trainer.enable_progress_bar=false", "+trainer.enable_model_summary=false"]
 
 

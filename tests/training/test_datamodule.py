@@ -6,7 +6,7 @@ import torch
 
 from marstrav.data.datamodule import CostmapDataModule, EpochSampler, Sample, collate_frames
 from marstrav.data.embedding_cache import write_embedding_cache
-from marstrav.data.shards import ShardedDataset, image_as_float
+from marstrav.data.shards import SYNTHETIC_GRID, FrameMeta, ShardedDataset, ShardWriter, image_as_float
 from marstrav.errors import InputError
 from marstrav.models.image_encoder import DinoV3ImageEncoder
 
@@ -119,3 +119,28 @@ def test_missing_dataset_is_an_input_error(tmp_path):
 def test_too_few_train_frames_for_a_batch_is_an_input_error(synthetic_dataset):
     with pytest.raises(InputError, match="fewer than batch_size"):
         CostmapDataModule(synthetic_dataset, batch_size=64).setup()
+
+
+def write_labelled(folder, frames):
+    """frames: (split, label value, labelled cells) -> a dataset on the synthetic grid, no points."""
+    with ShardWriter(folder, SYNTHETIC_GRID, (4, 4)) as writer:
+        for k, (split, value, n_cells) in enumerate(frames):
+            label = np.full((20, 20), 0.9, np.float32)  # unlabelled cells hold 0.9: they must not count
+            mask = np.zeros((20, 20), bool)
+            mask.flat[:n_cells] = True
+            label[mask] = value
+            meta = FrameMeta(frame_id=f"f{k}", split=split, terrain="plains", route_id=f"r{k}", base_route_id="r0",
+                             speed_mps=0.5, bag="bag", stamp_ns=k)
+            writer.append(meta, np.zeros((0, 7), np.float32), np.zeros((4, 4, 3), np.uint8), label, mask,
+                          np.array([0, 0, 0, 0, 0, 0, 1.0]))
+    return folder
+
+
+def test_train_label_mean_pools_the_labelled_cells_of_the_train_split(tmp_path):
+    # 3 cells at 0.1 and 1 cell at 0.5: (0.3 + 0.5) / 4 = 0.2 (frame means would give 0.3;
+    # the val frame's 0.8 stays out)
+    dataset = write_labelled(tmp_path / "ds", [("train", 0.1, 3), ("train", 0.5, 1), ("val", 0.8, 10)])
+    assert CostmapDataModule(dataset).train_label_mean() == pytest.approx(0.2, abs=1e-7)
+    unlabelled = write_labelled(tmp_path / "none", [("train", 0.1, 0), ("val", 0.8, 10)])
+    with pytest.raises(InputError, match="no labelled cell"):
+        CostmapDataModule(unlabelled).train_label_mean()

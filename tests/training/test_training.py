@@ -1,8 +1,11 @@
 """train(cfg) on the synthetic dataset: learning, determinism, resume, MLflow, bad input."""
 
+import copy
 import json
+import math
 import re
 
+import lightning as L
 import mlflow
 import numpy as np
 import pytest
@@ -16,24 +19,59 @@ from marstrav.errors import InputError
 from marstrav.training import (CostmapModule, PooledCellError, _resume_point, _run_fingerprint,
                                load_network_weights, train)
 
+PEAK_LR = 1e-4  # conf/train: Adam's lr, the schedule's peak
+
 
 class SimulatedCrash(Exception):
     pass
 
 
 class CrashAt(Callback):
-    """Dies at the start of the batch after `step` optimizer steps."""
+    """Dies at the start of the batch after `step` optimizer steps, or in that step's check."""
 
-    def __init__(self, step):
-        self.step = step
+    def __init__(self, step, during_check=False):
+        self.step, self.during_check = step, during_check
 
     def on_train_batch_start(self, trainer, pl_module, batch, batch_idx):
-        if trainer.global_step == self.step:
+        if trainer.global_step == self.step and not self.during_check:
             raise SimulatedCrash(f"killed at step {self.step}")
 
+    def on_validation_start(self, trainer, pl_module):
+        if trainer.global_step == self.step and self.during_check:
+            raise SimulatedCrash(f"killed in the check of step {self.step}")
 
-def weights(root, variant="full"):
-    return torch.load(root / f"data/models/{variant}/checkpoints/last.ckpt", weights_only=True)["state_dict"]
+
+class FirstPrediction(Callback):
+    """Keeps what a copy of the network predicts (eval mode) before the first step."""
+
+    def on_train_start(self, trainer, pl_module):
+        batch = next(iter(trainer.datamodule.val_dataloader()))
+        network = copy.deepcopy(pl_module.network).eval()  # a copy: the run itself is untouched
+        with torch.no_grad():
+            self.costmap = network(batch.points, batch.point_valid, image=batch.image)
+
+
+def weights(root, variant="full", name="last"):
+    return torch.load(root / f"data/models/{variant}/checkpoints/{name}.ckpt", weights_only=True)["state_dict"]
+
+
+def run_state(root, variant="full"):
+    return json.loads((root / f"data/models/{variant}/checkpoints/run.json").read_text())
+
+
+def outputs(root, variant="full"):
+    """The files a repeat must reproduce byte for byte: metrics and curves."""
+    return {name: path.read_bytes() for name, path in (
+        ("metrics", root / f"reports/metrics/train_{variant}.json"),
+        ("curves.json", root / f"data/models/{variant}/curves.json"),
+        ("curves.csv", root / f"data/models/{variant}/curves.csv"))}
+
+
+def train_in(root, cfg, **kwargs):
+    """train(cfg) with `root` as the working directory, so metrics hold root-relative paths."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(root)
+        return train(cfg, **kwargs)
 
 
 def assert_same_weights(a, b):
@@ -44,33 +82,56 @@ def assert_same_weights(a, b):
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory, synthetic_dataset, training_config):
-    """One uninterrupted run of the full variant: 2 epochs of 2 steps (14 frames, batch 7), augmented."""
+    """One uninterrupted run of the full variant: 4 steps, 2 per epoch (14 frames, batch 7),
+    augmented; validated at steps 2 and 4, warm-up 2 steps, then cosine to 0 at step 4."""
     root = tmp_path_factory.mktemp("reference")
     cfg = training_config(root, synthetic_dataset)
-    return root, cfg, train(cfg)
+    return root, cfg, train_in(root, cfg)
 
 
-def test_two_runs_with_one_seed_give_identical_weights(reference, synthetic_dataset, tmp_path, training_config):
+def test_two_runs_with_one_seed_give_identical_files_and_weights(reference, synthetic_dataset, tmp_path,
+                                                                 training_config):
     root, _, metrics = reference
-    again = train(training_config(tmp_path, synthetic_dataset))
-    assert again["val/mae"] == metrics["val/mae"]
-    assert not torch.are_deterministic_algorithms_enabled()  # train() hands torch's flags back
-    assert_same_weights(weights(root), weights(tmp_path))
+    torch.set_num_threads(1)  # the config's train.num_threads (2) applies inside train() only
+    try:
+        again = train_in(tmp_path, training_config(tmp_path, synthetic_dataset))
+        threads = torch.get_num_threads()
+    finally:
+        torch.set_num_threads(2)
+    assert again == metrics and outputs(tmp_path) == outputs(root)  # byte for byte
+    assert json.loads(outputs(root)["metrics"]) == metrics
+    assert run_state(tmp_path)["mlflow_run_id"] != run_state(root)["mlflow_run_id"]  # run-specific: not in metrics
+    for name in ("last", "best"):
+        assert_same_weights(weights(root, name=name), weights(tmp_path, name=name))
+    # train() hands torch's flags and thread count back
+    assert not torch.are_deterministic_algorithms_enabled() and threads == 1
 
 
-def test_run_killed_mid_epoch_resumes_to_the_same_weights(reference, synthetic_dataset, tmp_path, training_config):
-    root, _, _ = reference
+@pytest.mark.parametrize("crash_step, during_check, saved_step, saved_epoch",
+                         [(3, False, 3, 1), (2, False, 2, 0), (2, True, 1, 0)])
+def test_killed_run_resumes_to_the_same_weights_and_metrics(reference, synthetic_dataset, tmp_path, training_config,
+                                                            crash_step, during_check, saved_step, saved_epoch):
+    # last.ckpt is written every step but the checked ones (2, 4), and after every check.
+    # Killed before step 4 (mid-epoch 1): resumes from step 3. Before step 3: from after
+    # the check of step 2 (end of epoch 0). In that check: from step 1, and redoes step 2
+    # and its check (a step-2 checkpoint from before the check would skip the check).
+    root, _, metrics = reference
     cfg = training_config(tmp_path, synthetic_dataset)
+    first = FirstPrediction()
     with pytest.raises(SimulatedCrash):
-        train(cfg, extra_callbacks=[CrashAt(3)])  # mid-epoch 1, after its first batch (saved at step 3)
+        train_in(tmp_path, cfg, extra_callbacks=[CrashAt(crash_step, during_check), first])
+    # The untrained network predicts the train split's mean label everywhere.
+    label_mean = metrics["train_label_mean"]
+    torch.testing.assert_close(first.costmap, torch.full_like(first.costmap, label_mean))
     checkpoint = torch.load(tmp_path / "data/models/full/checkpoints/last.ckpt", weights_only=True)
-    assert checkpoint["global_step"] == 3 and checkpoint["epoch"] == 1
-    assert checkpoint["loops"]["fit_loop"]["state_dict"]["combined_loader"] == [{"epoch": 1, "batches_done": 1}]
-    run_id = json.loads((tmp_path / "data/models/full/checkpoints/run.json").read_text())["mlflow_run_id"]
+    assert checkpoint["global_step"] == saved_step and checkpoint["epoch"] == saved_epoch
+    run_id = run_state(tmp_path)["mlflow_run_id"]
 
-    resumed = train(cfg)
-    assert resumed["global_step"] == 4 and resumed["mlflow_run_id"] == run_id  # one MLflow run
+    resumed = train_in(tmp_path, cfg)
+    assert resumed == metrics and outputs(tmp_path) == outputs(root)
+    assert run_state(tmp_path)["mlflow_run_id"] == run_id  # one MLflow run
     assert_same_weights(weights(root), weights(tmp_path))
+    assert_same_weights(weights(root, name="best"), weights(tmp_path, name="best"))
 
 
 def test_checkpoints_of_another_config_are_not_resumed(tmp_path):
@@ -83,21 +144,23 @@ def test_checkpoints_of_another_config_are_not_resumed(tmp_path):
     assert not folder.exists()  # stale checkpoints are cleared, not mixed with new ones
 
 
-def test_fingerprint_ignores_the_budget_but_not_the_recipe(reference, synthetic_dataset, training_config):
+def test_fingerprint_ignores_when_to_validate_but_not_the_recipe(reference, synthetic_dataset, training_config):
     root, cfg, _ = reference
     datamodule = instantiate(cfg.datamodule)
     base = _run_fingerprint(cfg, datamodule)
-    longer = training_config(root, synthetic_dataset, "train.max_epochs=9", "train.max_time_s=60")
-    assert _run_fingerprint(longer, datamodule) == base
+    checked = training_config(root, synthetic_dataset, "train.max_epochs=9", "train.val_every_n_steps=1",
+                              "train.patience_checks=3")
+    assert _run_fingerprint(checked, datamodule) == base
+    # max_steps too: the lr schedule decays over it, so a longer budget is another run
     for change in ("train.optimizer.lr=0.01", "train.augment.rotation_max_deg=3", "loss.delta=0.2",
-                   "models.full.head_channels=8"):
+                   "models.full.head_channels=8", "train.max_steps=5", "train.lr_schedule.warmup_steps=0"):
         assert _run_fingerprint(training_config(root, synthetic_dataset, change), datamodule) != base, change
 
 
 def test_mlflow_run_holds_params_curves_tags_and_artifacts(reference, synthetic_dataset):
     root, cfg, metrics = reference
     client = mlflow.tracking.MlflowClient(cfg.tracking.uri)
-    run = client.get_run(metrics["mlflow_run_id"])
+    run = client.get_run(run_state(root)["mlflow_run_id"])
     assert run.info.run_name == "full" and run.info.status == "FINISHED"
     assert run.data.params["train.optimizer.lr"] == "0.0001"
     assert run.data.params["models.full.backbone_depth"] == "18"
@@ -108,43 +171,83 @@ def test_mlflow_run_holds_params_curves_tags_and_artifacts(reference, synthetic_
     assert tags["image_encoder_pretrained"] == "false"
     assert tags["input_data_hash"] == ShardedDataset(synthetic_dataset).fingerprint()
     history = client.get_metric_history(run.info.run_id, "val/mae")
-    assert len(history) == 2  # once per epoch
+    assert [h.step for h in history] == [2, 4]  # every val_every_n_steps = 2 steps
     assert history[-1].value == pytest.approx(metrics["val/mae"])
     artifacts = {a.path for folder in ("", "checkpoints", "figures", "curves")
                  for a in client.list_artifacts(run.info.run_id, folder)}
     assert {"config.yaml", "checkpoints/best.ckpt", "figures/train_costmaps_full.png",
             "curves/curves.csv", "curves/curves.json"} <= artifacts
     curves = json.loads((root / "data/models/full/curves.json").read_text())
-    assert [row["epoch"] for row in curves] == [0, 1]
-    assert curves[-1]["val_mae"] == pytest.approx(metrics["val/mae"])
-    assert json.loads((root / "reports/metrics/train_full.json").read_text())["global_step"] == 4
+    assert [(row["step"], row["epoch"]) for row in curves] == [(2, 0), (4, 1)]
+    # lr of the next step: warm-up over 2 steps reaches the peak, cosine ends at 0 at max_steps
+    assert [row["lr"] for row in curves] == [pytest.approx(PEAK_LR), 0.0]
+    assert curves[-1]["val_mae"] == metrics["val/mae"]
+    assert metrics["best_val_mae"] == min(row["val_mae"] for row in curves)
+    assert metrics["global_step"] == 4 and metrics["validation_checks"] == 2
 
 
 def test_checkpoints_leave_out_the_frozen_encoder_and_reload(reference, synthetic_dataset, training_config):
     root, cfg, metrics = reference
-    state = torch.load(metrics["best_checkpoint"], weights_only=True)
+    best = root / metrics["best_checkpoint"]  # relative to the run's working directory
+    assert metrics["best_checkpoint"] == "data/models/full/checkpoints/best.ckpt"
+    state = torch.load(best, weights_only=True)
     assert not [k for k in state["state_dict"] if k.startswith("network.image_encoder.")]
-    network = load_network_weights(instantiate(cfg.models.full), metrics["best_checkpoint"])
+    network = load_network_weights(instantiate(cfg.models.full), best)
     assert torch.equal(network.head.reduce.weight, state["state_dict"]["network.head.reduce.weight"])
     other = instantiate(training_config(root, synthetic_dataset, "models.full.image_encoder.seed=1").models.full)
     with pytest.raises(ValueError, match="another image encoder"):
-        load_network_weights(other, metrics["best_checkpoint"])
+        load_network_weights(other, best)
 
 
-def test_training_lowers_val_mae_below_the_constant_predictor(tmp_path, training_config):
-    # 72 train frames in batches of 16 (BatchNorm statistics settle), 40 steps: enough
-    # distinct frames to generalise rather than memorise.
-    dataset = make_synthetic_dataset(tmp_path / "dataset", n_frames=120, seed=1)
-    cfg = training_config(tmp_path, dataset, "train.max_epochs=10", "train.patience_epochs=10",
-                          "train.batch_size=16", "train.optimizer.lr=5e-4", "datamodule.augment=null",
+def test_training_lowers_val_mae_well_below_the_constant_predictor(tmp_path, training_config):
+    # A 36 x 36 grid (7.2 m at 0.2 m), not the 20 x 20 one: there ResNet-18's stride-32
+    # level is 1 x 1, its BatchNorm statistics come from one value per frame, and the
+    # eval-mode network drifts from the trained one. 120 train frames, batches of 16,
+    # 200 steps with warm-up and cosine decay: a fixed budget, so a fixed margin.
+    grid = {"x_min_m": -3.6, "x_max_m": 3.6, "y_min_m": -3.6, "y_max_m": 3.6, "cell_size_m": 0.2}
+    dataset = make_synthetic_dataset(tmp_path / "dataset", n_frames=200, grid=grid, seed=1, points_per_frame=8000)
+    cfg = training_config(tmp_path, dataset, *[f"bev.{k}={v}" for k, v in grid.items()],
+                          "models.no_image_encoder.max_pillars=1296", "train.max_steps=200",
+                          "train.val_every_n_steps=30", "train.batch_size=16", "train.optimizer.lr=1e-3",
+                          "train.lr_schedule.warmup_steps=10", "datamodule.augment=null",
                           "train.checkpoint_every_n_steps=1000", variant="no_image_encoder")
     metrics = train(cfg)
     train_frames, val_frames = ShardedDataset(dataset, "train"), ShardedDataset(dataset, "val")
     train_cost = np.concatenate([f.label[f.mask] for f in train_frames])
     val_cost = np.concatenate([f.label[f.mask] for f in val_frames])
+    assert metrics["train_label_mean"] == pytest.approx(train_cost.astype(np.float64).mean(), rel=1e-9)
     # The best constant under MAE is the median; the mean is the brief's baseline.
     constant_mae = min(np.abs(val_cost - train_cost.mean()).mean(), np.abs(val_cost - np.median(train_cost)).mean())
-    assert metrics["best_val_mae"] < 0.8 * constant_mae, (metrics["best_val_mae"], constant_mae)
+    ratio = metrics["best_val_mae"] / constant_mae
+    assert ratio < 0.6, (f"best val MAE {metrics['best_val_mae']:.4f} is {ratio:.3f} x the constant "
+                         f"predictor's {constant_mae:.4f} (want < 0.6)")
+    curves = json.loads((tmp_path / "data/models/no_image_encoder/curves.json").read_text())
+    assert [row["step"] for row in curves] == [30, 60, 90, 120, 150, 180, 200]  # the last step too
+    print(f"best val MAE {metrics['best_val_mae']:.4f} = {ratio:.3f} x constant {constant_mae:.4f}")
+
+
+def test_lr_warms_up_linearly_then_decays_by_cosine_to_max_steps(synthetic_dataset, training_config, tmp_path):
+    cfg = training_config(tmp_path, synthetic_dataset, "train.optimizer.lr=1e-3", "train.max_steps=100",
+                          "train.lr_schedule.warmup_steps=10", "train.lr_schedule.final_lr_ratio=0.1",
+                          variant="no_image_encoder")
+    module = CostmapModule(instantiate(cfg.models.no_image_encoder), instantiate(cfg.loss),
+                           instantiate(cfg.train.optimizer), instantiate(cfg.train.lr_schedule))
+    module.trainer = L.Trainer(max_steps=cfg.train.max_steps, logger=False, enable_checkpointing=False,
+                               enable_progress_bar=False, enable_model_summary=False)
+    config = module.configure_optimizers()
+    assert config["lr_scheduler"]["interval"] == "step" and isinstance(config["optimizer"], torch.optim.Adam)
+    optimizer, scheduler = config["optimizer"], config["lr_scheduler"]["scheduler"]
+    lrs = []
+    for _ in range(101):  # the lr each step uses; step 100 = max_steps
+        lrs.append(optimizer.param_groups[0]["lr"])
+        optimizer.step()
+        scheduler.step()
+    assert lrs[0] == pytest.approx(1e-4)  # (0 + 1) / 10 of the peak: step 0 already learns
+    assert lrs[9] == pytest.approx(1e-3) and lrs[10] == pytest.approx(1e-3)  # end of warm-up: the peak
+    # half-way through the decay: 0.1 + 0.9 * (1 + cos(pi / 2)) / 2 = 0.55 of the peak
+    assert lrs[55] == pytest.approx(5.5e-4)
+    assert lrs[100] == pytest.approx(1e-4)  # final_lr_ratio of the peak at max_steps
+    assert all(a < b for a, b in zip(lrs[:10], lrs[1:10])) and all(a > b for a, b in zip(lrs[10:100], lrs[11:]))
 
 
 def test_val_metrics_pool_cells_not_batch_means():

@@ -6,16 +6,21 @@ the base_link poses the labels use (``paths.odometry``, ``odometry.source``, rea
 (``paths.labels/<terrain>/<route_id>/tc_map.npz``, same frame as those poses).
 
 Per frame (every ``lidar_stride``-th scan): the points in base_link at the scan stamp
-(`frames.deskew_to_base`), optionally cropped to the BEV grid's box and capped; their
-colours from the time-nearest camera frame (`colour.point_colours`); that image; the
-ego BEV label and mask cropped from the TC map at the frame's pose
-(`marstrav.labels.bev.bev_label`); the pose. Written with `shards.ShardWriter` (temp
-folder, renamed when complete), split by route as the manifest says.
+(`frames.deskew_to_base`), plus the points of the scans of the last
+``accumulate.window_m`` metres driven moved there (`accumulate`: in the voxels the scan
+leaves empty, one each, the newest), optionally cropped to the BEV grid's box and
+capped; each point's colour from the camera frame nearest its own scan
+(`colour.point_colours`); the frame's image; the ego BEV label and mask cropped from
+the TC map at the frame's pose (`marstrav.labels.bev.bev_label`); the pose. Written
+with `shards.ShardWriter` (temp folder, renamed when complete), split by route as the
+manifest says.
 
 Scans whose points or stamp the poses do not cover, and scans without a camera frame
-within ``max_camera_dt_s``, are skipped and counted in the summary
-(``reports/metrics/dataset.json``). A missing manifest, no OK segment, a missing pose
-or TC-map file, a bag without camera frames: one-line `InputError`, nothing written.
+within ``max_camera_dt_s``, are skipped, as frames (counted in the summary,
+``reports/metrics/dataset.json``) and as past scans of later frames. The summary's
+``observed_fraction`` is the share of labelled cells that hold a point of their frame.
+A missing manifest, no OK segment, a missing pose or TC-map file, a bag without camera
+frames: one-line `InputError`, nothing written.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.bev_grid import BevGrid
+from marstrav.data.accumulate import AccumulateConfig, Odometer, Sweep, SweepHistory, move_points, voxel_merge
 from marstrav.data.colour import Camera, TimeNearest, point_colours, stored_image
 from marstrav.data.frames import (
     deskew_to_base,
@@ -40,6 +46,7 @@ from marstrav.data.frames import (
     motion_since,
     point_stamps_ns,
     pose_at,
+    pose_matrix_at,
     pose_xy_yaw,
     poses_cover,
     subsample_indices,
@@ -61,8 +68,9 @@ from marstrav.io.bags import (
     read_tf_static,
 )
 from marstrav.io.files import write_json
-from marstrav.labels.bev import bev_label
+from marstrav.labels.bev import bev_label, observed_cells
 from marstrav.labels.bgk import TCMap
+from marstrav.odometry.trajectory import invert_transforms
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +95,7 @@ class DatasetConfig:
     max_camera_dt_s: float = 0.15
     min_camera_depth_m: float = 0.1
     frames_per_shard: int = 256
+    accumulate: AccumulateConfig = AccumulateConfig()
 
     def __post_init__(self) -> None:
         checks = [(self.lidar_stride >= 1, f"lidar_stride must be >= 1, got {self.lidar_stride}"),
@@ -108,6 +117,10 @@ class DatasetConfig:
             raise InputError(None, f"unknown dataset config keys: {sorted(unknown)}")
         if cfg.get("image_hw") is not None:
             cfg["image_hw"] = tuple(int(v) for v in cfg["image_hw"])
+        try:
+            cfg["accumulate"] = AccumulateConfig.from_mapping(cfg.get("accumulate"))
+        except ValueError as err:
+            raise InputError(None, f"dataset.{err}") from None
         return cls(**cfg)
 
 
@@ -259,6 +272,40 @@ def frame_points(cloud: PointCloud, poses: PoseSeries, T_base_lidar: np.ndarray,
     return np.concatenate([xyz.astype(np.float32), colours], axis=1)
 
 
+def scan_sweep(cloud: PointCloud, poses: PoseSeries, T_base_lidar: np.ndarray, image: CameraFrame, camera: Camera,
+               ctx: BuildContext, odometer_m: float) -> Sweep:
+    """A whole scan in base_link at its stamp, coloured from its own camera frame (for accumulation)."""
+    xyz = scan_points_base(cloud, poses, T_base_lidar, ctx.config.deskew)
+    T_b0_bc = motion_since(poses, int(cloud.stamp_ns), [image.stamp_ns])[0]
+    colours = point_colours(xyz, image.rgb, camera, T_b0_bc, ctx.config.min_camera_depth_m)
+    return Sweep(int(cloud.stamp_ns), odometer_m, pose_matrix_at(poses, int(cloud.stamp_ns)), xyz, colours)
+
+
+def accumulated_points(sweep: Sweep, past: list[Sweep], ctx: BuildContext, frame_id: str,
+                       counts: BuildCounts) -> np.ndarray:
+    """(n, 7) float32 points of a scan and its past sweeps (newest first) in base_link at its stamp.
+
+    The scan stays whole; the past fills the voxels it leaves empty, newest first (so the
+    pillars' per-pillar cap, first points in input order, also prefers the newest).
+    """
+    T_base_world = invert_transforms(sweep.T_world_base)
+    xyz = np.concatenate([sweep.xyz, *(move_points(s.xyz, T_base_world @ s.T_world_base) for s in past)])
+    n_read, n_own = len(xyz), len(sweep.xyz)
+    # Indices into the merged cloud, narrowed step by step; the rows are gathered once.
+    rows = np.flatnonzero(inside_grid_box(xyz, ctx.grid)) if ctx.config.crop_to_grid else np.arange(n_read)
+    n_inside = len(rows)
+    if ctx.config.accumulate.voxel_m is not None:
+        grid = ctx.grid
+        rows = rows[voxel_merge(xyz[rows], int(np.searchsorted(rows, n_own)), ctx.config.accumulate.voxel_m,
+                                (grid.x_min_m, grid.y_min_m, grid.z_min_m))]
+    n_voxels = len(rows)
+    rows = rows[subsample_indices(n_voxels, ctx.config.max_points_per_frame, ctx.seed, frame_id)]
+    counts.count_points(n_read, n_inside, len(rows), n_voxels)
+    counts.count_past(len(past), int(np.count_nonzero(rows >= n_own)))
+    colours = np.concatenate([sweep.colours, *(s.colours for s in past)])
+    return np.concatenate([xyz[rows].astype(np.float32), colours[rows]], axis=1)
+
+
 def usable_image(nearest: CameraFrame | None, cloud: PointCloud, poses: PoseSeries,
                  max_dt_s: float) -> CameraFrame | None:
     """The nearest camera frame if it is close enough in time and the poses cover its stamp."""
@@ -279,6 +326,9 @@ def segment_frames(segment: Segment, poses: PoseSeries, tc_map: TCMap, ctx: Buil
     topics, bag = ctx.topics, segment.bag_path
     rig = BagRig(bag, topics, base_frame)
     lidar_extrinsics: dict[str, np.ndarray] = {}
+    accumulate = ctx.config.accumulate
+    history = SweepHistory(accumulate) if accumulate.enabled else None
+    odometer = Odometer(poses, accumulate.odometer_bandwidth_s) if accumulate.enabled else None
     with closing(iter_images(bag, topics.camera)) as images, closing(iter_pointclouds(bag, topics.lidar)) as clouds:
         camera_frames = TimeNearest(images)
         if camera_frames.empty:
@@ -286,22 +336,37 @@ def segment_frames(segment: Segment, poses: PoseSeries, tc_map: TCMap, ctx: Buil
         for index, cloud in enumerate(clouds):
             on_scan()
             counts.scans += 1
-            if index % ctx.config.lidar_stride:
+            is_frame = index % ctx.config.lidar_stride == 0
+            if not is_frame:
                 counts.strided_out += 1
+            # Strided-out scans still serve as past sweeps; only frames are counted as skipped.
+            if not is_frame and history is None:
                 continue
             if not poses_cover(poses, scan_span_ns(cloud, ctx.config.deskew)):
-                counts.skipped_pose += 1
+                counts.skipped_pose += int(is_frame)
+                continue
+            odometer_m = odometer.at(int(cloud.stamp_ns)) if odometer is not None else 0.0
+            if not is_frame and not history.wants(odometer_m):
                 continue
             image = usable_image(camera_frames.nearest(int(cloud.stamp_ns)), cloud, poses, ctx.config.max_camera_dt_s)
             if image is None:
-                counts.skipped_camera += 1
+                counts.skipped_camera += int(is_frame)
                 continue
             check_image(image, rig.camera, bag, topics.camera)
             if cloud.frame_id not in lidar_extrinsics:
                 lidar_extrinsics[cloud.frame_id] = rig.extrinsic(cloud.frame_id, topics.lidar)
+            T_base_lidar = lidar_extrinsics[cloud.frame_id]
             frame_id = f"{segment.terrain}/{segment.route_id}/{index:06d}"
-            points = frame_points(cloud, poses, lidar_extrinsics[cloud.frame_id], image, rig.camera, ctx, frame_id,
-                                  counts)
+            if history is None:
+                points = frame_points(cloud, poses, T_base_lidar, image, rig.camera, ctx, frame_id, counts)
+            else:
+                sweep = scan_sweep(cloud, poses, T_base_lidar, image, rig.camera, ctx, odometer_m)
+                if is_frame:
+                    points = accumulated_points(sweep, history.window(odometer_m), ctx, frame_id, counts)
+                if history.wants(odometer_m):
+                    history.push(sweep)
+                if not is_frame:
+                    continue
             yield (frame_meta(segment, frame_id, int(cloud.stamp_ns)), points,
                    stored_image(image.rgb, ctx.image_hw), *frame_label(poses, tc_map, int(cloud.stamp_ns), ctx))
 
@@ -334,21 +399,36 @@ class BuildCounts:
     points_read: int = 0
     points_outside_grid: int = 0
     points_capped: int = 0
+    points_voxel_merged: int = 0
     points_coloured: int = 0
+    points_from_past: int = 0
+    past_scans: int = 0
     cells_labelled: int = 0
     cells_total: int = 0
     frames_without_label: int = 0
     frames_per_split: Counter = field(default_factory=Counter)
     frames_per_terrain: Counter = field(default_factory=Counter)
+    # labelled cells, and those of them holding a point, per split and per X_BANDS band
+    labelled_per_split: Counter = field(default_factory=Counter)
+    observed_per_split: Counter = field(default_factory=Counter)
+    labelled_per_band: Counter = field(default_factory=Counter)
+    observed_per_band: Counter = field(default_factory=Counter)
     points_per_frame: list[int] = field(default_factory=list)
     segments_without_frames: list[str] = field(default_factory=list)
 
-    def count_points(self, n_read: int, n_inside: int, n_kept: int) -> None:
+    def count_points(self, n_read: int, n_inside: int, n_kept: int, n_voxels: int | None = None) -> None:
+        """Points merged into a frame, inside the grid box, left by the voxel filter, kept by the cap."""
+        n_voxels = n_inside if n_voxels is None else n_voxels
         self.points_read += n_read
         self.points_outside_grid += n_read - n_inside
-        self.points_capped += n_inside - n_kept
+        self.points_voxel_merged += n_inside - n_voxels
+        self.points_capped += n_voxels - n_kept
 
-    def count_frame(self, meta: FrameMeta, points: np.ndarray, mask: np.ndarray) -> None:
+    def count_past(self, n_scans: int, n_points: int) -> None:
+        self.past_scans += n_scans
+        self.points_from_past += n_points
+
+    def count_frame(self, meta: FrameMeta, points: np.ndarray, mask: np.ndarray, grid: BevGrid) -> None:
         self.frames_per_split[meta.split] += 1
         self.frames_per_terrain[meta.terrain] += 1
         self.points_per_frame.append(len(points))
@@ -356,6 +436,21 @@ class BuildCounts:
         self.cells_labelled += int(mask.sum())
         self.cells_total += int(mask.size)
         self.frames_without_label += int(not mask.any())
+        seen = mask & observed_cells(points[:, :3], grid)
+        self.labelled_per_split[meta.split] += int(mask.sum())
+        self.observed_per_split[meta.split] += int(seen.sum())
+        for band, rows in _x_bands(grid).items():
+            self.labelled_per_band[band] += int(mask[rows].sum())
+            self.observed_per_band[band] += int(seen[rows].sum())
+
+    def observed_fraction(self) -> dict:
+        """Labelled cells holding a point of their frame: over all frames, per split, per x band."""
+        total = _fraction(sum(self.observed_per_split.values()), sum(self.labelled_per_split.values()))
+        return {"total": total,
+                **{split: _fraction(self.observed_per_split[split], self.labelled_per_split[split])
+                   for split in SPLITS},
+                **{band: _fraction(self.observed_per_band[band], self.labelled_per_band[band])
+                   for band in X_BANDS}}
 
     @property
     def frames(self) -> int:
@@ -376,10 +471,24 @@ class BuildCounts:
                                  "max": int(points.max()) if points.size else 0},
             "points_outside_grid_fraction": _fraction(self.points_outside_grid, self.points_read),
             "points_capped_fraction": _fraction(self.points_capped, self.points_read),
+            "points_voxel_merged_fraction": _fraction(self.points_voxel_merged, self.points_read),
             "coloured_point_fraction": _fraction(self.points_coloured, n_points),
+            "past_point_fraction": _fraction(self.points_from_past, n_points),
+            "past_scans_per_frame": round(self.past_scans / self.frames, 2) if self.frames else 0.0,
             "labelled_cell_fraction": _fraction(self.cells_labelled, self.cells_total),
+            "observed_fraction": self.observed_fraction(),
             "frames_without_labelled_cell": self.frames_without_label,
         }
+
+
+# Bands of labelled cells the observed fraction is also given for, by cell centre x [m]:
+# behind the rover (the LiDAR never sees it) and the first 2 m ahead (below its field).
+X_BANDS = {"behind_x_lt_0m": (-np.inf, 0.0), "ahead_0_to_2m": (0.0, 2.0)}
+
+
+def _x_bands(grid: BevGrid) -> dict[str, np.ndarray]:
+    centres = grid.centres_x_m()
+    return {band: (centres >= lo) & (centres < hi) for band, (lo, hi) in X_BANDS.items()}
 
 
 def _fraction(part: int, whole: int) -> float:
@@ -410,6 +519,8 @@ def build_context(cfg: DictConfig, segments: list[Segment], topics: Topics) -> B
 
 def _metadata(cfg: DictConfig, ctx: BuildContext, terrains: list[str]) -> dict:
     config = {k: v for k, v in asdict(ctx.config).items() if k not in ("out_dir", "metrics_path")}
+    if not ctx.config.accumulate.enabled:  # single-scan frames: the index the builder wrote before accumulation
+        del config["accumulate"]
     return {"builder": "marstrav.data.build", "terrains": terrains, "dataset": config,
             "image_hw": list(ctx.image_hw), "odometry_source": str(cfg.odometry.source),
             "label_crop": {"sampling": ctx.sampling, "fill_value": ctx.fill_value}, "seed": ctx.seed}
@@ -431,7 +542,7 @@ def write_segment(writer: ShardWriter, cfg: DictConfig, segment: Segment, ctx: B
     for meta, points, image, label, mask, pose in segment_frames(segment, poses, tc_map, ctx,
                                                                  str(cfg.odometry.base_frame), counts, on_scan):
         writer.append(meta, points, image, label, mask, pose)
-        counts.count_frame(meta, points, mask)
+        counts.count_frame(meta, points, mask, ctx.grid)
     counts.segments += 1
     written = counts.frames - before
     if written == 0:

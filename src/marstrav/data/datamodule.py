@@ -188,6 +188,24 @@ class CostmapDataModule(L.LightningDataModule):
         read_index(self.dataset_dir)
         return ShardedDataset(self.dataset_dir).fingerprint()
 
+    def train_label_mean(self) -> float:
+        """Mean label over the labelled cells of the stored train split (no augmentation).
+
+        The best constant prediction under the Huber loss's quadratic zone; the
+        training starts the network there. Summed in float64, frame by frame, so it is
+        the same number on every machine.
+        """
+        frames = ShardedDataset(self.dataset_dir, "train")
+        total, cells = 0.0, 0
+        for index in range(len(frames)):
+            frame = frames[index]
+            labelled = np.asarray(frame.label, dtype=np.float64)[np.asarray(frame.mask, dtype=bool)]
+            total += float(labelled.sum())
+            cells += labelled.size
+        if cells == 0:
+            raise InputError(self.dataset_dir, "train split has no labelled cell (nothing to learn from)")
+        return total / cells
+
     def prepare_data(self) -> None:
         read_index(self.dataset_dir)
         if self.uses_embedding_cache:

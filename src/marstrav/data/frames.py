@@ -112,6 +112,12 @@ def pose_at(poses: PoseSeries, stamp_ns: int) -> np.ndarray:
     return np.concatenate([at.position[0], at.quaternion_xyzw[0]])
 
 
+def pose_matrix_at(poses: PoseSeries, stamp_ns: int) -> np.ndarray:
+    """(4, 4) T_wb of base_link at stamp_ns (interpolated)."""
+    window = poses_window(poses, stamp_ns, stamp_ns)
+    return pose_matrices(interpolate_poses(window, np.array([stamp_ns], dtype=np.int64)))[0]
+
+
 def pose_xy_yaw(pose7: np.ndarray) -> np.ndarray:
     """(3,) x_m, y_m, yaw_rad of a (7,) pose: what the BEV crop uses."""
     return np.array([pose7[0], pose7[1], yaw_from_quaternion(pose7[3:7])])

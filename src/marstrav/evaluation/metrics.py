@@ -5,6 +5,8 @@
 - The same per group (route, speed, terrain): `ErrorSums` keeps the sufficient
   statistics (sum |e|, sum e^2, n_cells) per key, so pooling any set of keys, and the
   bootstrap over routes, needs no second pass over the predictions.
+- Observed cells: the labelled cells that hold at least one input point of the clean
+  frame (`observed_masks`); the same metrics restricted to them (mask & observed).
 - The paper's route-level view: accumulated TC along a route, predicted vs. measured.
 - Percentile bootstrap intervals over test routes, and a paired bootstrap of a row's
   difference to the full model (the same route resamples for both rows).
@@ -18,6 +20,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from marstrav.bev_grid import BevGrid
+from marstrav.labels.bev import observed_cells
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,17 @@ class ErrorSums:
                    np.asarray(data["sum_sq"], np.float64), np.asarray(data["n_cells"], np.int64))
 
 
+def frame_error_sums(predicted: np.ndarray, label: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(F, 3) float64 per frame: sum |e|, sum e^2 and the cell count over the masked cells."""
+    error = np.asarray(predicted, np.float64) - np.asarray(label, np.float64)
+    mask = np.asarray(mask, bool)
+    if error.shape != mask.shape:
+        raise ValueError(f"frame_error_sums: shapes {error.shape} and {mask.shape} disagree")
+    labelled = np.where(mask, error, 0.0).reshape(len(mask), -1)
+    return np.stack([np.abs(labelled).sum(1), np.square(labelled).sum(1), mask.reshape(len(mask), -1).sum(1)],
+                    axis=1)
+
+
 class ErrorAccumulator:
     """Streams batches of predictions into per-key `ErrorSums` (one key per frame)."""
 
@@ -71,13 +85,14 @@ class ErrorAccumulator:
 
     def add(self, predicted: np.ndarray, label: np.ndarray, mask: np.ndarray, keys: Sequence[Hashable]) -> None:
         """predicted, label, mask (F, H', W'); keys (F,): each frame's route, speed or terrain."""
-        error = np.asarray(predicted, np.float64) - np.asarray(label, np.float64)
-        mask = np.asarray(mask, bool)
-        if error.shape != mask.shape or len(keys) != len(mask):
-            raise ValueError(f"ErrorAccumulator.add: shapes {error.shape}, {mask.shape} and {len(keys)} keys disagree")
-        labelled = np.where(mask, error, 0.0).reshape(len(mask), -1)
-        frame_sums = np.stack([np.abs(labelled).sum(1), np.square(labelled).sum(1),
-                               mask.reshape(len(mask), -1).sum(1)], axis=1)
+        if len(keys) != len(mask):
+            raise ValueError(f"ErrorAccumulator.add: {len(mask)} frames but {len(keys)} keys")
+        self.add_frame_sums(frame_error_sums(predicted, label, mask), keys)
+
+    def add_frame_sums(self, frame_sums: np.ndarray, keys: Sequence[Hashable]) -> None:
+        """`frame_error_sums` computed once, added under another grouping of the frames."""
+        if len(keys) != len(frame_sums):
+            raise ValueError(f"ErrorAccumulator: {len(frame_sums)} frames but {len(keys)} keys")
         for key, sums in zip(keys, frame_sums):
             self._sums[key] = self._sums.get(key, 0.0) + sums
 
@@ -85,6 +100,17 @@ class ErrorAccumulator:
         keys = tuple(sorted(self._sums))
         table = np.array([self._sums[k] for k in keys], dtype=np.float64).reshape(len(keys), 3)
         return ErrorSums(keys, table[:, 0], table[:, 1], np.rint(table[:, 2]).astype(np.int64))
+
+
+def observed_masks(points: np.ndarray, point_valid: np.ndarray, grid: BevGrid) -> np.ndarray:
+    """(B, H', W') bool: cells holding at least one valid point of each padded frame.
+
+    points (B, N, C) x, y, z first, point_valid (B, N); padding never counts. The
+    binning is the network's pillars' (`labels.bev.observed_cells`).
+    """
+    points, point_valid = np.asarray(points), np.asarray(point_valid, bool)
+    return np.stack([observed_cells(p[v], grid) for p, v in zip(points, point_valid)]).reshape(
+        len(points), *grid.shape)
 
 
 def error_sums(predicted: np.ndarray, label: np.ndarray, mask: np.ndarray, keys: Sequence[Hashable]) -> ErrorSums:

@@ -7,13 +7,23 @@ corrupted inputs, as the paper says. A clean image's embedding comes from the
 training stage's embedding cache (encoded once, the encoder is frozen) and is shared by
 every row; a corrupted image is always encoded afresh.
 
+Work shared between rows (the predictions are those of each row's own forward pass):
+the Occluded-Image row differs from the full row only in the image embedding, and FiLM
+acts after the backbone, so it reuses the full row's BEV features (pillars, backbone,
+FPN) and runs FiLM and the head alone. Each row is scored on all labelled cells and on
+the observed ones (labelled cells holding a point of the clean frame).
+
     data/eval/predictions/<row>.npy   float16 (n_test, H', W') predictions, test order
-    reports/metrics/ablation.json     AblationResults: rows, intervals, settings
-    reports/metrics/evaluate.json     per speed and per terrain, and the duration
+    reports/metrics/ablation.json     AblationResults: rows, intervals, settings; no
+                                      run-specific facts, so the same config and seed
+                                      give the same bytes
+    reports/metrics/evaluate.json     per speed and per terrain; durations (this stage's
+                                      and the earlier stages')
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import time
@@ -30,7 +40,7 @@ from marstrav.data.shards import ShardedDataset
 from marstrav.errors import InputError
 from marstrav.evaluation.baselines import ConstantPredictor, GeometricCostmap, predict_batch
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
-from marstrav.evaluation.metrics import BootstrapConfig, ErrorAccumulator
+from marstrav.evaluation.metrics import BootstrapConfig, ErrorAccumulator, frame_error_sums, observed_masks
 from marstrav.io.files import atomic_path, write_json
 from marstrav.reporting.tables import AblationResults, RowResult
 from marstrav.training import load_network_weights
@@ -56,35 +66,58 @@ def fit_baselines(dataset_dir: Path, grid, plane_ridge_m2: float) -> dict:
 
 
 class RowAccumulators:
-    """Per row: sums by bootstrap unit, by speed and by terrain."""
+    """Per row: sums by bootstrap unit (all labelled and observed cells), by speed and by terrain."""
 
     def __init__(self, rows):
         self.by_unit = {r: ErrorAccumulator() for r in rows}
+        self.by_unit_observed = {r: ErrorAccumulator() for r in rows}
         self.by_speed = {r: ErrorAccumulator() for r in rows}
         self.by_terrain = {r: ErrorAccumulator() for r in rows}
 
-    def add(self, row: str, predicted, label, mask, metas, unit_key: str) -> None:
-        self.by_unit[row].add(predicted, label, mask, [getattr(m, unit_key) for m in metas])
-        self.by_speed[row].add(predicted, label, mask, [float(m.speed_mps) for m in metas])
-        self.by_terrain[row].add(predicted, label, mask, [m.terrain for m in metas])
+    def add(self, row: str, predicted, label, mask, observed, metas, unit_key: str) -> None:
+        """observed (B, H', W'): cells holding a point of the clean frame."""
+        units = [getattr(m, unit_key) for m in metas]
+        sums = frame_error_sums(predicted, label, mask)  # once, for all three groupings
+        self.by_unit[row].add_frame_sums(sums, units)
+        self.by_speed[row].add_frame_sums(sums, [float(m.speed_mps) for m in metas])
+        self.by_terrain[row].add_frame_sums(sums, [m.terrain for m in metas])
+        self.by_unit_observed[row].add_frame_sums(frame_error_sums(predicted, label, mask & observed), units)
 
 
-@torch.no_grad()
+def bev_features(network, points: torch.Tensor, point_valid: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """CostmapNet.forward up to the backbone: the FPN levels (p1..p4) before FiLM."""
+    pillars = network.vfe(points, point_valid)
+    return network.backbone(network.scatter(pillars, points.shape[0]))
+
+
+def decode(network, features: tuple[torch.Tensor, ...], image_embedding: torch.Tensor | None) -> torch.Tensor:
+    """CostmapNet.forward from the backbone on: FiLM (if any) and the head."""
+    if network.film is not None:
+        features = network.film(features, image_embedding)
+    return network.head(features)
+
+
 def predict_rows(batch, networks: dict, corruption: Corruption, rng: np.random.Generator) -> dict[str, np.ndarray]:
-    """Every network row's prediction for one batch."""
+    """Every network row's prediction for one batch (corruptions drawn from `rng` in TEST_TIME_ROWS order)."""
     full = networks["full"]
-    clean = None
-    if full.image_encoder is not None:
-        clean = batch.image_embedding if batch.image_embedding is not None else full.encode_image(batch.image)
-    out = {"full": full(batch.points, batch.point_valid, image_embedding=clean),
-           "no_color": networks["no_color"](batch.points, batch.point_valid, image_embedding=clean),
-           "no_image_encoder": networks["no_image_encoder"](batch.points, batch.point_valid)}
-    for name in TEST_TIME_ROWS:
-        inputs = apply_corruption(name, batch.points, batch.point_valid, batch.image, rng, corruption)
-        if inputs.image_changed:
-            out[name] = full(inputs.points, inputs.point_valid, image=inputs.image)
-        else:
-            out[name] = full(inputs.points, inputs.point_valid, image_embedding=clean)
+    points, valid = batch.points, batch.point_valid
+    with torch.inference_mode():
+        clean = None
+        if full.image_encoder is not None:
+            clean = batch.image_embedding if batch.image_embedding is not None else full.encode_image(batch.image)
+        full_features = bev_features(full, points, valid)
+        out = {"full": decode(full, full_features, clean),
+               "no_color": networks["no_color"](points, valid, image_embedding=clean),
+               "no_image_encoder": networks["no_image_encoder"](points, valid)}
+        for name in TEST_TIME_ROWS:
+            row = apply_corruption(name, points, valid, batch.image, rng, corruption)
+            embedding = clean
+            if row.image_changed and full.image_encoder is not None:
+                embedding = full.encode_image(row.image)
+            if row.points is points and row.point_valid is valid:  # occluded: same points, same BEV features
+                out[name] = decode(full, full_features, embedding)
+            else:
+                out[name] = full(row.points, row.point_valid, image_embedding=embedding)
     return {k: v.numpy() for k, v in out.items()}
 
 
@@ -106,12 +139,19 @@ def _stage_durations(reports_dir: Path) -> dict[str, float]:
     return durations
 
 
+def set_torch_threads(threads: int | None) -> None:
+    """eval.torch_threads: intra-op threads; null leaves torch's default (one per core)."""
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+
+
 def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     started = time.perf_counter()
     dataset_dir = Path(cfg.datamodule.dataset_dir)
     test = ShardedDataset(dataset_dir, split="test")
     if len(test) == 0:
         raise InputError(dataset_dir, "no test frames: the test routes produced no dataset frames")
+    set_torch_threads(cfg.eval.torch_threads)
     torch.manual_seed(int(cfg.eval.seed))
     networks = {v: load_variant(cfg, v) for v in TRAINED_ROWS}
     baselines = fit_baselines(dataset_dir, test.grid, float(cfg.eval.baselines.geometric.plane_ridge_m2))
@@ -134,23 +174,39 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
         for name, baseline in baselines.items():
             out[name] = predict_batch(baseline, points, valid)
         label, mask = batch.label.numpy(), batch.mask.numpy()
+        observed = observed_masks(points, valid, test.grid)  # the clean frame's points, for every row
         for row in rows:
             predictions[row][index] = out[row]
-            accumulators.add(row, out[row], label, mask, metas, bootstrap.resample_by)
+            accumulators.add(row, out[row], label, mask, observed, metas, bootstrap.resample_by)
     save_predictions(Path(cfg.paths.data) / "eval" / "predictions", predictions)
-    full_sums = accumulators.by_unit["full"].sums()
     results = AblationResults(
-        rows={r: RowResult.from_error_sums(accumulators.by_unit[r].sums(), full_sums, bootstrap) for r in rows},
+        rows=_row_results(accumulators.by_unit, rows, bootstrap),
         image_encoder_pretrained=bool(networks["full"].image_encoder_pretrained),
         bootstrap=bootstrap, corruption=OmegaConf.to_container(cfg.eval.corruptions),
-        stage_durations_s=_stage_durations(Path(cfg.paths.reports)),
-        notes=(f"{len(test)} test frames; backbone ResNet-{cfg.models.full.backbone_depth}",))
-    results.to_json(Path(cfg.paths.reports) / "metrics" / "ablation.json")
+        notes=(f"{len(test)} test frames; backbone ResNet-{cfg.models.full.backbone_depth}",),
+        observed_rows=_observed_row_results(accumulators.by_unit_observed, rows, bootstrap))
+    reports = Path(cfg.paths.reports)
+    results.to_json(reports / "metrics" / "ablation.json")
     groups = {row: {"per_speed": _per_key(accumulators.by_speed[row]),
                     "per_terrain": _per_key(accumulators.by_terrain[row])} for row in rows}
-    write_json(Path(cfg.paths.reports) / "metrics" / "evaluate.json",
-               {"duration_s": round(time.perf_counter() - started, 2), "test_frames": len(test), "groups": groups})
-    return results
+    durations, duration_s = _stage_durations(reports), time.perf_counter() - started
+    write_json(reports / "metrics" / "evaluate.json",
+               {"duration_s": round(duration_s, 2), "ms_per_frame": round(1000 * duration_s / len(test), 1),
+                "torch_threads": torch.get_num_threads(), "test_frames": len(test),
+                "stage_durations_s": durations, "groups": groups})
+    return dataclasses.replace(results, stage_durations_s=durations)
+
+
+def _row_results(by_unit: dict[str, ErrorAccumulator], rows, bootstrap: BootstrapConfig) -> dict[str, RowResult]:
+    full_sums = by_unit["full"].sums()
+    return {r: RowResult.from_error_sums(by_unit[r].sums(), full_sums, bootstrap) for r in rows}
+
+
+def _observed_row_results(by_unit: dict[str, ErrorAccumulator], rows, bootstrap: BootstrapConfig) -> dict:
+    if by_unit["full"].sums().n_cells.sum() == 0:  # no labelled cell holds a point: nothing to score
+        log.warning("evaluate: no labelled cell holds an input point; no observed-cell metrics")
+        return {}
+    return _row_results(by_unit, rows, bootstrap)
 
 
 def _per_key(accumulator: ErrorAccumulator) -> dict:

@@ -89,3 +89,27 @@ def bev_label(
         + v[i1, j1] * ti * tj
     )
     return np.where(mask, label, fill_value).astype(np.float32), mask
+
+
+def observed_cells(points, grid: BevGrid) -> np.ndarray:
+    """(nx, ny) bool: True for the BEV cells that hold at least one point.
+
+    points: (n, 2) x, y or (n, >= 3) x, y, z, ... in base_link. The binning is the
+    network's pillars' (`models.pillars.PillarFeatureNet`): the half-open box on x, y
+    and, when given, z; cell = floor((x - x_min_m) / cell_size_m), in the points' own
+    float precision, so a cell counts as observed exactly when it gets a pillar.
+    """
+    points = np.asarray(points)
+    if not np.issubdtype(points.dtype, np.floating):
+        points = points.astype(np.float64)
+    dtype = points.dtype.type
+    x, y = points[:, 0], points[:, 1]
+    inside = (x >= grid.x_min_m) & (x < grid.x_max_m) & (y >= grid.y_min_m) & (y < grid.y_max_m)
+    if points.shape[1] >= 3:
+        inside &= (points[:, 2] >= grid.z_min_m) & (points[:, 2] < grid.z_max_m)
+    cell = dtype(grid.cell_size_m)
+    i = np.floor((x[inside] - dtype(grid.x_min_m)) / cell).astype(np.intp).clip(0, grid.num_cells_x - 1)
+    j = np.floor((y[inside] - dtype(grid.y_min_m)) / cell).astype(np.intp).clip(0, grid.num_cells_y - 1)
+    observed = np.zeros(grid.shape, dtype=bool)
+    observed[i, j] = True
+    return observed

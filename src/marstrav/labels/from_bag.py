@@ -36,6 +36,7 @@ import numpy as np
 from marstrav.errors import InputError
 from marstrav.io.bags import BagError, PoseSeries, Topics, read_extrinsic, read_imu
 from marstrav.labels.tc import CellCosts, TCConfig, cell_costs, gravity_in_imu_frame
+from marstrav.odometry.smoothing import positions_at
 
 _NS_PER_S = 1_000_000_000
 
@@ -80,17 +81,13 @@ def _seconds_since(stamps_ns, origin_ns: int) -> np.ndarray:
     return (np.asarray(stamps_ns, dtype=np.int64) - np.int64(origin_ns)).astype(np.float64) / _NS_PER_S
 
 
-def interpolate_positions(poses: PoseSeries, stamps_ns) -> np.ndarray:
-    """Positions (n, 3) at stamps_ns, linear between poses; NaN outside the pose time span.
+def interpolate_positions(poses: PoseSeries, stamps_ns, bandwidth_s: float = 0.0) -> np.ndarray:
+    """Positions (n, 3) at stamps_ns; NaN outside the pose time span.
 
-    The label-side SE(3) interpolation (its translation part; rotations are in
-    `interpolate_orientations`). poses must be in strictly increasing time (`valid_poses`).
+    Linear between poses, or a smoothing spline of that bandwidth (seconds; see
+    `marstrav.odometry.smoothing`). poses must be in strictly increasing time (`valid_poses`).
     """
-    t = _seconds_since(stamps_ns, poses.stamp_ns[0])
-    tp = _seconds_since(poses.stamp_ns, poses.stamp_ns[0])
-    out = np.column_stack([np.interp(t, tp, poses.position[:, k]) for k in range(3)])
-    out[(t < tp[0]) | (t > tp[-1])] = np.nan
-    return out
+    return positions_at(poses, stamps_ns, bandwidth_s)
 
 
 def interpolate_orientations(poses: PoseSeries, stamps_ns) -> np.ndarray:
@@ -149,10 +146,12 @@ def _tc_config(labels_cfg) -> TCConfig:
     return labels_cfg if isinstance(labels_cfg, TCConfig) else TCConfig.from_mapping(labels_cfg)
 
 
-def imu_on_trajectory(bag, topics: Topics, labels_cfg, poses: PoseSeries) -> ImuOnTrajectory:
+def imu_on_trajectory(bag, topics: Topics, labels_cfg, poses: PoseSeries,
+                      pose_bandwidth_s: float = 0.0) -> ImuOnTrajectory:
     """Read the IMU of bag and give every sample inside the pose time span its position.
 
-    labels_cfg: a `TCConfig` or the labels config group. Raises `BagError` for an
+    labels_cfg: a `TCConfig` or the labels config group; pose_bandwidth_s smooths the
+    positions (`interpolate_positions`). Raises `BagError` for an
     unreadable bag or a missing topic and `InputError` for a trajectory that never moves.
     """
     config = _tc_config(labels_cfg)
@@ -184,7 +183,7 @@ def imu_on_trajectory(bag, topics: Topics, labels_cfg, poses: PoseSeries) -> Imu
     }
     return ImuOnTrajectory(
         stamps_s=_seconds_since(stamps_ns, poses.stamp_ns[0]),
-        positions_m=interpolate_positions(poses, stamps_ns),
+        positions_m=interpolate_positions(poses, stamps_ns, pose_bandwidth_s),
         accel_mps2=imu.accel[inside],
         gyro_radps=imu.gyro[inside],
         gravity_imu_mps2=gravity,
@@ -213,10 +212,10 @@ def label_samples(samples: ImuOnTrajectory, config: TCConfig, source: str | Path
     return BagLabels(cells, report)
 
 
-def label_bag(bag, topics: Topics, labels_cfg, poses: PoseSeries) -> BagLabels:
+def label_bag(bag, topics: Topics, labels_cfg, poses: PoseSeries, pose_bandwidth_s: float = 0.0) -> BagLabels:
     """Per-cell TC of bag along poses (base frame, odometry frame), with its report dict."""
     config = _tc_config(labels_cfg)
-    return label_samples(imu_on_trajectory(bag, topics, config, poses), config, bag)
+    return label_samples(imu_on_trajectory(bag, topics, config, poses, pose_bandwidth_s), config, bag)
 
 
 def label_cells_from_bag(bag, topics: Topics, labels_cfg: TCConfig | Mapping, poses: PoseSeries) -> CellCosts:

@@ -2,11 +2,11 @@
 
 Paper, Data Production: "all inertial computations are performed in the spatial domain
 rather than in the time domain, which reduces sensitivity to variable rover speed".
-Given one route driven at several speeds (bags with ground-truth poses), this computes
+Given one route driven at several speeds (bags with the labels' poses), this computes
 the per-cell TC of each drive twice, with the paper's spatial formula and with the
 time-domain variant (jerk da/dt, angular term the time mean of |w|; `tc.TCConfig`
 domain "time"), and reports for every pair of speeds the Pearson correlation of TC over
-the cells both drives labelled. The labels stage writes the result to reports/labels.json.
+the cells both drives labelled. The label_quality stage writes it to reports/label_quality.json.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ MIN_SHARED_CELLS = 3  # two points always correlate perfectly
 
 @dataclass(frozen=True)
 class Drive:
-    """One drive of the route: its bag, its ground-truth base poses, its speed."""
+    """One drive of the route: its bag, its base poses (those the labels use), its speed."""
 
     speed_mps: float
     bag: str | Path
@@ -79,11 +79,12 @@ def _domain_summary(pairs: list[dict]) -> dict:
     return {"pairs": pairs, "mean_pearson_r": float(np.mean(values)) if values else None}
 
 
-def speed_invariance(drives: Sequence[Drive], topics: Topics, labels_cfg) -> dict:
+def speed_invariance(drives: Sequence[Drive], topics: Topics, labels_cfg, pose_bandwidth_s: float = 0.0) -> dict:
     """JSON-ready report: per domain, the per-cell TC correlation of every pair of speeds.
 
-    drives: the same route at two or more distinct speeds, with ground-truth poses;
-    labels_cfg: `TCConfig` or the labels config group (its ``domain`` is overridden).
+    drives: the same route at two or more distinct speeds, with their base poses;
+    labels_cfg: `TCConfig` or the labels config group (its ``domain`` is overridden);
+    pose_bandwidth_s: the labels' pose smoothing (`from_bag.interpolate_positions`).
     """
     config = labels_cfg if isinstance(labels_cfg, TCConfig) else TCConfig.from_mapping(labels_cfg)
     speeds = [float(d.speed_mps) for d in drives]
@@ -92,7 +93,7 @@ def speed_invariance(drives: Sequence[Drive], topics: Topics, labels_cfg) -> dic
     per_domain: dict[str, dict[float, CellCosts]] = {d: {} for d in DOMAINS}
     drive_rows = []
     for drive in drives:
-        samples = imu_on_trajectory(drive.bag, topics, config, drive.poses)
+        samples = imu_on_trajectory(drive.bag, topics, config, drive.poses, pose_bandwidth_s)
         labels = labels_by_domain(samples, config, drive.bag)
         for domain, domain_labels in labels.items():
             per_domain[domain][float(drive.speed_mps)] = domain_labels.cells

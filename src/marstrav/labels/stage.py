@@ -5,7 +5,12 @@ the training routes, interpolated onto a fine grid with the sparse kernel.
     data/labels/<terrain>/<route_id>/cells.csv   x, y, tc_raw, tc, n_samples (poses' frame)
     data/labels/<terrain>/<route_id>/tc_map.npz  BGK map of tc in the same frame as the
                                                  bag's poses (data/odometry/.../<source>/)
-    reports/labels.json                          counts, normaliser, speed invariance
+    reports/labels.json                          counts, normaliser, the poses used
+
+Positions come from the odometry stage's poses (odometry.source) through a smoothing
+spline (labels.pose_smoothing; `marstrav.odometry.smoothing`), so Delta s is not the
+jitter of 10 Hz scan registration. How good the labels are is the label_quality
+stage's question (reports/label_quality.json), the speed-invariance study included.
 """
 
 from __future__ import annotations
@@ -23,7 +28,6 @@ from marstrav.io.files import atomic_path, write_json
 from marstrav.labels.bgk import BGKConfig, interpolate_tc_grid
 from marstrav.labels.from_bag import label_bag, tc_cells_csv
 from marstrav.labels.normalize import TCNormalizer
-from marstrav.labels.speed_invariance import Drive, speed_invariance
 from marstrav.odometry import read_tum
 from marstrav.odometry.stage import ok_segments
 
@@ -51,7 +55,8 @@ def label_all_bags(cfg: DictConfig) -> dict[tuple[str, str], tuple[dict, object]
         bags_dir = Path(cfg.paths.bags) / terrain
         for seg in tqdm(ok_segments(bags_dir), desc=f"labels {terrain}", unit="bag"):
             poses = poses_for(cfg, terrain, seg["route_id"])
-            out[(terrain, seg["route_id"])] = (seg, label_bag(bags_dir / seg["bag"], topics, cfg.labels, poses))
+            out[(terrain, seg["route_id"])] = (seg, label_bag(bags_dir / seg["bag"], topics, cfg.labels, poses,
+                                                              float(cfg.labels.pose_smoothing.bandwidth_s)))
     return out
 
 
@@ -76,29 +81,6 @@ def write_bag_labels(folder: Path, labels, normalizer: TCNormalizer, bgk: BGKCon
             "labelled_area_m2": float(tc_map.mask.sum() * bgk.resolution_m**2), **labels.report}
 
 
-def speed_study(cfg: DictConfig) -> dict:
-    """Per-cell TC correlation between speeds on the test routes (ground-truth poses),
-    spatial domain (the paper) against the time-domain variant."""
-    topics, studies = _topics(cfg), {}
-    for terrain in cfg.terrains:
-        bags_dir = Path(cfg.paths.bags) / terrain
-        by_route: dict[str, list] = {}
-        for seg in ok_segments(bags_dir):
-            if seg["split"] == "test":
-                by_route.setdefault(seg["base_route_id"], []).append(seg)
-        for base, segs in sorted(by_route.items()):
-            if len({s["speed_mps"] for s in segs}) < 2:
-                continue
-            drives = [Drive(s["speed_mps"], bags_dir / s["bag"], poses_for(cfg, terrain, s["route_id"], "ground_truth"))
-                      for s in sorted(segs, key=lambda s: s["speed_mps"])]
-            studies[base] = speed_invariance(drives, topics, cfg.labels)
-    summary = {}
-    for domain in ("spatial", "time"):
-        r = [s[domain]["mean_pearson_r"] for s in studies.values() if s[domain]["mean_pearson_r"] is not None]
-        summary[domain] = {"mean_pearson_r": float(np.mean(r)) if r else None, "routes": len(r)}
-    return {"summary": summary, "routes": studies}
-
-
 def run_labels_stage(cfg: DictConfig) -> dict:
     started = time.perf_counter()
     labelled = label_all_bags(cfg)
@@ -110,10 +92,10 @@ def run_labels_stage(cfg: DictConfig) -> dict:
             for (terrain, route), (_seg, labels) in labelled.items()}
     report = {"normalizer": {"lo": normalizer.lo, "hi": normalizer.hi,
                              "percentiles": list(normalizer.percentiles)},
-              "poses": cfg.odometry.source, "speed_invariance": speed_study(cfg), "bags": bags}
+              "poses": cfg.odometry.source, "pose_bandwidth_s": float(cfg.labels.pose_smoothing.bandwidth_s),
+              "bags": bags}
     write_json(Path(cfg.paths.reports) / "labels.json", report)
     write_json(Path(cfg.paths.reports) / "metrics" / "labels.json",
                {"duration_s": round(time.perf_counter() - started, 2), "bags": len(bags),
-                "speed_invariance_r_spatial": report["speed_invariance"]["summary"]["spatial"]["mean_pearson_r"],
-                "speed_invariance_r_time": report["speed_invariance"]["summary"]["time"]["mean_pearson_r"]})
+                "cells": sum(b["cells"] for b in bags.values())})
     return report

@@ -49,7 +49,7 @@ import numpy as np
 DOMAINS = ("spatial", "time")
 
 # Keys of conf/labels that belong to the other label modules, not to TCConfig.
-_OTHER_LABEL_SECTIONS = ("normalize", "bgk", "crop")
+_OTHER_LABEL_SECTIONS = ("normalize", "bgk", "crop", "pose_smoothing")
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ paper is silent): 3x3 for the first convolution (spatial context), 1x1 for the s
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -27,6 +28,19 @@ class CostmapHead(nn.Module):
         self.output_shape = (int(output_shape[0]), int(output_shape[1]))
         self.reduce = nn.Conv2d(in_channels, hidden_channels, kernel_size=3, padding=1)
         self.predict = nn.Conv2d(hidden_channels, 1, kernel_size=1)
+
+    def start_at(self, cost: float) -> None:
+        """Makes the head output `cost` everywhere: zero output weights, bias logit(cost).
+
+        Training calls it with the train split's mean label, so the untrained network
+        is the constant predictor (not sigmoid(~0) = 0.5) and the first steps learn
+        structure instead of the offset. The hidden layer keeps its random init, so
+        gradients reach it from the second step on.
+        """
+        p = min(max(float(cost), 1e-6), 1.0 - 1e-6)  # logit is infinite at 0 and 1
+        with torch.no_grad():
+            self.predict.weight.zero_()
+            self.predict.bias.fill_(math.log(p / (1.0 - p)))
 
     def forward(self, features: Sequence[torch.Tensor]) -> torch.Tensor:
         merged = merge_pyramid(features)

@@ -31,7 +31,7 @@ class OdometryConfig:
     source: str = "kiss_icp"
     max_range_m: float = 40.0
     min_range_m: float = 0.5
-    voxel_size_m: float | None = None  # None: KISS-ICP's own default, max_range_m / 100
+    voxel_size_m: float | None = 0.6  # None: KISS-ICP's own default, max_range_m / 100 (README)
     deskew: bool = True
     max_threads: int = 1  # per bag (the stage runs bags in parallel); 0: KISS-ICP uses every core
     gravity_init_s: float = 0.5

@@ -5,8 +5,8 @@
     reports/odometry.json                                 ATE, relative error, drift per bag
     reports/figures/odometry_<terrain>.png                the longest bag, estimate vs truth
 
-KISS-ICP runs with its own defaults and our range limits; nothing is tuned against
-ground truth, so the reported drift is what the labels inherit.
+KISS-ICP runs with its own defaults, our range limits and a map voxel chosen on
+training routes; the reported drift (all routes) is what the labels inherit.
 """
 
 from __future__ import annotations

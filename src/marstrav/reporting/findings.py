@@ -6,6 +6,9 @@ assumed: holds, does not hold, or not testable (a row was not run, or the run ca
 test it). With a randomly initialised image encoder the image branch carries no learned
 semantics, so "removing it changes little" would be true by construction: the findings
 about the image branch are then not testable.
+
+The verdicts come from all labelled cells (the paper's metric); where a verdict on the
+observed cells alone (labelled cells holding a LiDAR point) differs, one sentence says so.
 """
 
 from __future__ import annotations
@@ -173,7 +176,45 @@ def beats_baselines(rows: Mapping[str, RowResult]) -> Finding:
 
 def paper_findings(results: AblationResults, config: FindingsConfig = FindingsConfig()) -> list[Finding]:
     """The paper's findings, then ours against the baselines; all NOT_TESTABLE without the full row."""
-    rows, pretrained = results.rows, results.image_encoder_pretrained
+    return _findings(results.rows, results.image_encoder_pretrained, config)
+
+
+def observed_cell_findings(results: AblationResults, config: FindingsConfig = FindingsConfig()) -> list[Finding]:
+    """The same findings decided on the observed cells (`AblationResults.observed_rows`)."""
+    return _findings(results.observed_rows, results.image_encoder_pretrained, config)
+
+
+def observed_cell_sentence(results: AblationResults, config: FindingsConfig = FindingsConfig()) -> str | None:
+    """One sentence naming the findings whose verdict differs on observed cells; None if none does."""
+    if not results.observed_rows:
+        return None
+    changed = [(every, observed) for every, observed in
+               zip(paper_findings(results, config), observed_cell_findings(results, config))
+               if every.outcome is not observed.outcome]
+    if not changed:
+        return None
+    parts = [f"{observed.claim}: {observed.outcome.value} ({_deltas(results.observed_rows, observed.claim)}), "
+             f"against {every.outcome.value} on all cells" for every, observed in changed]
+    return ("On the observed cells alone (labelled cells holding a LiDAR point of the clean frame) the verdict "
+            "differs: " + "; ".join(parts) + ".")
+
+
+# The rows whose ΔMAE decides each claim (the observed-cell sentence quotes them).
+CLAIM_ROWS = {"Sparse points hurt most": ("sparse_pointcloud",),
+              "Occluding the image barely matters": ("occluded_image",),
+              "Point colour adds little (removing it does not hurt)": ("no_color",),
+              "The image branch (DINOv3 + FiLM) adds little": ("no_image_encoder",),
+              "Input noise hurts moderately": ("noisy_inputs",),
+              "The learned full model beats both baselines": ("constant", "geometric")}
+
+
+def _deltas(rows: Mapping[str, RowResult], claim: str) -> str:
+    return ", ".join(f"{ROW_LABELS[k]} ΔMAE {rows[k].delta_mae:+.4f} "
+                     f"[{rows[k].delta_mae_ci[0]:+.4f}, {rows[k].delta_mae_ci[1]:+.4f}]"
+                     for k in CLAIM_ROWS[claim] if k in rows) or "row not run"
+
+
+def _findings(rows: Mapping[str, RowResult], pretrained: bool, config: FindingsConfig) -> list[Finding]:
     findings = [sparse_hurts_most(rows), occlusion_barely_matters(rows, config, pretrained),
                 removing_colour_does_not_hurt(rows, config), image_branch_adds_little(rows, config, pretrained),
                 noise_hurts_moderately(rows, config, pretrained), beats_baselines(rows)]
@@ -196,4 +237,5 @@ def findings_paragraph(results: AblationResults, config: FindingsConfig = Findin
         sentences.append(RANDOM_ENCODER_SENTENCE)
     if results.terrain_units_appearance_only:
         sentences.append(TERRAIN_SENTENCE)
-    return " ".join([*sentences, last])
+    observed = observed_cell_sentence(results, config)
+    return " ".join([*sentences, last, *([observed] if observed else [])])

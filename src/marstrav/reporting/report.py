@@ -42,7 +42,8 @@ def save_error_vs_speed(evaluate_metrics: dict, path: Path) -> Path:
 
 
 def save_training_curves(models_dir: Path, path: Path, variants=("full", "no_color", "no_image_encoder")) -> Path:
-    """Train loss and validation MAE per epoch (each variant's curves.json), one colour each."""
+    """Train loss and validation MAE per validation check (each variant's curves.json, one row
+    per check), against the optimiser step, one colour each."""
     plt = _figure()
     fig, (ax_loss, ax_mae) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     for variant in variants:
@@ -50,11 +51,12 @@ def save_training_curves(models_dir: Path, path: Path, variants=("full", "no_col
         if not source.is_file():
             continue
         curves = json.loads(source.read_text())
-        epochs = [c["epoch"] for c in curves]
-        ax_loss.plot(epochs, [c.get("train_loss") for c in curves], "o-", label=variant)
-        ax_mae.plot(epochs, [c.get("val_mae") for c in curves], "o-", label=variant)
-    ax_loss.set(xlabel="epoch", ylabel="train loss (Huber + smoothness)", title="training")
-    ax_mae.set(xlabel="epoch", ylabel="validation MAE", title="validation")
+        steps = [c["step"] for c in curves]
+        ax_loss.plot(steps, [c.get("train_loss") for c in curves], "o-", label=variant)
+        ax_mae.plot(steps, [c.get("val_mae") for c in curves], "o-", label=variant)
+    ax_loss.set(xlabel="optimiser step", ylabel="train loss (Huber + smoothness), mean since last check",
+                title="training")
+    ax_mae.set(xlabel="optimiser step", ylabel="validation MAE", title="validation")
     ax_loss.legend()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})

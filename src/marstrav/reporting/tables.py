@@ -4,6 +4,12 @@
 `write_ablation_report` turns it into reports/ablation.md (table, findings, notes) and
 reports/ablation.csv, so `make report` regenerates both from stored metrics alone.
 Deltas are row minus our full model: positive means the row's error is larger.
+
+Two cell sets: the paper's metric over all labelled cells (`rows`), and the same over
+the labelled cells that hold at least one LiDAR point of the clean frame
+(`observed_rows`, "observed cells"; the same cells for every row, so still paired).
+ablation.json holds no run-specific facts (durations, run ids), so the same config and
+seed give the same bytes; stage durations live in evaluate.json beside it.
 """
 
 from __future__ import annotations
@@ -18,7 +24,8 @@ from pathlib import Path
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums, bootstrap_interval, paired_bootstrap_delta
 from marstrav.io.files import atomic_path, write_json
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: observed-cell rows added, stage durations moved to evaluate.json
+RUN_FACTS_FILE = "evaluate.json"  # beside ablation.json: what varies from run to run
 REFERENCE_ROW = "full"
 # Row keys and the labels of the paper's table, in its order; then our baselines.
 PAPER_ROWS = {
@@ -94,34 +101,41 @@ class AblationResults:
     bootstrap: BootstrapConfig = BootstrapConfig()
     corruption: dict = field(default_factory=dict)  # the eval.corruptions settings used
     terrain_units_appearance_only: bool = True  # the default terrain: one rigid contact for every unit
-    stage_durations_s: dict[str, float] = field(default_factory=dict)
+    stage_durations_s: dict[str, float] = field(default_factory=dict)  # not stored in ablation.json
     notes: tuple[str, ...] = ()
+    observed_rows: dict[str, RowResult] = field(default_factory=dict)  # on observed cells only
 
     def to_dict(self) -> dict:
+        """ablation.json: everything but `stage_durations_s` (run-specific)."""
         return {"format_version": FORMAT_VERSION, "rows": {k: r.to_dict() for k, r in self.rows.items()},
+                "rows_observed_cells": {k: r.to_dict() for k, r in self.observed_rows.items()},
                 "image_encoder_pretrained": self.image_encoder_pretrained, "bootstrap": asdict(self.bootstrap),
                 "corruption": dict(self.corruption),
-                "terrain_units_appearance_only": self.terrain_units_appearance_only,
-                "stage_durations_s": dict(self.stage_durations_s), "notes": list(self.notes)}
+                "terrain_units_appearance_only": self.terrain_units_appearance_only, "notes": list(self.notes)}
 
     @classmethod
-    def from_dict(cls, data: Mapping) -> AblationResults:
+    def from_dict(cls, data: Mapping, stage_durations_s: Mapping[str, float] | None = None) -> AblationResults:
         if data.get("format_version") != FORMAT_VERSION:
             raise ValueError(f"ablation results: format_version {data.get('format_version')}, "
-                             f"expected {FORMAT_VERSION}")
-        unknown = set(data["rows"]) - set(ROW_LABELS)
+                             f"expected {FORMAT_VERSION} (rerun the evaluate stage)")
+        unknown = (set(data["rows"]) | set(data["rows_observed_cells"])) - set(ROW_LABELS)
         if unknown:
             raise ValueError(f"ablation results: unknown rows {sorted(unknown)}")
         return cls({k: RowResult.from_dict(r) for k, r in data["rows"].items()}, bool(data["image_encoder_pretrained"]),
                    BootstrapConfig.from_mapping(data["bootstrap"]), dict(data["corruption"]),
-                   bool(data["terrain_units_appearance_only"]), dict(data["stage_durations_s"]), tuple(data["notes"]))
+                   bool(data["terrain_units_appearance_only"]), dict(stage_durations_s or {}), tuple(data["notes"]),
+                   {k: RowResult.from_dict(r) for k, r in data["rows_observed_cells"].items()})
 
     def to_json(self, path: str | Path) -> Path:
         return write_json(path, self.to_dict())
 
     @classmethod
     def from_json(cls, path: str | Path) -> AblationResults:
-        return cls.from_dict(json.loads(Path(path).read_text()))
+        """ablation.json, with the stage durations of the evaluate.json beside it (if any)."""
+        path = Path(path)
+        run_facts = path.with_name(RUN_FACTS_FILE)
+        durations = json.loads(run_facts.read_text()).get("stage_durations_s") if run_facts.is_file() else None
+        return cls.from_dict(json.loads(path.read_text()), durations)
 
 
 def ci_label(alpha: float) -> str:
@@ -140,27 +154,47 @@ def _with_interval(value: float, interval: tuple[float, float], fmt=_number) -> 
     return f"{fmt(value)} [{fmt(interval[0])}, {fmt(interval[1])}]"
 
 
+def _delta_cell(key: str, row: RowResult) -> str:
+    return "reference" if key == REFERENCE_ROW else _with_interval(row.delta_mae, row.delta_mae_ci, _signed)
+
+
 def markdown_table(results: AblationResults) -> str:
+    """The paper's columns, then MAE and ΔMAE on observed cells (labelled cells holding a point)."""
     ci = ci_label(results.bootstrap.alpha)
     header = ["Experiment", f"MAE [{ci}]", f"MSE [{ci}]", "Paper MAE", "Paper MSE",
-              f"ΔMAE to our baseline [paired {ci}]", "Paper ΔMAE"]
+              f"ΔMAE to our baseline [paired {ci}]", "Paper ΔMAE", f"MAE (observed) [{ci}]",
+              f"ΔMAE (observed) [paired {ci}]"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for key, label in ROW_LABELS.items():
-        row = results.rows.get(key)
+        row, observed = results.rows.get(key), results.observed_rows.get(key)
         paper = PAPER_ABLATION.get(key)
         paper_delta = paper_delta_mae(key)
         ours = ["not run"] * 3 if row is None else [
-            _with_interval(row.mae, row.mae_ci), _with_interval(row.mse, row.mse_ci),
-            "reference" if key == REFERENCE_ROW else _with_interval(row.delta_mae, row.delta_mae_ci, _signed)]
+            _with_interval(row.mae, row.mae_ci), _with_interval(row.mse, row.mse_ci), _delta_cell(key, row)]
+        on_observed = (["not run"] * 2 if row is None else ["—"] * 2 if observed is None else
+                       [_with_interval(observed.mae, observed.mae_ci), _delta_cell(key, observed)])
         cells = [label, ours[0], ours[1], *(("—", "—") if paper is None else map(_number, paper)), ours[2],
-                 "—" if paper_delta is None else ("reference" if key == REFERENCE_ROW else _signed(paper_delta))]
+                 "—" if paper_delta is None else ("reference" if key == REFERENCE_ROW else _signed(paper_delta)),
+                 *on_observed]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
+_METRICS = ("mae", "mse", "delta_mae", "delta_mse")
 CSV_COLUMNS = ("row", "experiment", "mae", "mae_low", "mae_high", "mse", "mse_low", "mse_high", "paper_mae",
                "paper_mse", "delta_mae", "delta_mae_low", "delta_mae_high", "paper_delta_mae", "delta_mse",
-               "delta_mse_low", "delta_mse_high", "n_cells", "n_routes")
+               "delta_mse_low", "delta_mse_high", "n_cells", "n_routes",
+               *(f"{name}_observed{end}" for name in _METRICS for end in ("", "_low", "_high")),
+               "n_cells_observed", "n_routes_observed")
+
+
+def _csv_fields(row: RowResult, suffix: str = "") -> dict:
+    line = {}
+    for name in _METRICS:
+        line[f"{name}{suffix}"] = getattr(row, name)
+        line[f"{name}{suffix}_low"], line[f"{name}{suffix}_high"] = getattr(row, f"{name}_ci")
+    line[f"n_cells{suffix}"], line[f"n_routes{suffix}"] = row.n_cells, row.n_routes
+    return line
 
 
 def csv_table(results: AblationResults) -> str:
@@ -172,12 +206,10 @@ def csv_table(results: AblationResults) -> str:
         line = {"row": key, "experiment": label, "paper_delta_mae": paper_delta_mae(key)}
         if key in PAPER_ABLATION:
             line["paper_mae"], line["paper_mse"] = PAPER_ABLATION[key]
-        row = results.rows.get(key)
-        if row is not None:
-            for name in ("mae", "mse", "delta_mae", "delta_mse"):
-                line[name] = getattr(row, name)
-                line[f"{name}_low"], line[f"{name}_high"] = getattr(row, f"{name}_ci")
-            line["n_cells"], line["n_routes"] = row.n_cells, row.n_routes
+        if key in results.rows:
+            line.update(_csv_fields(results.rows[key]))
+        if key in results.observed_rows:
+            line.update(_csv_fields(results.observed_rows[key], "_observed"))
         writer.writerow({k: "" if v is None else v for k, v in line.items()})
     return out.getvalue()
 
@@ -201,6 +233,13 @@ def report_notes(results: AblationResults) -> list[str]:
         "Image encoder: " + ("pretrained DINOv3 weights." if results.image_encoder_pretrained else
                              "random initialisation (no pretrained DINOv3 weights were given)."),
     ]
+    observed, every = results.observed_rows.get(REFERENCE_ROW), results.rows.get(REFERENCE_ROW)
+    if observed is not None and every is not None and every.n_cells:
+        notes.insert(2, f"MAE (observed) and ΔMAE (observed): the same metric and intervals over the observed "
+                        f"cells only, the labelled cells that hold at least one LiDAR point of the clean frame "
+                        f"(binned as the network's pillars): {observed.n_cells} of {every.n_cells} labelled cells "
+                        f"({100 * observed.n_cells / every.n_cells:.1f} %). Every row, the corrupted ones too, is "
+                        f"scored on these same cells, so the paired ΔMAE still compares like with like.")
     if results.stage_durations_s:
         parts = ", ".join(f"{k} {v:.0f} s" for k, v in results.stage_durations_s.items())
         notes.append(f"Stage durations: {parts}; total {sum(results.stage_durations_s.values()):.0f} s.")

@@ -96,10 +96,7 @@ def drive_route(world: World, rover: Rover, sensors: SensorsConfig, route: Route
     started = time.perf_counter()
     data = mujoco.MjData(world.model)
     x0, y0 = route.waypoints_xy_m[0]
-    # The camera's fine ground patch lives in the model: put it at this start, so a
-    # segment's frames do not depend on which segments this process drove before.
-    world.visual_ground.near_origin_rc = None
-    world.visual_ground.recentre(world.model, None, float(x0), float(y0))
+    # No ground patch to reset here: each segment's camera places it (RgbCamera).
     settle = rover.place(data, float(x0), float(y0), route.start_yaw_rad)
     if not settle.settled:
         return SegmentResult(route.route_id, "failed", f"did not settle at the start ({settle.speed_mps:.2f} m/s)",

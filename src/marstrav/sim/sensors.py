@@ -23,6 +23,7 @@ LiDAR points are in ``lidar_link`` (x forward, z up); images in ``camera_optical
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Mapping
 
@@ -408,6 +409,7 @@ class RgbCamera:
 
     It draws ``world.render_model()`` (the simulation's geoms without the hidden
     multi-million-triangle contact hfield and ray mesh) from the simulation's data.
+    The render model lives as long as the process, a camera as long as a segment.
     """
 
     def __init__(self, world: World, cfg: CameraConfig):
@@ -426,6 +428,10 @@ class RgbCamera:
         self.option.geomgroup[list(VISIBLE_GROUPS)] = 1
         self.intrinsics = CameraIntrinsics(cfg.width_px, cfg.height_px, camera_matrix(cfg), cfg.frame_id)
         self.near_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "ground_near")
+        # The camera alone moves the fine ground patch, with its own state that starts
+        # empty: its first frame writes and uploads the patch for its own pose, whatever
+        # an earlier segment left in the render model, so frames depend on the segment only.
+        self.ground = dataclasses.replace(world.visual_ground, near_origin_rc=None)
         self.clock = RateClock(cfg.rate_hz)
 
     @property
@@ -442,7 +448,7 @@ class RgbCamera:
         forward = -data.cam_xmat[self.camera_id].reshape(3, 3)[:2, 2]
         forward /= max(np.linalg.norm(forward), 1e-9)
         x, y = data.cam_xpos[self.camera_id, :2] + self.world.config.visual.near_lead_m * forward
-        if self.world.visual_ground.recentre(self.model, data, x, y):
+        if self.ground.recentre(self.model, data, x, y):
             # Physics recomputes geom poses from the simulation model: move the patch there too.
             self.world.model.geom_pos[self.near_geom] = self.model.geom_pos[self.near_geom]
             self._upload_near_ground()

@@ -472,6 +472,8 @@ class VisualGround:
     The coarse ground is min-pooled and lowered by ``far_drop_m``, so it stays under
     the fine patch wherever both exist and only shows beyond the patch. Moving the
     patch rewrites its hfield and texture in the model; the camera then uploads them.
+    ``near_origin_rc`` is the state of one model's patch: ``World.visual_ground`` has
+    the one ``build_world`` wrote, each camera its own copy (``RgbCamera``).
     """
 
     surface: SurfaceGrid

@@ -1,0 +1,227 @@
+"""The label_quality stage: do the labels repeat, measure terrain, and can the inputs see them?
+
+    reports/label_quality.json          per label variant (`default`: the labels the model
+                                        learns from, data/labels): the figures of
+                                        `marstrav.labels.quality`, and for `default` the
+                                        dataset's observed fraction and the speed study
+    reports/figures/label_quality.png   cross-drive agreement, TC against curvature, oracle
+
+Variants (`label_quality.variants`) relabel the same bags in memory with other poses
+(`source`) or smoothing (`bandwidth_s`), so a user sees what each choice buys. Cells
+come to the map frame for the DTM features through the route's planned start pose,
+where the rover is placed and where the odometry frame has its origin and zero yaw.
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from marstrav.io.files import write_json
+from marstrav.labels import quality as q
+from marstrav.labels.bgk import BGKConfig, TCMap, interpolate_tc_grid
+from marstrav.labels.normalize import TCNormalizer
+from marstrav.odometry.smoothing import positions_at
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class BagCells:
+    """One bag's labelled cells (normalised TC) and the path the labels were placed on."""
+
+    terrain: str
+    segment: dict
+    xy_m: np.ndarray  # (n, 2) cell centres in the poses' frame
+    tc: np.ndarray  # (n,) normalised
+    path_xy_m: np.ndarray  # (m, 2) the positions the labels used
+    tc_map: TCMap | None = field(default=None, repr=False)  # test bags only
+
+
+def _route_starts(bags_dir: Path) -> dict[str, tuple[np.ndarray, float]]:
+    from marstrav.sim.routes import RoutePlan
+
+    plan = RoutePlan.from_json(bags_dir / "routes.json")
+    return {r.route_id: (np.asarray(r.waypoints_xy_m[0], dtype=np.float64), float(r.start_yaw_rad)) for r in plan.routes}
+
+
+def to_map_frame(xy_m: np.ndarray, start_xy_m: np.ndarray, start_yaw_rad: float) -> np.ndarray:
+    """Odometry-frame points to the map frame: rotate by the start yaw, move to the start."""
+    c, s = np.cos(start_yaw_rad), np.sin(start_yaw_rad)
+    return np.asarray(xy_m) @ np.array([[c, s], [-s, c]]) + start_xy_m
+
+
+def _path_of(poses, bandwidth_s: float) -> np.ndarray:
+    dense = np.arange(poses.stamp_ns[0], poses.stamp_ns[-1], 20_000_000, dtype=np.int64)  # 50 Hz
+    return positions_at(poses, dense, bandwidth_s)[:, :2]
+
+
+# ---- the labels of one variant ------------------------------------------------------
+
+
+def stored_labels(cfg: DictConfig) -> list[BagCells]:
+    """The labels stage's own output: what the model learns from."""
+    from marstrav.labels.from_bag import valid_poses
+    from marstrav.labels.stage import poses_for
+    from marstrav.odometry.stage import ok_segments
+
+    out = []
+    bandwidth = float(cfg.labels.pose_smoothing.bandwidth_s)
+    for terrain in cfg.terrains:
+        for seg in ok_segments(Path(cfg.paths.bags) / terrain):
+            folder = Path(cfg.paths.labels) / terrain / seg["route_id"]
+            with open(folder / "cells.csv") as handle:
+                rows = list(csv.DictReader(handle))
+            xy = np.array([[float(r["x"]), float(r["y"])] for r in rows]).reshape(-1, 2)
+            tc = np.array([float(r["tc"]) for r in rows])
+            poses = valid_poses(poses_for(cfg, terrain, seg["route_id"]))[0]
+            tc_map = TCMap.load_npz(folder / "tc_map.npz") if seg["split"] == "test" else None
+            out.append(BagCells(terrain, seg, xy, tc, _path_of(poses, bandwidth), tc_map))
+    return out
+
+
+def relabelled(cfg: DictConfig, source: str, bandwidth_s: float) -> list[BagCells]:
+    """All bags labelled afresh with other poses or smoothing, normalised on their own
+    training cells (as the labels stage would)."""
+    from marstrav.labels.from_bag import label_bag
+    from marstrav.labels.from_bag import valid_poses
+    from marstrav.labels.stage import _topics, poses_for
+    from marstrav.odometry.stage import ok_segments
+
+    topics, raw = _topics(cfg), []
+    for terrain in cfg.terrains:
+        bags_dir = Path(cfg.paths.bags) / terrain
+        for seg in ok_segments(bags_dir):
+            poses = poses_for(cfg, terrain, seg["route_id"], source)
+            labels = label_bag(bags_dir / seg["bag"], topics, cfg.labels, poses, bandwidth_s)
+            raw.append((terrain, seg, labels.cells, _path_of(valid_poses(poses)[0], bandwidth_s)))
+    normalizer = TCNormalizer.fit(np.concatenate([c.tc_raw for _, s, c, _ in raw if s["split"] == "train"]),
+                                  tuple(cfg.labels.normalize.percentiles))
+    bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
+    out = []
+    for terrain, seg, cells, path in raw:
+        tc = normalizer.apply(cells.tc_raw)
+        tc_map = interpolate_tc_grid(cells.ix, cells.iy, tc, cells.cell_size_m, bgk) if seg["split"] == "test" else None
+        out.append(BagCells(terrain, seg, np.column_stack([cells.x_m, cells.y_m]), tc, path, tc_map))
+    return out
+
+
+# ---- the figures of one variant -----------------------------------------------------
+
+
+@dataclass
+class TerrainFeatures:
+    rasters: np.ndarray
+    names: list[str]
+    product: object
+    starts: dict
+
+
+def terrain_features(cfg: DictConfig) -> dict[str, TerrainFeatures]:
+    from marstrav.terrain.dtm import read_terrain
+
+    out = {}
+    for terrain in cfg.terrains:
+        product = read_terrain(Path(cfg.paths.terrain) / terrain)
+        rasters, names = q.dtm_feature_rasters(product.elevation_m, product.resolution_m)
+        out[terrain] = TerrainFeatures(rasters, names, product, _route_starts(Path(cfg.paths.bags) / terrain))
+    return out
+
+
+def _cell_features(bag: BagCells, features: TerrainFeatures, in_map_frame: bool) -> np.ndarray:
+    xy = bag.xy_m
+    if not in_map_frame:
+        start_xy, start_yaw = features.starts[bag.segment["route_id"]]
+        xy = to_map_frame(xy, start_xy, start_yaw)
+    return q.features_at(features.rasters, features.product.xy_to_rowcol(xy[:, 0], xy[:, 1]))
+
+
+def variant_quality(bags: list[BagCells], features: dict[str, TerrainFeatures], in_map_frame: bool,
+                    cell_size_m: float, seed: int) -> tuple[dict, dict]:
+    """The JSON figures of one variant, and the arrays its figure panel draws."""
+    train = [b for b in bags if b.segment["split"] == "train"]
+    test = [b for b in bags if b.segment["split"] == "test"]
+    constant = float(np.mean(np.concatenate([b.tc for b in train])))
+    routes: dict[str, list[TCMap]] = {}
+    for b in test:
+        routes.setdefault(f"{b.terrain}/{b.segment['base_route_id']}", []).append(b.tc_map)
+    pairs = q.pooled_pairs(list(routes.values()), cell_size_m)
+    curvature = np.concatenate([q.curvature_at(b.xy_m, *q.path_curvature_per_m(b.path_xy_m)) for b in bags])
+    tc_all = np.concatenate([b.tc for b in bags])
+    x_train = np.concatenate([_cell_features(b, features[b.terrain], in_map_frame) for b in train])
+    x_test = np.concatenate([_cell_features(b, features[b.terrain], in_map_frame) for b in test])
+    oracle = q.oracle_errors(x_train, np.concatenate([b.tc for b in train]), x_test,
+                             np.concatenate([b.tc for b in test]), seed)
+    report = {**q.cross_drive_errors(pairs, constant),
+              "curvature_spearman": q._finite_or_none(q.spearman_r(curvature, tc_all)),
+              **oracle, "training_mean_tc": constant, "n_labelled_cells": int(len(tc_all))}
+    return report, {"pairs": pairs, "curvature": curvature, "tc": tc_all}
+
+
+def observed_fraction(cfg: DictConfig) -> float | None:
+    """Labelled BEV cells of the dataset's frames holding an input point (dataset stage)."""
+    import json
+
+    path = Path(cfg.dataset.metrics_path)
+    return json.loads(path.read_text()).get("observed_fraction") if path.is_file() else None
+
+
+def speed_study(cfg: DictConfig) -> dict:
+    """The paper's speed-invariance claim on the test routes, with the labels' own poses."""
+    from marstrav.labels.speed_invariance import Drive, speed_invariance
+    from marstrav.labels.stage import _topics, poses_for
+    from marstrav.odometry.stage import ok_segments
+
+    topics, studies = _topics(cfg), {}
+    bandwidth = float(cfg.labels.pose_smoothing.bandwidth_s)
+    for terrain in cfg.terrains:
+        bags_dir = Path(cfg.paths.bags) / terrain
+        by_route: dict[str, list] = {}
+        for seg in ok_segments(bags_dir):
+            if seg["split"] == "test":
+                by_route.setdefault(seg["base_route_id"], []).append(seg)
+        for base, segs in sorted(by_route.items()):
+            if len({s["speed_mps"] for s in segs}) < 2:
+                continue
+            drives = [Drive(s["speed_mps"], bags_dir / s["bag"], poses_for(cfg, terrain, s["route_id"]))
+                      for s in sorted(segs, key=lambda s: s["speed_mps"])]
+            studies[f"{terrain}/{base}"] = speed_invariance(drives, topics, cfg.labels, bandwidth)
+    summary = {}
+    for domain in ("spatial", "time"):
+        r = [s[domain]["mean_pearson_r"] for s in studies.values() if s[domain]["mean_pearson_r"] is not None]
+        summary[domain] = {"mean_pearson_r": float(np.mean(r)) if r else None, "routes": len(r)}
+    return {"poses": cfg.odometry.source, "pose_bandwidth_s": bandwidth, "summary": summary, "routes": studies}
+
+
+def run_label_quality_stage(cfg: DictConfig) -> dict:
+    from marstrav.reporting.label_quality_figure import save_label_quality_figure
+
+    started = time.perf_counter()
+    features = terrain_features(cfg)
+    cell_size = float(cfg.labels.cell_size_m)
+    seed = int(cfg.seed)
+    report, panels = {}, {}
+    default_in_map = cfg.odometry.source == "ground_truth"
+    report["default"], panels["default"] = variant_quality(stored_labels(cfg), features, default_in_map, cell_size, seed)
+    report["default"].update(poses=cfg.odometry.source, pose_bandwidth_s=float(cfg.labels.pose_smoothing.bandwidth_s),
+                             observed_fraction=observed_fraction(cfg))
+    for name, variant in (cfg.label_quality.variants or {}).items():
+        log.info("label variant %s: %s poses, bandwidth %.2f s", name, variant.source, variant.bandwidth_s)
+        bags = relabelled(cfg, variant.source, float(variant.bandwidth_s))
+        report[name], panels[name] = variant_quality(bags, features, variant.source == "ground_truth", cell_size, seed)
+        report[name].update(poses=variant.source, pose_bandwidth_s=float(variant.bandwidth_s))
+    report["speed_invariance"] = speed_study(cfg)
+    report["targets"] = dict(OmegaConf.to_container(cfg.label_quality.targets))
+    write_json(Path(cfg.paths.reports) / "label_quality.json", report)
+    save_label_quality_figure(report, panels, Path(cfg.paths.figures) / "label_quality.png")
+    write_json(Path(cfg.paths.reports) / "metrics" / "label_quality.json",
+               {"duration_s": round(time.perf_counter() - started, 2),
+                **{k: report["default"][k] for k in ("cross_drive_mae", "constant_mae", "curvature_spearman",
+                                                     "oracle_mae", "oracle_constant_mae", "observed_fraction")}})
+    return report

@@ -1,0 +1,82 @@
+"""Label-quality figures: worked numbers."""
+
+import numpy as np
+import pytest
+
+from marstrav.labels import quality as q
+from marstrav.labels.bgk import GridGeometry, TCMap
+from marstrav.labels.quality_stage import to_map_frame
+
+
+def _map(origin, values, mask=None, resolution=0.05):
+    values = np.asarray(values, dtype=float)
+    mask = np.isfinite(values) if mask is None else mask
+    return TCMap(np.where(mask, values, np.nan), mask, mask.astype(float), GridGeometry(origin, resolution, values.shape))
+
+
+def test_cross_drive_errors_by_hand():
+    pairs = q.PairedValues(np.array([0.1, 0.3]), np.array([0.2, 0.1]))
+    got = q.cross_drive_errors(pairs, constant=0.2)
+    assert got["cross_drive_mae"] == pytest.approx((0.1 + 0.2) / 2)
+    # |0.1-0.2|, |0.3-0.2|, |0.2-0.2|, |0.1-0.2|
+    assert got["constant_mae"] == pytest.approx(0.3 / 4)
+    assert got["n_cells"] == 2
+
+
+def test_shared_cells_sample_both_maps_at_label_cell_centres():
+    # Two 0.2 m-resolution maps (element centres at 0.1, 0.3, ...) overlapping in x.
+    a = _map((0.1, 0.1), [[0.5, 0.6], [0.7, np.nan], [0.9, 1.0]], resolution=0.2)
+    b = _map((0.3, 0.1), [[0.4, 0.2], [0.1, 0.3]], resolution=0.2)
+    pairs = q.shared_cells(a, b, 0.2)
+    # Shared lattice x in {0.3, 0.5}, y in {0.1, 0.3}; a is unlabelled at (0.3, 0.3).
+    np.testing.assert_allclose(np.sort(pairs.a), [0.7, 0.9, 1.0])
+    np.testing.assert_allclose(pairs.b[np.argsort(pairs.a)], [0.4, 0.1, 0.3])
+
+
+def test_curvature_of_a_circle_is_one_over_its_radius():
+    theta = np.linspace(0, np.pi, 2000)
+    xy = 5.0 * np.column_stack([np.cos(theta), np.sin(theta)])
+    points, k = q.path_curvature_per_m(xy)
+    interior = k[20:-20]
+    np.testing.assert_allclose(interior, 0.2, rtol=0.01)
+
+
+def test_curvature_of_a_straight_line_is_zero():
+    xy = np.column_stack([np.linspace(0, 10, 50), np.linspace(0, 5, 50)])
+    _, k = q.path_curvature_per_m(xy)
+    np.testing.assert_allclose(k, 0.0, atol=1e-9)
+
+
+def test_odometry_frame_to_map_frame():
+    # Odometry x is the start heading: 1 m ahead of a start at (10, 20) facing north.
+    got = to_map_frame(np.array([[1.0, 0.0], [0.0, 2.0]]), np.array([10.0, 20.0]), np.pi / 2)
+    np.testing.assert_allclose(got, [[10.0, 21.0], [8.0, 20.0]], atol=1e-12)
+
+
+def test_dtm_features_of_a_tilted_plane():
+    res = 0.05
+    x = np.arange(200) * res
+    z = np.tile(x * np.tan(np.radians(10.0)), (200, 1))  # rises along columns
+    rasters, names = q.dtm_feature_rasters(z, res, scales_m=(0.2,))
+    inner = rasters[20:-20, 20:-20]
+    assert names == ["slope_deg_0.2m", "roughness_m_0.2m", "step_m_0.2m"]
+    np.testing.assert_allclose(inner[..., 0], 10.0, atol=1e-6)
+    np.testing.assert_allclose(inner[..., 1], 0.0, atol=1e-6)
+    # a 5-cell window spans 4 * 0.05 m along the slope
+    np.testing.assert_allclose(inner[..., 2], 4 * res * np.tan(np.radians(10.0)), rtol=1e-6)
+
+
+def test_spearman_of_a_monotone_relation_is_one():
+    x = np.linspace(0, 1, 30)
+    assert q.spearman_r(x, np.exp(3 * x)) == pytest.approx(1.0)
+    assert q.spearman_r(x, -x**3) == pytest.approx(-1.0)
+
+
+def test_oracle_beats_the_constant_when_the_label_follows_the_terrain():
+    rng = np.random.default_rng(0)
+    x_train, x_test = rng.uniform(0, 1, (2000, 2)), rng.uniform(0, 1, (500, 2))
+    tc = lambda x: np.clip(0.8 * x[:, 0] ** 2, 0, 1)  # noqa: E731
+    got = q.oracle_errors(x_train, tc(x_train), x_test, tc(x_test))
+    # the constant (training mean 0.8/3) scores ~0.18; a regression on x0 nearly 0
+    assert got["oracle_constant_mae"] == pytest.approx(np.mean(np.abs(tc(x_test) - tc(x_train).mean())))
+    assert got["oracle_mae"] < 0.1 * got["oracle_constant_mae"]
