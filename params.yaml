@@ -507,8 +507,8 @@ terrains:
       body_diameter_min_m: 0.6
     texture:
       _target_: marstrav.terrain.texture.TerrainTexture
-      sand_fraction: 0.15
-      bedrock_fraction: 0.15
+      sand_fraction: 0.2
+      bedrock_fraction: 0.25
       patch_scale_m: 4.0
       grain: 12.0
       colours:
@@ -528,6 +528,15 @@ terrains:
         - 88
         - 70
         - 60
+    roughness:
+      _target_: marstrav.terrain.roughness.UnitRoughness
+      rms_m:
+        bedrock: 0.03
+        regolith: 0.01
+        sand: 0.0
+        rock: 0.02
+      correlation_m: 0.1
+      blend_m: 0.2
     _target_: marstrav.terrain.synthetic.ProceduralTerrain
     _convert_: all
     name: plains
@@ -559,8 +568,8 @@ terrains:
       body_diameter_min_m: 0.6
     texture:
       _target_: marstrav.terrain.texture.TerrainTexture
-      sand_fraction: 0.15
-      bedrock_fraction: 0.15
+      sand_fraction: 0.2
+      bedrock_fraction: 0.25
       patch_scale_m: 4.0
       grain: 12.0
       colours:
@@ -580,6 +589,15 @@ terrains:
         - 88
         - 70
         - 60
+    roughness:
+      _target_: marstrav.terrain.roughness.UnitRoughness
+      rms_m:
+        bedrock: 0.03
+        regolith: 0.01
+        sand: 0.0
+        rock: 0.02
+      correlation_m: 0.1
+      blend_m: 0.2
     _target_: marstrav.terrain.synthetic.ProceduralTerrain
     _convert_: all
     name: rocky

@@ -6,7 +6,6 @@ import os
 # spinning threads get descheduled mid-barrier: 2 threads ran the rows ~9x slower than 1.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-import json  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import mlflow  # noqa: E402
@@ -15,17 +14,17 @@ from omegaconf import DictConfig  # noqa: E402
 from marstrav.config import stage_main  # noqa: E402
 from marstrav.evaluation.stage import TRAINED_ROWS, run_evaluate_stage  # noqa: E402
 from marstrav.tracking import stage_run  # noqa: E402
+from marstrav.training import read_run_state  # noqa: E402
 
 
 def _model_runs(cfg: DictConfig) -> dict[str, str]:
-    """MLflow run ids of the trained variants, so the evaluation links to them."""
+    """MLflow run ids of the trained variants (each one's checkpoints/run.json), so the
+    evaluation links to them; a variant without run.json gets no tag."""
     runs = {}
     for variant in TRAINED_ROWS:
-        path = Path(cfg.train.metrics_dir) / f"train_{variant}.json"
-        if path.is_file():
-            run_id = json.loads(path.read_text()).get("mlflow_run_id")
-            if run_id:
-                runs[f"model_run.{variant}"] = run_id
+        run_id = read_run_state(cfg, variant).get("mlflow_run_id")
+        if run_id:
+            runs[f"model_run.{variant}"] = run_id
     return runs
 
 

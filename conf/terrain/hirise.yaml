@@ -1,8 +1,10 @@
 # A local HiRISE DTM: terrain=hirise terrain.path=/path/to/DTEEC_..._U01.IMG
 # (optionally terrain.texture_path=..._RED_A_01_ORTHO.JP2). Set `rocks` to a rock
-# config (e.g. terrain/rocks=golombek) to add rocks the 1 m DTM cannot resolve.
+# config (e.g. terrain/rocks=golombek) to add rocks the 1 m DTM cannot resolve;
+# `roughness` adds each unit's micro-relief below that resolution (null: none).
 defaults:
   - texture: units
+  - roughness: units
   - _self_
 
 _target_: marstrav.terrain.hirise.HiriseTerrain

@@ -5,6 +5,7 @@ defaults:
   - craters: fresh
   - rocks: golombek
   - texture: units
+  - roughness: units
   - _self_
 
 _target_: marstrav.terrain.synthetic.ProceduralTerrain

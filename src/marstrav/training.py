@@ -342,6 +342,29 @@ def run_paths(cfg: DictConfig, variant: str | None = None) -> RunPaths:
                     Path(cfg.train.figures_dir) / f"train_costmaps_{variant}.png")
 
 
+def read_run_state(cfg: DictConfig, variant: str | None = None) -> dict:
+    """`variant`'s run.json beside its checkpoints ({} if there is none): `fingerprint`,
+    `mlflow_run_id` and, once the stage has finished, its `duration_s`.
+
+    Bad JSON, or a field of the wrong type, is an InputError naming the file.
+    """
+    path = run_paths(cfg, variant).checkpoints / RUN_STATE
+    if not path.is_file():
+        return {}
+    try:
+        state = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(path, f"not valid JSON ({err}); re-run the train stage") from None
+    if not isinstance(state, dict):
+        raise InputError(path, f"expected a JSON object, got {type(state).__name__}; re-run the train stage")
+    for key, types in (("fingerprint", str), ("mlflow_run_id", str), ("duration_s", (int, float))):
+        value = state.get(key)
+        if value is not None and (not isinstance(value, types) or isinstance(value, bool)):
+            raise InputError(path, f"{key} is {value!r}, not a {'number' if key == 'duration_s' else 'string'}; "
+                                   "re-run the train stage")
+    return state
+
+
 def variant_model_config(cfg: DictConfig) -> DictConfig:
     """The network config of the variant being trained: `models.<variant>`."""
     models = cfg.get("models") or {}

@@ -1,18 +1,24 @@
 """The evaluate stage on a tiny model: shared work gives each row's own forward, scores on
-observed cells, and the same config and seed give the same ablation.json."""
+observed cells, the same config and seed give the same ablation.json, and the run links to
+the training runs (run.json beside each variant's checkpoints)."""
 
+import importlib.util
 import json
 
+import mlflow
 import numpy as np
 import pytest
 import torch
 from hydra.utils import instantiate
 
-from marstrav.config import compose
+from marstrav.config import REPO_ROOT, compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import SYNTHETIC_GRID, ShardedDataset, make_synthetic_dataset
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
-from marstrav.evaluation.stage import TEST_TIME_ROWS, TRAINED_ROWS, predict_rows, run_evaluate_stage
+from marstrav.errors import InputError
+from marstrav.evaluation.stage import (TEST_TIME_ROWS, TRAINED_ROWS, _stage_durations, predict_rows,
+                                       run_evaluate_stage)
+from marstrav.io.files import write_json
 from marstrav.labels.bev import observed_cells
 
 torch.set_num_threads(2)
@@ -89,40 +95,108 @@ def test_shared_work_gives_every_rows_own_forward(tiny_test_split, cached_embedd
     assert np.abs(fast["occluded_image"] - fast["full"]).max() > 1e-3
 
 
+def evaluate_script():
+    """pipelines/evaluate.py as a module (its main(cfg) runs the stage on a composed config)."""
+    spec = importlib.util.spec_from_file_location("evaluate_script", REPO_ROOT / "pipelines" / "evaluate.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+# What the train stage leaves in <models_dir>/<variant>/checkpoints/run.json: training.py
+# writes the recipe fingerprint and the MLflow run id, pipelines/train.py adds the duration.
+RUN_STATES = {"full": {"fingerprint": "f" * 64, "mlflow_run_id": "run-of-full", "duration_s": 12.5},
+              "no_color": {"fingerprint": "c" * 64, "mlflow_run_id": "run-of-no-color", "duration_s": 20.25},
+              "no_image_encoder": {"fingerprint": "e" * 64, "mlflow_run_id": "run-of-no-image-encoder",
+                                   "duration_s": 7.0}}
+
+
 @pytest.fixture(scope="module")
 def evaluated_twice(tmp_path_factory, tiny_test_split):
-    """The stage run twice on random-init checkpoints of the tiny variants."""
+    """The stage run twice on random-init checkpoints of the tiny variants: once by
+    run_evaluate_stage, once by the stage script's main, into an MLflow store."""
     root = tmp_path_factory.mktemp("stage")
     cfg = tiny_config(root)
     cfg.datamodule.dataset_dir = str(tiny_test_split.folder)
+    cfg.tracking.uri = f"sqlite:///{root}/mlflow.db"
+    cfg.tracking.artifact_root = str(root / "mlartifacts")
     for variant, network in tiny_networks(cfg).items():
         folder = root / "data" / "models" / variant / "checkpoints"
         folder.mkdir(parents=True)
         torch.save({"state_dict": {f"network.{k}": v for k, v in network.state_dict().items()}},
                    folder / "best.ckpt")
+        write_json(folder / "run.json", RUN_STATES[variant])
     metrics = root / "reports" / "metrics"
     metrics.mkdir(parents=True)
-    (metrics / "train_full.json").write_text(json.dumps({"duration_s": 12.5}))
+    write_json(metrics / "dataset.json", {"frames": {"total": 30}, "duration_s": 30.0})
+    # the train stage's metrics file: no run-specific facts (neither duration nor run id)
+    write_json(metrics / "train_full.json", {"best_val_mae": 0.1, "global_step": 4})
     runs = []
-    for _ in range(2):
-        results = run_evaluate_stage(cfg)
+    for main in (run_evaluate_stage, evaluate_script().main):
+        results = main(cfg)
         runs.append((results, (metrics / "ablation.json").read_bytes(),
                      json.loads((metrics / "evaluate.json").read_text())))
-    return root, runs
+    client = mlflow.tracking.MlflowClient(cfg.tracking.uri)
+    evaluate_runs = client.search_runs([client.get_experiment_by_name(cfg.tracking.experiment).experiment_id],
+                                       "tags.`marstrav.stage` = 'evaluate'")
+    assert len(evaluate_runs) == 1
+    return root, runs, evaluate_runs[0]
 
 
 def test_same_config_and_seed_give_the_same_ablation_json(evaluated_twice):
-    _, ((results, first, evaluate), (_, second, _)) = evaluated_twice
+    _, ((results, first, evaluate), (_, second, _)), _ = evaluated_twice
     assert first == second
     stored = json.loads(first)
     assert "stage_durations_s" not in stored and "duration" not in first.decode()
-    assert evaluate["stage_durations_s"] == {"train_full": 12.5} and evaluate["duration_s"] > 0
-    assert results.stage_durations_s == {"train_full": 12.5}
     assert sorted(stored["rows_observed_cells"]) == sorted(stored["rows"])
 
 
+def test_stage_durations_include_training_from_run_json(evaluated_twice):
+    _, ((results, _, evaluate), (_, _, evaluate_by_script)), _ = evaluated_twice
+    # dataset.json's 30.0 and run.json's 12.5, 20.25 and 7.0: 69.75 s in all
+    expected = {"dataset": 30.0, "train_full": 12.5, "train_no_color": 20.25, "train_no_image_encoder": 7.0}
+    for durations in (results.stage_durations_s, evaluate["stage_durations_s"],
+                      evaluate_by_script["stage_durations_s"]):
+        assert durations == expected
+        assert sum(durations.values()) == 69.75
+    assert evaluate["duration_s"] > 0
+
+
+def test_evaluate_run_is_tagged_with_the_training_runs(evaluated_twice):
+    *_, run = evaluated_twice
+    assert {k: v for k, v in run.data.tags.items() if k.startswith("model_run.")} == {
+        "model_run.full": "run-of-full", "model_run.no_color": "run-of-no-color",
+        "model_run.no_image_encoder": "run-of-no-image-encoder"}
+    assert run.info.status == "FINISHED" and "full.mae" in run.data.metrics
+
+
+def test_a_variant_without_run_json_gets_no_tag_and_no_duration(tmp_path):
+    cfg = tiny_config(tmp_path)
+    folder = tmp_path / "data" / "models" / "no_color" / "checkpoints"
+    folder.mkdir(parents=True)
+    write_json(folder / "run.json", {"fingerprint": "c" * 64, "mlflow_run_id": "r1"})  # training not finished
+    assert evaluate_script()._model_runs(cfg) == {"model_run.no_color": "r1"}
+    assert _stage_durations(cfg) == {}
+
+
+@pytest.mark.parametrize("content, cause", [("{not json", "not valid JSON"),
+                                            ('["r1"]', "expected a JSON object, got list"),
+                                            ('{"mlflow_run_id": "r1", "duration_s": "12 s"}', "duration_s is '12 s'")])
+def test_a_malformed_run_json_is_one_line_naming_the_file(tmp_path, tiny_test_split, content, cause):
+    cfg = tiny_config(tmp_path)
+    cfg.datamodule.dataset_dir = str(tiny_test_split.folder)
+    path = tmp_path / "data" / "models" / "full" / "checkpoints" / "run.json"
+    path.parent.mkdir(parents=True)
+    path.write_text(content)
+    for read in (evaluate_script()._model_runs, run_evaluate_stage):  # before any work: no checkpoint here
+        with pytest.raises(InputError) as caught:
+            read(cfg)
+        assert caught.value.source == str(path) and cause in caught.value.cause
+        assert "\n" not in str(caught.value)
+
+
 def test_observed_cell_metrics_match_a_recomputation(evaluated_twice, tiny_test_split):
-    root, ((results, _, _), _) = evaluated_twice
+    root, ((results, _, _), _), _ = evaluated_twice
     frames = [tiny_test_split[i] for i in range(len(tiny_test_split))]
     label = np.stack([f.label for f in frames]).astype(np.float64)
     mask = np.stack([f.mask for f in frames])

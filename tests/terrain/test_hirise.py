@@ -68,6 +68,7 @@ def test_pipeline_reads_a_pds3_dtm(tmp_path, hirise_dtm):
     result = subprocess.run(
         [sys.executable, str(REPO_ROOT / "pipelines/terrain.py"), "terrain=hirise", f"terrain.path={path}",
          "world.extent_m=40", "world.resolution_m=0.25", f"paths.terrain={out}",
+         "terrain.roughness=null",  # the DTM's own heights, to check the crop and resampling
          f"paths.figures={tmp_path}/fig", f"paths.reports={tmp_path}/rep",
          f"tracking.uri=sqlite:///{tmp_path}/mlflow.db", f"tracking.artifact_root={tmp_path}/art"],
         capture_output=True, text=True, cwd=tmp_path, timeout=300)

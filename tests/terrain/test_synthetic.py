@@ -20,7 +20,8 @@ def _terrain_cfg(name, **overrides):
 
 @pytest.mark.parametrize("name,slope_deg,k", [("plains", 2.5, 0.07), ("rocky", 3.5, 0.1)])
 def test_measured_statistics_match_the_configured_ones(tmp_path, name, slope_deg, k):
-    spec = _terrain_cfg(name, **{"relief.rms_slope_deg": slope_deg, "rocks.abundance_k": k})
+    # without unit roughness: a DTM top-hat cannot tell its centimetre bumps from small rocks
+    spec = _terrain_cfg(name, **{"relief.rms_slope_deg": slope_deg, "rocks.abundance_k": k, "roughness": "null"})
     folder = write_terrain(instantiate(spec, name=name).build(), tmp_path / name)
     stats = measure(folder, spec)  # re-reads dtm.tif and rocks.csv
     assert stats["rms_slope_deg"] == pytest.approx(slope_deg, rel=0.2)
@@ -29,10 +30,27 @@ def test_measured_statistics_match_the_configured_ones(tmp_path, name, slope_deg
     assert stats["rock_area_fraction_model"]["0.1"] == pytest.approx(model)
 
 
+def test_unit_roughness_keeps_the_rms_slope_and_makes_bedrock_rougher_than_sand(tmp_path):
+    from scipy import ndimage
+
+    from marstrav.terrain.texture import BEDROCK, SAND
+
+    product = instantiate(_terrain_cfg("plains", **{"relief.rms_slope_deg": 2.5}), name="plains").build()
+    from marstrav.terrain.relief import rms_slope_deg
+
+    # refitted with it in place (rocks, baked again on the final ground, move it by ~2 %)
+    assert rms_slope_deg(product.elevation_m, 0.05, 1.0) == pytest.approx(2.5, rel=0.03)
+    z = product.elevation_m.astype(float)
+    residual = z - ndimage.gaussian_filter(z, 4)  # relief below ~0.2 m
+    inner = lambda unit: ndimage.binary_erosion(product.classes == unit, iterations=8)  # noqa: E731
+    bedrock, sand = residual[inner(BEDROCK)].std(), residual[inner(SAND)].std()
+    assert bedrock > 4 * sand, (bedrock, sand)  # measured 0.022 vs 0.004 m: sand keeps only the base relief
+
+
 def test_rock_detection_finds_no_rocks_where_there_are_none(tmp_path):
     # rocks only between 5 and 5.01 m: none drawn in 32 x 32 m, nothing baked
     spec = _terrain_cfg("plains", **{"rocks.diameter_min_m": 5.0, "rocks.diameter_max_m": 5.01,
-                                     "rocks.body_diameter_min_m": 6.0})
+                                     "rocks.body_diameter_min_m": 6.0, "roughness": "null"})
     folder = write_terrain(instantiate(spec, name="plains").build(), tmp_path / "plains")
     product = read_terrain(folder)
     assert len(product.rocks) == 0

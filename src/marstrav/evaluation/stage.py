@@ -43,7 +43,7 @@ from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorAccumulator, frame_error_sums, observed_masks
 from marstrav.io.files import atomic_path, write_json
 from marstrav.reporting.tables import AblationResults, RowResult
-from marstrav.training import load_network_weights
+from marstrav.training import load_network_weights, read_run_state
 
 log = logging.getLogger(__name__)
 
@@ -130,13 +130,20 @@ def clean_embeddings(cfg: DictConfig, full, test: ShardedDataset) -> dict | None
     return load_embedding_cache(folder, test)
 
 
-def _stage_durations(reports_dir: Path) -> dict[str, float]:
+def _stage_durations(cfg: DictConfig) -> dict[str, float]:
+    """The earlier stages' durations, by name: each stage's metrics file, but training's
+    (`train_<variant>`) come from the variant's checkpoints/run.json, where the train
+    stage keeps its run-specific facts."""
     durations = {}
-    for path in sorted((reports_dir / "metrics").glob("*.json")):
+    for path in (Path(cfg.paths.reports) / "metrics").glob("*.json"):
         value = json.loads(path.read_text()).get("duration_s")
         if isinstance(value, (int, float)) and path.stem not in ("ablation", "evaluate"):
             durations[path.stem] = float(value)
-    return durations
+    for variant in TRAINED_ROWS:
+        value = read_run_state(cfg, variant).get("duration_s")
+        if value is not None:
+            durations[f"train_{variant}"] = float(value)
+    return dict(sorted(durations.items()))
 
 
 def set_torch_threads(threads: int | None) -> None:
@@ -147,6 +154,7 @@ def set_torch_threads(threads: int | None) -> None:
 
 def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     started = time.perf_counter()
+    durations = _stage_durations(cfg)  # before the work: a bad run.json fails fast
     dataset_dir = Path(cfg.datamodule.dataset_dir)
     test = ShardedDataset(dataset_dir, split="test")
     if len(test) == 0:
@@ -189,7 +197,7 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     results.to_json(reports / "metrics" / "ablation.json")
     groups = {row: {"per_speed": _per_key(accumulators.by_speed[row]),
                     "per_terrain": _per_key(accumulators.by_terrain[row])} for row in rows}
-    durations, duration_s = _stage_durations(reports), time.perf_counter() - started
+    duration_s = time.perf_counter() - started
     write_json(reports / "metrics" / "evaluate.json",
                {"duration_s": round(duration_s, 2), "ms_per_frame": round(1000 * duration_s / len(test), 1),
                 "torch_threads": torch.get_num_threads(), "test_frames": len(test),

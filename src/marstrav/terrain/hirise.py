@@ -191,6 +191,7 @@ class HiriseTerrain:
     max_nodata_fraction: float = 0.5
     texture: object = None
     rocks: object = None
+    roughness: object = None  # marstrav.terrain.roughness.UnitRoughness: micro-relief per unit
 
     def build(self):
         from marstrav.terrain.product import TerrainProduct
@@ -220,6 +221,8 @@ class HiriseTerrain:
             elevation, rock_mask = self.rocks.bake(elevation, sampled[~is_body], x_m, y_m)
             rocks = sampled[is_body]
         classes = self.texture.classify(elevation, self.resolution_m, rock_mask, rng)
+        if self.roughness is not None:  # below the DTM's ~1 m resolution, like the rocks
+            elevation = elevation + self.roughness.relief_m(classes, self.resolution_m, rng)
         if self.texture_path is not None:
             texture = self._read_texture(Path(self.texture_path), path, (size_px, size_px))
         else:
@@ -229,7 +232,8 @@ class HiriseTerrain:
                 "crop_size_m": self.crop_size_m, "crop_centre_offset_m": list(self.crop_centre_offset_m),
                 "nodata_fraction_before_fill": nodata_fraction,
                 "texture_source": str(self.texture_path) if self.texture_path else "terrain units",
-                "rock_abundance_k": getattr(self.rocks, "abundance_k", None)}
+                "rock_abundance_k": getattr(self.rocks, "abundance_k", None),
+                "unit_roughness_rms_m": None if self.roughness is None else dict(self.roughness.rms_m)}
         return TerrainProduct(self.name, elevation.astype(np.float32), self.resolution_m, texture,
                               classes, rocks, meta)
 

@@ -1,8 +1,8 @@
 """Procedural Mars terrain with the statistics of HiRISE landing-site DTMs.
 
 Steps: fractal base relief -> craters -> rocks (small baked, large as bodies) ->
-base relief rescaled so the finished surface has the configured RMS slope -> units
-and texture. The result goes through the same GeoTIFF path as real HiRISE data.
+units (from that surface) -> each unit's micro-relief -> base relief rescaled so the
+finished surface has the configured RMS slope -> texture. The result goes through the same GeoTIFF path as real HiRISE data.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from marstrav.terrain.craters import CraterField
 from marstrav.terrain.product import TerrainProduct
 from marstrav.terrain.relief import FractalRelief, amplitude_for_rms_slope, fbm_surface, rms_slope_deg
 from marstrav.terrain.rocks import RockField
+from marstrav.terrain.roughness import UnitRoughness
 from marstrav.terrain.texture import TerrainTexture
 
 
@@ -37,6 +38,7 @@ class ProceduralTerrain:
     craters: CraterField
     rocks: RockField
     texture: TerrainTexture
+    roughness: UnitRoughness | None = None  # per-unit micro-relief; None: none
     centre_lon_deg: float = 77.5
     centre_lat_deg: float = 18.4
 
@@ -65,18 +67,23 @@ class ProceduralTerrain:
         if not np.isfinite(first_guess):
             first_guess = 0.0
         surface = first_guess * base + crater_relief
-        with_rocks, _ = self.rocks.bake(surface, baked_rocks, x_m, y_m)
-        amplitude = amplitude_for_rms_slope(base, with_rocks - first_guess * base, self.resolution_m,
+        with_rocks, rock_mask = self.rocks.bake(surface, baked_rocks, x_m, y_m)
+        body_mask = self._body_footprints(body_rocks, x_m, y_m)
+        # Units come from this surface (rocks sit where they will), so that each unit's
+        # micro-relief can join the part of the relief the amplitude fit holds fixed.
+        classes = self.texture.classify(with_rocks, self.resolution_m, rock_mask | body_mask, rng)
+        micro = (np.zeros(shape) if self.roughness is None
+                 else self.roughness.relief_m(classes, self.resolution_m, rng))
+        fixed = with_rocks - first_guess * base + micro
+        amplitude = amplitude_for_rms_slope(base, fixed, self.resolution_m,
                                             self.relief.baseline_m, self.relief.rms_slope_deg)
         if not np.isfinite(amplitude):
-            alone = rms_slope_deg(with_rocks - first_guess * base, self.resolution_m, self.relief.baseline_m)
-            raise InputError(None, f"terrain {self.name}: craters and rocks alone have an RMS slope of "
-                                   f"{alone:.2f} deg, above relief.rms_slope_deg={self.relief.rms_slope_deg}: "
-                                   "raise it or lower rock abundance / crater density")
-        elevation, rock_mask = self.rocks.bake(amplitude * base + crater_relief, baked_rocks, x_m, y_m)
-        body_mask = self._body_footprints(body_rocks, x_m, y_m)
-
-        classes = self.texture.classify(elevation, self.resolution_m, rock_mask | body_mask, rng)
+            alone = rms_slope_deg(fixed, self.resolution_m, self.relief.baseline_m)
+            raise InputError(None, f"terrain {self.name}: craters, rocks and unit roughness alone have an RMS "
+                                   f"slope of {alone:.2f} deg, above relief.rms_slope_deg="
+                                   f"{self.relief.rms_slope_deg}: raise it or lower rock abundance / crater "
+                                   "density / roughness")
+        elevation, _ = self.rocks.bake(amplitude * base + crater_relief + micro, baked_rocks, x_m, y_m)
         texture = self.texture.colourise(classes, rng)
         meta = {
             "source": "procedural",
@@ -89,6 +96,7 @@ class ProceduralTerrain:
             "rock_diameter_min_m": self.rocks.diameter_min_m,
             "rock_body_diameter_min_m": self.rocks.body_diameter_min_m,
             "relief_amplitude": amplitude,
+            "unit_roughness_rms_m": None if self.roughness is None else dict(self.roughness.rms_m),
         }
         return TerrainProduct(self.name, elevation.astype(np.float32), self.resolution_m,
                               texture, classes, body_rocks, meta)

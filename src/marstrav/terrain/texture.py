@@ -2,8 +2,10 @@
 
 Units (TERRAIN_UNITS): bedrock on steep or high ground, sand pooled in lows and crater
 floors, rock where rocks lie, regolith elsewhere. Each unit has its own colour and
-grain, so appearance differs between units while contact stays rigid with one
-friction (as in the paper's simulator): appearance carries no extra cost signal.
+grain, so appearance differs between units. Contact stays rigid with one friction
+(as in the paper's simulator); what the wheels feel differs by unit through each unit's
+micro-relief (`marstrav.terrain.roughness`), so appearance predicts cost as it does on
+Mars.
 """
 
 from __future__ import annotations
