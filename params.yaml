@@ -509,7 +509,7 @@ terrains:
       _target_: marstrav.terrain.texture.TerrainTexture
       sand_fraction: 0.2
       bedrock_fraction: 0.25
-      patch_scale_m: 4.0
+      patch_scale_m: 6.0
       grain: 12.0
       colours:
         bedrock:
@@ -531,11 +531,11 @@ terrains:
     roughness:
       _target_: marstrav.terrain.roughness.UnitRoughness
       rms_m:
-        bedrock: 0.03
-        regolith: 0.01
+        bedrock: 0.015
+        regolith: 0.004
         sand: 0.0
-        rock: 0.02
-      correlation_m: 0.1
+        rock: 0.01
+      correlation_m: 0.025
       blend_m: 0.2
     _target_: marstrav.terrain.synthetic.ProceduralTerrain
     _convert_: all
@@ -570,7 +570,7 @@ terrains:
       _target_: marstrav.terrain.texture.TerrainTexture
       sand_fraction: 0.2
       bedrock_fraction: 0.25
-      patch_scale_m: 4.0
+      patch_scale_m: 6.0
       grain: 12.0
       colours:
         bedrock:
@@ -592,11 +592,11 @@ terrains:
     roughness:
       _target_: marstrav.terrain.roughness.UnitRoughness
       rms_m:
-        bedrock: 0.03
-        regolith: 0.01
+        bedrock: 0.015
+        regolith: 0.004
         sand: 0.0
-        rock: 0.02
-      correlation_m: 0.1
+        rock: 0.01
+      correlation_m: 0.025
       blend_m: 0.2
     _target_: marstrav.terrain.synthetic.ProceduralTerrain
     _convert_: all

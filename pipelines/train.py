@@ -32,7 +32,8 @@ def main(cfg: DictConfig) -> None:
     # The stage's duration is run-specific: in run.json (beside the MLflow run id), so the
     # metrics file repeats exactly.
     state_file = run_paths(cfg).checkpoints / RUN_STATE
-    write_json(state_file, {**json.loads(state_file.read_text()), "duration_s": round(time.perf_counter() - started, 2)})
+    duration_s = round(time.perf_counter() - started, 2)
+    write_json(state_file, {**json.loads(state_file.read_text()), "duration_s": duration_s})
     log.info("train %s: best val/mae %s at step %s of %s", cfg.variant, metrics["best_val_mae"], metrics["best_step"],
              metrics["global_step"])
 

@@ -521,7 +521,9 @@ def final_metrics(trainer: L.Trainer, label_mean: float) -> dict:
     """The metrics file: the last validation check, the best one, the budget used.
 
     Read from the curves and checkpoint state (both restored on resume), not from
-    callback_metrics, which a resumed run that has nothing left to train lacks.
+    callback_metrics or trainer.current_epoch, which a resumed run that has nothing
+    left to train lacks or counts differently. `epochs`: the epochs the steps reached
+    into, the last one possibly partial.
     """
     best = trainer.checkpoint_callback
     rows = next(c for c in trainer.callbacks if isinstance(c, ValidationCurves)).rows
@@ -529,8 +531,9 @@ def final_metrics(trainer: L.Trainer, label_mean: float) -> dict:
     best_score = None if best.best_model_score is None else float(best.best_model_score)
     best_steps = [r["step"] for r in rows if r["val_mae"] == best_score]
     return {"train/loss": last.get("train_loss"), "val/loss": last.get("val_loss"), "val/mae": last.get("val_mae"),
-            "val/mse": last.get("val_mse"), "best_val_mae": best_score, "best_step": best_steps[0] if best_steps else None,
-            "validation_checks": len(rows), "epochs": trainer.current_epoch, "global_step": trainer.global_step,
+            "val/mse": last.get("val_mse"), "best_val_mae": best_score,
+            "best_step": best_steps[0] if best_steps else None, "validation_checks": len(rows),
+            "epochs": last["epoch"] + 1 if rows else 0, "global_step": trainer.global_step,
             "train_label_mean": label_mean, "best_checkpoint": _relative(best.best_model_path)}
 
 

@@ -57,13 +57,22 @@ def test_dtm_features_of_a_tilted_plane():
     res = 0.05
     x = np.arange(200) * res
     z = np.tile(x * np.tan(np.radians(10.0)), (200, 1))  # rises along columns
-    rasters, names = q.dtm_feature_rasters(z, res, scales_m=(0.2,))
-    inner = rasters[20:-20, 20:-20]
-    assert names == ["slope_deg_0.2m", "roughness_m_0.2m", "step_m_0.2m"]
+    rasters, names = q.dtm_feature_rasters(z, res, scales_m=(0.2,), micro_windows_m=(0.8,))
+    inner = rasters[30:-30, 30:-30]
+    assert names == ["slope_deg_0.2m", "roughness_m_0.2m", "step_m_0.2m", "micro_roughness_m_0.8m"]
     np.testing.assert_allclose(inner[..., 0], 10.0, atol=1e-6)
     np.testing.assert_allclose(inner[..., 1], 0.0, atol=1e-6)
+    np.testing.assert_allclose(inner[..., 3], 0.0, atol=1e-6)  # a plane has no micro-relief
     # a 5-cell window spans 4 * 0.05 m along the slope
     np.testing.assert_allclose(inner[..., 2], 4 * res * np.tan(np.radians(10.0)), rtol=1e-6)
+
+
+def test_micro_roughness_of_a_checkerboard_is_its_amplitude():
+    # +-1 cm alternating cells: the Gaussian (sigma 4 cells) removes all but ~1e-6 of
+    # it, so the residual RMS over any window is the 1 cm amplitude
+    z = 0.01 * np.where((np.add.outer(np.arange(120), np.arange(120)) % 2) == 0, 1.0, -1.0)
+    rasters, _ = q.dtm_feature_rasters(z, 0.05, scales_m=(), micro_windows_m=(0.8, 2.0))
+    np.testing.assert_allclose(rasters[50:-50, 50:-50], 0.01, rtol=1e-3)
 
 
 def test_spearman_of_a_monotone_relation_is_one():

@@ -216,3 +216,25 @@ def test_network_started_at_a_constant_predicts_it_everywhere_and_still_learns()
     label[:, :32] = 1.0  # structure the constant cannot fit
     CostmapLoss()(costmap, label, torch.ones(2, 64, 64, dtype=torch.bool)).total.backward()
     assert net.head.predict.weight.grad.abs().sum() > 0  # the zeroed layer gets gradient at once
+
+
+def test_pillar_max_matches_scatter_amax_in_value_and_gradient_ties_included():
+    from marstrav.models.pillars import pillar_max
+
+    generator = torch.Generator().manual_seed(0)
+    pillar_of_point = torch.tensor([0, 0, 1, 1, 1, 2])
+    values = torch.randn(6, 3, generator=generator)
+    values[2] = values[3] = values[2:5].amax(dim=0) + 1  # points 2 and 3 tie at pillar 1's max, every channel
+    values[0, 0] = values[1, 0] = -1.0  # and one in pillar 0, channel 0
+    upstream = torch.randn(3, 3, generator=generator)
+    a, b = values.clone().requires_grad_(), values.clone().requires_grad_()
+    ours = pillar_max(a, pillar_of_point, 3)
+    index = pillar_of_point.unsqueeze(1).expand(6, 3)
+    torchs = b.new_zeros(3, 3).scatter_reduce(0, index, b, reduce="amax", include_self=False)
+    assert torch.equal(ours, torchs)
+    (ours * upstream).sum().backward()
+    (torchs * upstream).sum().backward()
+    assert torch.equal(a.grad, b.grad)
+    # worked: a tie halves the gradient between its points
+    assert a.grad[2, 1] == a.grad[3, 1] == upstream[1, 1] / 2 and a.grad[0, 0] == upstream[0, 0] / 2
+    assert a.grad[5].tolist() == upstream[2].tolist()  # a one-point pillar passes it whole

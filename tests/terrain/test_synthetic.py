@@ -41,10 +41,10 @@ def test_unit_roughness_keeps_the_rms_slope_and_makes_bedrock_rougher_than_sand(
     # refitted with it in place (rocks, baked again on the final ground, move it by ~2 %)
     assert rms_slope_deg(product.elevation_m, 0.05, 1.0) == pytest.approx(2.5, rel=0.03)
     z = product.elevation_m.astype(float)
-    residual = z - ndimage.gaussian_filter(z, 4)  # relief below ~0.2 m
+    residual = z - ndimage.gaussian_filter(z, 1)  # relief below ~0.05 m, the roughness scale
     inner = lambda unit: ndimage.binary_erosion(product.classes == unit, iterations=8)  # noqa: E731
     bedrock, sand = residual[inner(BEDROCK)].std(), residual[inner(SAND)].std()
-    assert bedrock > 4 * sand, (bedrock, sand)  # measured 0.022 vs 0.004 m: sand keeps only the base relief
+    assert bedrock > 5 * sand, (bedrock, sand)  # sand keeps only the base relief
 
 
 def test_rock_detection_finds_no_rocks_where_there_are_none(tmp_path):

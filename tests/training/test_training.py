@@ -105,6 +105,9 @@ def test_two_runs_with_one_seed_give_identical_files_and_weights(reference, synt
         assert_same_weights(weights(root, name=name), weights(tmp_path, name=name))
     # train() hands torch's flags and thread count back
     assert not torch.are_deterministic_algorithms_enabled() and threads == 1
+    # Run again on finished checkpoints: nothing left to train, the same metrics and curves.
+    assert train_in(tmp_path, training_config(tmp_path, synthetic_dataset)) == metrics
+    assert outputs(tmp_path) == outputs(root)
 
 
 @pytest.mark.parametrize("crash_step, during_check, saved_step, saved_epoch",

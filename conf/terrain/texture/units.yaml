@@ -2,7 +2,7 @@
 _target_: marstrav.terrain.texture.TerrainTexture
 sand_fraction: 0.2
 bedrock_fraction: 0.25   # rough ground (conf/terrain/roughness) on a quarter of the map
-patch_scale_m: 4.0
+patch_scale_m: 6.0
 grain: 12.0
 colours:
   bedrock: [196, 150, 112]

@@ -29,6 +29,10 @@ from marstrav.labels.speed_invariance import pearson_r
 
 # Footprint scales (m) of the DTM features: a wheel, half the track, the whole rover.
 FEATURE_SCALES_M = (0.2, 0.4, 0.8)
+# Windows (m) of the micro-roughness features: the rover's footprint and the BGK
+# kernel's diameter, over which a label gathers what the four wheels felt.
+MICRO_WINDOWS_M = (0.8, 2.0)
+MICRO_SIGMA_M = 0.2  # relief below this scale counts as micro-relief
 
 
 @dataclass(frozen=True)
@@ -142,12 +146,15 @@ def curvature_at(cells_xy_m: np.ndarray, path_points: np.ndarray, path_curvature
 
 
 def dtm_feature_rasters(elevation_m: np.ndarray, resolution_m: float,
-                        scales_m: tuple[float, ...] = FEATURE_SCALES_M) -> tuple[np.ndarray, list[str]]:
+                        scales_m: tuple[float, ...] = FEATURE_SCALES_M,
+                        micro_windows_m: tuple[float, ...] = MICRO_WINDOWS_M) -> tuple[np.ndarray, list[str]]:
     """(rows, cols, k) features of the true DTM and their names.
 
     Per scale s (a window of side s): slope (deg) of the surface smoothed at s,
     roughness (std of the residual to the surface smoothed at 2 s) and step height
-    (max - min) in the window.
+    (max - min) in the window. Per window w: micro-roughness, the RMS over w of the
+    relief below MICRO_SIGMA_M (residual to a Gaussian of that sigma): the wheels sit
+    up to 0.43 m from the cell they label, so the cell's own window misses them.
     """
     from scipy import ndimage
 
@@ -162,6 +169,10 @@ def dtm_feature_rasters(elevation_m: np.ndarray, resolution_m: float,
         layers.append(np.sqrt(np.maximum(ndimage.uniform_filter(residual**2, n) - ndimage.uniform_filter(residual, n) ** 2, 0)))
         layers.append(ndimage.maximum_filter(z, n) - ndimage.minimum_filter(z, n))
         names += [f"slope_deg_{s}m", f"roughness_m_{s}m", f"step_m_{s}m"]
+    micro = z - ndimage.gaussian_filter(z, MICRO_SIGMA_M / resolution_m)
+    for w in micro_windows_m:
+        layers.append(np.sqrt(np.maximum(ndimage.uniform_filter(micro**2, max(3, int(round(w / resolution_m)) | 1)), 0)))
+        names.append(f"micro_roughness_m_{w}m")
     return np.stack(layers, axis=-1).astype(np.float32), names
 
 

@@ -26,7 +26,6 @@ from omegaconf import DictConfig, OmegaConf
 from marstrav.io.files import write_json
 from marstrav.labels import quality as q
 from marstrav.labels.bgk import BGKConfig, TCMap, interpolate_tc_grid
-from marstrav.labels.normalize import TCNormalizer
 from marstrav.odometry.smoothing import positions_at
 
 log = logging.getLogger(__name__)
@@ -89,25 +88,18 @@ def stored_labels(cfg: DictConfig) -> list[BagCells]:
 def relabelled(cfg: DictConfig, source: str, bandwidth_s: float) -> list[BagCells]:
     """All bags labelled afresh with other poses or smoothing, normalised on their own
     training cells (as the labels stage would)."""
-    from marstrav.labels.from_bag import label_bag
     from marstrav.labels.from_bag import valid_poses
-    from marstrav.labels.stage import _topics, poses_for
-    from marstrav.odometry.stage import ok_segments
+    from marstrav.labels.stage import fit_normalizer, label_all_bags, poses_for
 
-    topics, raw = _topics(cfg), []
-    for terrain in cfg.terrains:
-        bags_dir = Path(cfg.paths.bags) / terrain
-        for seg in ok_segments(bags_dir):
-            poses = poses_for(cfg, terrain, seg["route_id"], source)
-            labels = label_bag(bags_dir / seg["bag"], topics, cfg.labels, poses, bandwidth_s)
-            raw.append((terrain, seg, labels.cells, _path_of(valid_poses(poses)[0], bandwidth_s)))
-    normalizer = TCNormalizer.fit(np.concatenate([c.tc_raw for _, s, c, _ in raw if s["split"] == "train"]),
-                                  tuple(cfg.labels.normalize.percentiles))
+    labelled = label_all_bags(cfg, source, bandwidth_s)
+    normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
     bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
     out = []
-    for terrain, seg, cells, path in raw:
+    for (terrain, route), (seg, labels) in labelled.items():
+        cells = labels.cells
         tc = normalizer.apply(cells.tc_raw)
         tc_map = interpolate_tc_grid(cells.ix, cells.iy, tc, cells.cell_size_m, bgk) if seg["split"] == "test" else None
+        path = _path_of(valid_poses(poses_for(cfg, terrain, route, source))[0], bandwidth_s)
         out.append(BagCells(terrain, seg, np.column_stack([cells.x_m, cells.y_m]), tc, path, tc_map))
     return out
 
@@ -142,8 +134,15 @@ def _cell_features(bag: BagCells, features: TerrainFeatures, in_map_frame: bool)
     return q.features_at(features.rasters, features.product.xy_to_rowcol(xy[:, 0], xy[:, 1]))
 
 
+def smoothed_at_cells(bag: BagCells, cell_size_m: float, bgk: BGKConfig) -> np.ndarray:
+    """The bag's BGK map at its own labelled cells: the label as the network sees it."""
+    ix, iy = (np.floor(bag.xy_m[:, k] / cell_size_m).astype(np.int64) for k in (0, 1))
+    tc_map = bag.tc_map if bag.tc_map is not None else interpolate_tc_grid(ix, iy, bag.tc, cell_size_m, bgk)
+    return q.sample_map(tc_map, bag.xy_m[:, 0], bag.xy_m[:, 1])
+
+
 def variant_quality(bags: list[BagCells], features: dict[str, TerrainFeatures], in_map_frame: bool,
-                    cell_size_m: float, seed: int) -> tuple[dict, dict]:
+                    cell_size_m: float, seed: int, bgk: BGKConfig) -> tuple[dict, dict]:
     """The JSON figures of one variant, and the arrays its figure panel draws."""
     train = [b for b in bags if b.segment["split"] == "train"]
     test = [b for b in bags if b.segment["split"] == "test"]
@@ -158,6 +157,11 @@ def variant_quality(bags: list[BagCells], features: dict[str, TerrainFeatures], 
     x_test = np.concatenate([_cell_features(b, features[b.terrain], in_map_frame) for b in test])
     oracle = q.oracle_errors(x_train, np.concatenate([b.tc for b in train]), x_test,
                              np.concatenate([b.tc for b in test]), seed)
+    # The same regression on the BGK-smoothed labels, which the network learns and is scored on.
+    smoothed = q.oracle_errors(x_train, np.concatenate([smoothed_at_cells(b, cell_size_m, bgk) for b in train]),
+                               x_test, np.concatenate([smoothed_at_cells(b, cell_size_m, bgk) for b in test]), seed)
+    oracle.update(oracle_smoothed_mae=smoothed["oracle_mae"],
+                  oracle_smoothed_constant_mae=smoothed["oracle_constant_mae"])
     report = {**q.cross_drive_errors(pairs, constant),
               "curvature_spearman": q._finite_or_none(q.spearman_r(curvature, tc_all)),
               **oracle, "training_mean_tc": constant, "n_labelled_cells": int(len(tc_all))}
@@ -208,13 +212,16 @@ def run_label_quality_stage(cfg: DictConfig) -> dict:
     seed = int(cfg.seed)
     report, panels = {}, {}
     default_in_map = cfg.odometry.source == "ground_truth"
-    report["default"], panels["default"] = variant_quality(stored_labels(cfg), features, default_in_map, cell_size, seed)
+    bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
+    report["default"], panels["default"] = variant_quality(stored_labels(cfg), features, default_in_map, cell_size,
+                                                           seed, bgk)
     report["default"].update(poses=cfg.odometry.source, pose_bandwidth_s=float(cfg.labels.pose_smoothing.bandwidth_s),
                              observed_fraction=observed_fraction(cfg))
     for name, variant in (cfg.label_quality.variants or {}).items():
         log.info("label variant %s: %s poses, bandwidth %.2f s", name, variant.source, variant.bandwidth_s)
         bags = relabelled(cfg, variant.source, float(variant.bandwidth_s))
-        report[name], panels[name] = variant_quality(bags, features, variant.source == "ground_truth", cell_size, seed)
+        report[name], panels[name] = variant_quality(bags, features, variant.source == "ground_truth", cell_size,
+                                                     seed, bgk)
         report[name].update(poses=variant.source, pose_bandwidth_s=float(variant.bandwidth_s))
     report["speed_invariance"] = speed_study(cfg)
     report["targets"] = dict(OmegaConf.to_container(cfg.label_quality.targets))
@@ -223,5 +230,6 @@ def run_label_quality_stage(cfg: DictConfig) -> dict:
     write_json(Path(cfg.paths.reports) / "metrics" / "label_quality.json",
                {"duration_s": round(time.perf_counter() - started, 2),
                 **{k: report["default"][k] for k in ("cross_drive_mae", "constant_mae", "curvature_spearman",
-                                                     "oracle_mae", "oracle_constant_mae", "observed_fraction")}})
+                                                     "oracle_mae", "oracle_constant_mae", "oracle_smoothed_mae",
+                                                     "oracle_smoothed_constant_mae", "observed_fraction")}})
     return report

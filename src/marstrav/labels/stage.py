@@ -46,17 +46,22 @@ def poses_for(cfg: DictConfig, terrain: str, route_id: str, source: str | None =
                     cfg.odometry.base_frame)
 
 
-def label_all_bags(cfg: DictConfig) -> dict[tuple[str, str], tuple[dict, object]]:
-    """(terrain, route_id) -> (segment, BagLabels) for every OK bag."""
+def label_all_bags(cfg: DictConfig, source: str | None = None,
+                   bandwidth_s: float | None = None) -> dict[tuple[str, str], tuple[dict, object]]:
+    """(terrain, route_id) -> (segment, BagLabels) for every OK bag, with the poses of
+    `source` (default odometry.source) smoothed at `bandwidth_s` (default
+    labels.pose_smoothing.bandwidth_s)."""
     from tqdm import tqdm
 
+    if bandwidth_s is None:
+        bandwidth_s = float(cfg.labels.pose_smoothing.bandwidth_s)
     topics, out = _topics(cfg), {}
     for terrain in cfg.terrains:
         bags_dir = Path(cfg.paths.bags) / terrain
         for seg in tqdm(ok_segments(bags_dir), desc=f"labels {terrain}", unit="bag"):
-            poses = poses_for(cfg, terrain, seg["route_id"])
+            poses = poses_for(cfg, terrain, seg["route_id"], source)
             out[(terrain, seg["route_id"])] = (seg, label_bag(bags_dir / seg["bag"], topics, cfg.labels, poses,
-                                                              float(cfg.labels.pose_smoothing.bandwidth_s)))
+                                                              bandwidth_s))
     return out
 
 

@@ -84,14 +84,7 @@ class PillarFeatureNet(nn.Module):
         """points (B, N, 6): x, y, z [m], r, g, b [0, 1]; point_valid (B, N) bool."""
         grouped = self.point_features(points, point_valid)
         per_point = F.relu(self._normalise(self.linear(grouped.features)))
-        pillar_features = per_point.new_zeros(len(grouped.flat_cell_index), self.out_channels)
-        pillar_features = pillar_features.scatter_reduce(
-            0,
-            grouped.pillar_of_point.unsqueeze(1).expand_as(per_point),
-            per_point,
-            reduce="amax",
-            include_self=False,
-        )
+        pillar_features = pillar_max(per_point, grouped.pillar_of_point, len(grouped.flat_cell_index))
         return Pillars(pillar_features, grouped.flat_cell_index)
 
     def point_features(self, points: torch.Tensor, point_valid: torch.Tensor) -> PillarPoints:
@@ -187,6 +180,36 @@ class PillarFeatureNet(nn.Module):
             n = self.norm
             return F.batch_norm(h, n.running_mean, n.running_var, n.weight, n.bias, False, 0.0, n.eps)
         return self.norm(h)
+
+
+def pillar_max(values: torch.Tensor, pillar_of_point: torch.Tensor, num_pillars: int) -> torch.Tensor:
+    """Channel-wise max of point rows (K, C) over their pillars -> (num_pillars, C).
+
+    Every pillar must hold a point. Same values and gradients as
+    ``new_zeros(P, C).scatter_reduce(0, index, values, "amax", include_self=False)``,
+    whose generic backward (it also differentiates the zero `self` it then ignores)
+    took ~1.5x as long here: 120k points x 64 channels, ~290 vs ~200 ms on 2 cores.
+    """
+    return _PillarMax.apply(values, pillar_of_point.unsqueeze(1).expand_as(values), num_pillars)
+
+
+class _PillarMax(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, values: torch.Tensor, index: torch.Tensor, num_pillars: int) -> torch.Tensor:
+        peak = values.new_zeros(num_pillars, values.shape[1]).scatter_reduce(
+            0, index, values, reduce="amax", include_self=False
+        )
+        ctx.save_for_backward(values, index, peak)
+        return peak
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        values, index, peak = ctx.saved_tensors
+        # As torch's amax backward: points tied at the max share the pillar's gradient.
+        at_peak = values == peak.gather(0, index)
+        ties = torch.zeros_like(peak).scatter_add_(0, index, at_peak.to(peak.dtype))
+        shared = (grad / ties).gather(0, index)
+        return torch.where(at_peak, shared, torch.zeros_like(shared)), None, None
 
 
 class PillarScatter(nn.Module):

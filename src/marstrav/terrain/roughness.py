@@ -25,8 +25,8 @@ class UnitRoughness:
     """Config: RMS height (m) of the micro-relief per unit, its correlation length and
     the distance over which it blends across unit boundaries."""
 
-    rms_m: dict = field(default_factory=lambda: {"bedrock": 0.03, "regolith": 0.01, "sand": 0.0, "rock": 0.02})
-    correlation_m: float = 0.1  # Gaussian kernel sigma of the height field
+    rms_m: dict = field(default_factory=lambda: {"bedrock": 0.015, "regolith": 0.004, "sand": 0.0, "rock": 0.01})
+    correlation_m: float = 0.025  # Gaussian kernel sigma of the height field
     blend_m: float = 0.2  # sigma of the amplitude map: no cliffs at unit edges
 
     def __post_init__(self) -> None:
