@@ -406,7 +406,7 @@ train:
   optimizer:
     _target_: torch.optim.Adam
     _partial_: true
-    lr: 0.0001
+    lr: 0.0003
     fused: true
   lr_schedule:
     _target_: marstrav.training.warmup_cosine
@@ -414,9 +414,9 @@ train:
     warmup_steps: 100
     final_lr_ratio: 0.0
   batch_size: 4
-  max_steps: 500
+  max_steps: 800
   max_epochs: null
-  val_every_n_steps: 50
+  val_every_n_steps: 80
   patience_checks: null
   checkpoint_every_n_steps: 50
   figure_frames: 4

@@ -2,7 +2,7 @@
 # What `dvc repro` runs on a 2-core CPU, sized for the whole table in under 45 minutes
 # (install included): 24 training segments and 8 test routes x 2 speeds per terrain,
 # every fifth LiDAR frame (2 Hz, 0.15-0.45 m apart at 0.3-0.9 m/s), ResNet-18 and a
-# budget of 500 optimiser steps per variant.
+# budget of 800 optimiser steps per variant.
 experiment_name: default
 routes:
   training: {count: 24, length_min_m: 8.0, length_max_m: 15.0}
@@ -12,7 +12,11 @@ routes:
 dataset:
   lidar_stride: 5
 train:
-  # optimiser steps per variant (batch 4: ~1 epoch of ~1,800 training frames). At ~0.9 s
-  # a step and ~20 s a validation, 1,500 steps would not fit the 45 minutes.
-  max_steps: 500
-  val_every_n_steps: 50       # 10 validation checks
+  # optimiser steps per variant (batch 4: ~2 epochs of ~1,700 training frames), peak lr
+  # 3e-4. Chosen on the validation routes of this experiment (README, "Training"): the
+  # full model's val MAE was 0.138 at 1e-4 (flat from step 150), 0.129 at step 450 of
+  # 800 at 3e-4 and still falling, and collapsed to the constant's 0.153 at 1e-3.
+  max_steps: 800
+  val_every_n_steps: 80       # 10 validation checks
+  optimizer:
+    lr: 3.0e-4
