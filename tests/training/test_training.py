@@ -19,7 +19,7 @@ from marstrav.errors import InputError
 from marstrav.training import (CostmapModule, PooledCellError, _resume_point, _run_fingerprint,
                                load_network_weights, train)
 
-PEAK_LR = 1e-4  # conf/train: Adam's lr, the schedule's peak
+PEAK_LR = 3e-4  # the default experiment's peak lr (conf/experiment/default.yaml; conf/train: the paper's 1e-4)
 
 
 class SimulatedCrash(Exception):
@@ -165,7 +165,7 @@ def test_mlflow_run_holds_params_curves_tags_and_artifacts(reference, synthetic_
     client = mlflow.tracking.MlflowClient(cfg.tracking.uri)
     run = client.get_run(run_state(root)["mlflow_run_id"])
     assert run.info.run_name == "full" and run.info.status == "FINISHED"
-    assert run.data.params["train.optimizer.lr"] == "0.0001"
+    assert run.data.params["train.optimizer.lr"] == "0.0003"  # the default experiment's peak
     assert run.data.params["models.full.backbone_depth"] == "18"
     tags = run.data.tags
     assert tags["marstrav.stage"] == "train" and tags["variant"] == "full"
