@@ -31,6 +31,7 @@ def identity_vfe(grid=GRID, use_color=True, **kwargs):
     with torch.no_grad():
         vfe.linear.weight.copy_(torch.cat([torch.eye(d), -torch.eye(d)]))
         vfe.norm.eps = 0.0
+        vfe.input_norm.eps = 0.0
     return vfe
 
 
@@ -180,3 +181,22 @@ def test_gradients_reach_the_pointnet():
     image = PillarScatter(GRID, 8)(vfe(points, torch.ones(2, 40, dtype=torch.bool)), 2)
     image.sum().backward()
     assert vfe.linear.weight.grad.abs().sum() > 0
+
+
+def test_colour_contrast_reaches_the_pointnet_at_the_scale_of_position():
+    # Two terrain units 0.03 apart in red, spread over 20 m in x. Raw, red's spread
+    # is ~1/400 of x's; standardised over the batch, each unit sits at red = -1 or +1
+    # exactly (two equal-sized groups: mean 0.5, std 0.015), as x has unit spread.
+    grid = BevGrid(-10.0, 10.0, -1.0, 1.0, -1.0, 1.0, 1.0)
+    x = torch.linspace(-9.5, 9.5, 20, dtype=torch.float64)
+    red = torch.tensor([0.485, 0.515], dtype=torch.float64).repeat(10)
+    rows = torch.zeros(1, 20, 6, dtype=torch.float64)
+    rows[0, :, 0], rows[0, :, 3] = x, red
+    vfe = PillarFeatureNet(grid, out_channels=4).double().train()
+    vfe.input_norm.eps = 1e-12  # training-mode batch norm needs a positive eps
+    seen = {}
+    vfe.input_norm.register_forward_hook(lambda module, args, out: seen.update(out=out))
+    vfe(rows, torch.ones(1, 20, dtype=torch.bool))
+    standardised = seen["out"]
+    torch.testing.assert_close(standardised[:, 3], (red - 0.5) / 0.015)
+    assert standardised[:, 0].std(unbiased=False).item() == pytest.approx(1.0)

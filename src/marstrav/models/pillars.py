@@ -76,6 +76,11 @@ class PillarFeatureNet(nn.Module):
         self.max_pillars = max_pillars
         self.in_channels = point_feature_channels(use_color)
         self.out_channels = out_channels
+        # Point features mix metres (x, y span +-10 m) with colours in [0, 1] whose
+        # contrast between terrain units is a few hundredths: standardising each input
+        # channel lets the PointNet see colour at all (unscaled, the pillar path learned
+        # nothing from it; README, deviations).
+        self.input_norm = nn.BatchNorm1d(self.in_channels)
         # Bias is redundant in front of batch norm (as in PointPillars).
         self.linear = nn.Linear(self.in_channels, out_channels, bias=False)
         self.norm = nn.BatchNorm1d(out_channels)
@@ -83,7 +88,8 @@ class PillarFeatureNet(nn.Module):
     def forward(self, points: torch.Tensor, point_valid: torch.Tensor) -> Pillars:
         """points (B, N, 6): x, y, z [m], r, g, b [0, 1]; point_valid (B, N) bool."""
         grouped = self.point_features(points, point_valid)
-        per_point = F.relu(self._normalise(self.linear(grouped.features)))
+        standardised = _batch_norm(self.input_norm, grouped.features, self.training)
+        per_point = F.relu(_batch_norm(self.norm, self.linear(standardised), self.training))
         pillar_features = pillar_max(per_point, grouped.pillar_of_point, len(grouped.flat_cell_index))
         return Pillars(pillar_features, grouped.flat_cell_index)
 
@@ -174,12 +180,13 @@ class PillarFeatureNet(nn.Module):
         parts = [xyz, points[:, 3:6]] if self.use_color else [xyz]
         return torch.cat(parts + [to_mean, to_centre], dim=1)
 
-    def _normalise(self, h: torch.Tensor) -> torch.Tensor:
-        # Batch statistics need two points; an (almost) empty batch uses running stats.
-        if self.training and h.shape[0] < 2:
-            n = self.norm
-            return F.batch_norm(h, n.running_mean, n.running_var, n.weight, n.bias, False, 0.0, n.eps)
-        return self.norm(h)
+
+def _batch_norm(norm: nn.BatchNorm1d, h: torch.Tensor, training: bool) -> torch.Tensor:
+    # Batch statistics need two rows; an (almost) empty batch uses the running stats.
+    if training and h.shape[0] < 2:
+        n = norm
+        return F.batch_norm(h, n.running_mean, n.running_var, n.weight, n.bias, False, 0.0, n.eps)
+    return norm(h)
 
 
 def pillar_max(values: torch.Tensor, pillar_of_point: torch.Tensor, num_pillars: int) -> torch.Tensor:
