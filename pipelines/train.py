@@ -9,7 +9,6 @@ same config and dataset. The metrics go to <train.metrics_dir>/train_<variant>.j
 MLflow run id and the stage's duration to checkpoints/run.json.
 """
 
-import json
 import logging
 import time
 
@@ -18,7 +17,7 @@ from omegaconf import DictConfig
 
 from marstrav.config import stage_main
 from marstrav.io.files import write_json
-from marstrav.training import RUN_STATE, run_paths, train
+from marstrav.training import RUN_STATE, read_run_state, run_paths, train
 
 log = logging.getLogger("marstrav")
 
@@ -31,9 +30,8 @@ def main(cfg: DictConfig) -> None:
         return
     # The stage's duration is run-specific: in run.json (beside the MLflow run id), so the
     # metrics file repeats exactly.
-    state_file = run_paths(cfg).checkpoints / RUN_STATE
     duration_s = round(time.perf_counter() - started, 2)
-    write_json(state_file, {**json.loads(state_file.read_text()), "duration_s": duration_s})
+    write_json(run_paths(cfg).checkpoints / RUN_STATE, {**read_run_state(cfg), "duration_s": duration_s})
     log.info("train %s: best val/mae %s at step %s of %s", cfg.variant, metrics["best_val_mae"], metrics["best_step"],
              metrics["global_step"])
 

@@ -208,15 +208,3 @@ def test_observed_cell_metrics_match_a_recomputation(evaluated_twice, tiny_test_
         assert result.mae == pytest.approx(np.abs(predicted - label)[observed].mean(), abs=1e-3), row
         assert results.rows[row].n_cells == int(mask.sum()), row
     assert results.observed_rows["full"].delta_mae == 0.0
-
-
-def test_units_differ_in_appearance_only_unless_a_terrain_has_unit_roughness():
-    from omegaconf import OmegaConf
-
-    from marstrav.evaluation.stage import units_differ_in_appearance_only
-
-    rough = {"rms_m": {"bedrock": 0.015, "regolith": 0.0, "sand": 0.0, "rock": 0.0}}
-    smooth = {"rms_m": {"bedrock": 0.0, "regolith": 0.0, "sand": 0.0, "rock": 0.0}}
-    assert not units_differ_in_appearance_only(OmegaConf.create({"terrains": {"a": {"roughness": None}, "b": {"roughness": rough}}}))
-    assert units_differ_in_appearance_only(OmegaConf.create({"terrains": {"a": {"roughness": None}, "b": {"roughness": smooth}}}))
-    assert units_differ_in_appearance_only(OmegaConf.create({"terrains": {"a": {}}}))

@@ -5,7 +5,7 @@ import pytest
 
 from marstrav.errors import InputError
 from marstrav.terrain.product import TERRAIN_UNITS
-from marstrav.terrain.roughness import UnitRoughness
+from marstrav.terrain.roughness import UnitRoughness, units_differ_in_appearance_only
 from marstrav.terrain.texture import BEDROCK, REGOLITH, SAND
 
 RMS = {"bedrock": 0.03, "regolith": 0.01, "sand": 0.0, "rock": 0.02}
@@ -46,3 +46,16 @@ def test_same_seed_same_relief_and_zero_roughness_adds_nothing():
 def test_bad_roughness_config_is_refused(rms):
     with pytest.raises(InputError, match="roughness"):
         UnitRoughness(rms)
+
+
+def test_units_differ_in_appearance_only_unless_some_terrain_gives_them_different_relief():
+    target = "marstrav.terrain.roughness.UnitRoughness"
+    rough = {"_target_": target, "rms_m": {"bedrock": 0.015, "regolith": 0.0, "sand": 0.0, "rock": 0.0}}
+    smooth = {"_target_": target, "rms_m": {"bedrock": 0.0, "regolith": 0.0, "sand": 0.0, "rock": 0.0}}
+    uniform = {"_target_": target, "rms_m": {"bedrock": 0.01, "regolith": 0.01, "sand": 0.01, "rock": 0.01}}
+    assert not units_differ_in_appearance_only({"a": {"roughness": None}, "b": {"roughness": rough}})
+    assert units_differ_in_appearance_only({"a": {"roughness": None}, "b": {"roughness": smooth}})
+    # Every unit equally rough: the wheels cannot tell them apart either.
+    assert units_differ_in_appearance_only({"a": {"roughness": uniform}})
+    assert units_differ_in_appearance_only({"a": {}})
+    assert units_differ_in_appearance_only(None)

@@ -44,6 +44,7 @@ from marstrav.evaluation.metrics import BootstrapConfig, ErrorAccumulator, frame
 from marstrav.io.files import atomic_path, write_json
 from marstrav.reporting.tables import AblationResults, RowResult
 from marstrav.training import load_network_weights, read_run_state
+from marstrav.terrain.roughness import units_differ_in_appearance_only
 
 log = logging.getLogger(__name__)
 
@@ -152,16 +153,6 @@ def set_torch_threads(threads: int | None) -> None:
         torch.set_num_threads(int(threads))
 
 
-def units_differ_in_appearance_only(cfg: DictConfig) -> bool:
-    """True when no terrain gives its units their own micro-relief (conf/terrain/roughness),
-    so that colour can predict cost only where appearance coincides with geometry."""
-    for spec in (cfg.get("terrains") or {}).values():
-        roughness = spec.get("roughness")
-        if roughness is not None and any(float(v) > 0 for v in roughness.get("rms_m", {}).values()):
-            return False
-    return True
-
-
 def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     started = time.perf_counter()
     durations = _stage_durations(cfg)  # before the work: a bad run.json fails fast
@@ -200,7 +191,7 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     results = AblationResults(
         rows=_row_results(accumulators.by_unit, rows, bootstrap),
         image_encoder_pretrained=bool(networks["full"].image_encoder_pretrained),
-        terrain_units_appearance_only=units_differ_in_appearance_only(cfg),
+        terrain_units_appearance_only=units_differ_in_appearance_only(cfg.get("terrains")),
         bootstrap=bootstrap, corruption=OmegaConf.to_container(cfg.eval.corruptions),
         notes=(f"{len(test)} test frames; backbone ResNet-{cfg.models.full.backbone_depth}",),
         observed_rows=_observed_row_results(accumulators.by_unit_observed, rows, bootstrap))

@@ -40,7 +40,7 @@ class BagCells:
     xy_m: np.ndarray  # (n, 2) cell centres in the poses' frame
     tc: np.ndarray  # (n,) normalised
     path_xy_m: np.ndarray  # (m, 2) the positions the labels used
-    tc_map: TCMap | None = field(default=None, repr=False)  # test bags only
+    tc_map: TCMap = field(repr=False)  # the BGK label map
 
 
 def _route_starts(bags_dir: Path) -> dict[str, tuple[np.ndarray, float]]:
@@ -80,7 +80,7 @@ def stored_labels(cfg: DictConfig) -> list[BagCells]:
             xy = np.array([[float(r["x"]), float(r["y"])] for r in rows]).reshape(-1, 2)
             tc = np.array([float(r["tc"]) for r in rows])
             poses = valid_poses(poses_for(cfg, terrain, seg["route_id"]))[0]
-            tc_map = TCMap.load_npz(folder / "tc_map.npz") if seg["split"] == "test" else None
+            tc_map = TCMap.load_npz(folder / "tc_map.npz")
             out.append(BagCells(terrain, seg, xy, tc, _path_of(poses, bandwidth), tc_map))
     return out
 
@@ -98,7 +98,7 @@ def relabelled(cfg: DictConfig, source: str, bandwidth_s: float) -> list[BagCell
     for (terrain, route), (seg, labels) in labelled.items():
         cells = labels.cells
         tc = normalizer.apply(cells.tc_raw)
-        tc_map = interpolate_tc_grid(cells.ix, cells.iy, tc, cells.cell_size_m, bgk) if seg["split"] == "test" else None
+        tc_map = interpolate_tc_grid(cells.ix, cells.iy, tc, cells.cell_size_m, bgk)
         path = _path_of(valid_poses(poses_for(cfg, terrain, route, source))[0], bandwidth_s)
         out.append(BagCells(terrain, seg, np.column_stack([cells.x_m, cells.y_m]), tc, path, tc_map))
     return out
@@ -134,15 +134,13 @@ def _cell_features(bag: BagCells, features: TerrainFeatures, in_map_frame: bool)
     return q.features_at(features.rasters, features.product.xy_to_rowcol(xy[:, 0], xy[:, 1]))
 
 
-def smoothed_at_cells(bag: BagCells, cell_size_m: float, bgk: BGKConfig) -> np.ndarray:
+def smoothed_at_cells(bag: BagCells) -> np.ndarray:
     """The bag's BGK map at its own labelled cells: the label as the network sees it."""
-    ix, iy = (np.floor(bag.xy_m[:, k] / cell_size_m).astype(np.int64) for k in (0, 1))
-    tc_map = bag.tc_map if bag.tc_map is not None else interpolate_tc_grid(ix, iy, bag.tc, cell_size_m, bgk)
-    return q.sample_map(tc_map, bag.xy_m[:, 0], bag.xy_m[:, 1])
+    return q.sample_map(bag.tc_map, bag.xy_m[:, 0], bag.xy_m[:, 1])
 
 
 def variant_quality(bags: list[BagCells], features: dict[str, TerrainFeatures], in_map_frame: bool,
-                    cell_size_m: float, seed: int, bgk: BGKConfig) -> tuple[dict, dict]:
+                    cell_size_m: float, seed: int) -> tuple[dict, dict]:
     """The JSON figures of one variant, and the arrays its figure panel draws."""
     train = [b for b in bags if b.segment["split"] == "train"]
     test = [b for b in bags if b.segment["split"] == "test"]
@@ -158,8 +156,8 @@ def variant_quality(bags: list[BagCells], features: dict[str, TerrainFeatures], 
     oracle = q.oracle_errors(x_train, np.concatenate([b.tc for b in train]), x_test,
                              np.concatenate([b.tc for b in test]), seed)
     # The same regression on the BGK-smoothed labels, which the network learns and is scored on.
-    smoothed = q.oracle_errors(x_train, np.concatenate([smoothed_at_cells(b, cell_size_m, bgk) for b in train]),
-                               x_test, np.concatenate([smoothed_at_cells(b, cell_size_m, bgk) for b in test]), seed)
+    smoothed = q.oracle_errors(x_train, np.concatenate([smoothed_at_cells(b) for b in train]),
+                               x_test, np.concatenate([smoothed_at_cells(b) for b in test]), seed)
     oracle.update(oracle_smoothed_mae=smoothed["oracle_mae"],
                   oracle_smoothed_constant_mae=smoothed["oracle_constant_mae"])
     report = {**q.cross_drive_errors(pairs, constant),
@@ -212,16 +210,15 @@ def run_label_quality_stage(cfg: DictConfig) -> dict:
     seed = int(cfg.seed)
     report, panels = {}, {}
     default_in_map = cfg.odometry.source == "ground_truth"
-    bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
     report["default"], panels["default"] = variant_quality(stored_labels(cfg), features, default_in_map, cell_size,
-                                                           seed, bgk)
+                                                           seed)
     report["default"].update(poses=cfg.odometry.source, pose_bandwidth_s=float(cfg.labels.pose_smoothing.bandwidth_s),
                              observed_fraction=observed_fraction(cfg))
     for name, variant in (cfg.label_quality.variants or {}).items():
         log.info("label variant %s: %s poses, bandwidth %.2f s", name, variant.source, variant.bandwidth_s)
         bags = relabelled(cfg, variant.source, float(variant.bandwidth_s))
         report[name], panels[name] = variant_quality(bags, features, variant.source == "ground_truth", cell_size,
-                                                     seed, bgk)
+                                                     seed)
         report[name].update(poses=variant.source, pose_bandwidth_s=float(variant.bandwidth_s))
     report["speed_invariance"] = speed_study(cfg)
     report["targets"] = dict(OmegaConf.to_container(cfg.label_quality.targets))

@@ -2,8 +2,9 @@
 
 A HiRISE DTM resolves about 1 m, so the relief below that is ours to choose. Mars
 terrain units differ most at that scale: fractured bedrock is rough at centimetres,
-regolith less so, aeolian sand smooth (rover wheel-slip and vibration studies on
-Curiosity and Opportunity report exactly this ordering). Each unit therefore gets its
+regolith less so, aeolian sand smooth. That ordering is our assumption, a plausible
+one rather than a measured one; the magnitudes are chosen so that the IMU cost can
+tell the units apart (conf/terrain/roughness/units.yaml). Each unit therefore gets its
 own RMS height of a Gaussian-correlated micro-relief. Without it every unit felt the
 same to the wheels: the IMU cost was the same everywhere up to contact noise, and no
 input could predict it (README, "Unit roughness").
@@ -37,6 +38,11 @@ class UnitRoughness:
         if self.correlation_m <= 0 or self.blend_m < 0:
             raise InputError(None, "terrain roughness: correlation_m must be > 0 and blend_m >= 0")
 
+    @property
+    def differs_between_units(self) -> bool:
+        """Whether some units feel different to the wheels (not all RMS heights equal)."""
+        return len({float(v) for v in self.rms_m.values()}) > 1
+
     def amplitude_m(self, classes: np.ndarray, resolution_m: float) -> np.ndarray:
         """Per-cell RMS height: the unit's value, blended over `blend_m` at boundaries."""
         per_unit = np.array([float(self.rms_m[u]) for u in TERRAIN_UNITS])
@@ -52,3 +58,16 @@ class UnitRoughness:
                                         mode="wrap")
         noise /= noise.std() + 1e-12
         return self.amplitude_m(classes, resolution_m) * noise
+
+
+def units_differ_in_appearance_only(terrains) -> bool:
+    """True when no terrain spec (a mapping of Hydra terrain configs) gives its units
+    micro-relief that differs between them, so that colour can predict cost only where
+    appearance happens to coincide with geometry."""
+    from hydra.utils import instantiate
+
+    for spec in (terrains or {}).values():
+        roughness = spec.get("roughness")
+        if roughness is not None and instantiate(roughness).differs_between_units:
+            return False
+    return True
