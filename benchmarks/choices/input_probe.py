@@ -13,7 +13,6 @@ label information a network could learn. Writes reports/benchmarks/input_probe.j
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +20,7 @@ from scipy import ndimage
 from sklearn.ensemble import HistGradientBoostingRegressor
 
 from marstrav.data.shards import ShardedDataset
+from marstrav.io.files import write_json
 
 
 def cell_features(frame, grid: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -72,10 +72,7 @@ def main() -> None:
     result = {"val_probe_mae": probe, "val_constant_mae": constant, "ratio": probe / constant,
               "n_train_cells": int(len(y_train)), "n_val_cells": int(len(y_val)), "every": args.every}
     print(f"validation MAE: probe {probe:.4f}, training-mean constant {constant:.4f}, ratio {probe / constant:.3f}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=2) + "\n")
-    tmp.replace(args.out)
+    write_json(args.out, result)
 
 
 if __name__ == "__main__":

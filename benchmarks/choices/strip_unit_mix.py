@@ -14,13 +14,13 @@ map by chance; a table scored on such a strip measures that shift as well as the
 from __future__ import annotations
 
 import dataclasses
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from marstrav.config import compose
+from marstrav.io.files import write_json
 from marstrav.sim.hazards import hazard_map, region_boxes_m, region_ground, unit_cell_counts
 from marstrav.sim.routes import as_route_config
 from marstrav.terrain.dtm import read_terrain
@@ -54,11 +54,7 @@ def main() -> None:
             mark = "  <- configured" if side == routes.regions.test_side else ""
             print(f"{terrain:>8} {side:>5}: training " + " ".join(f"{u} {shares['training'][u]:.2f}" for u in TERRAIN_UNITS)
                   + " | test " + " ".join(f"{u} {shares['test'][u]:.2f}" for u in TERRAIN_UNITS) + f" | L1 {l1:.2f}{mark}")
-    out = Path("reports/benchmarks/strip_unit_mix.json")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(result, indent=2) + "\n")
-    tmp.replace(out)
+    write_json("reports/benchmarks/strip_unit_mix.json", result)
 
 
 if __name__ == "__main__":
