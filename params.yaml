@@ -232,7 +232,8 @@ odometry:
   max_range_m: 40.0
   min_range_m: 0.5
   voxel_size_m: 0.6
-  deskew: true
+  initial_guess: last_pose
+  deskew: false
   max_threads: 1
   gravity_init_s: 0.5
   min_frames: 2
@@ -270,12 +271,15 @@ labels:
     sampling: nearest
     fill_value: 0.0
   pose_smoothing:
-    bandwidth_s: 2.0
+    bandwidth_s: 1.0
 label_quality:
   variants:
     kiss_icp_linear:
       source: kiss_icp
       bandwidth_s: 0.0
+    kiss_icp_smooth_2s:
+      source: kiss_icp
+      bandwidth_s: 2.0
     ground_truth:
       source: ground_truth
       bandwidth_s: 0.0
@@ -452,6 +456,7 @@ datamodule:
     image_noise_prob: 0.5
   pin_memory: false
   embedding_cache_dir: data/cache/embeddings
+  val_frame_stride: 3
 loss:
   _target_: marstrav.models.loss.CostmapLoss
   delta: 0.1

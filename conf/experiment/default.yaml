@@ -12,6 +12,11 @@ routes:
   test: {count: 8, length_min_m: 6.0, length_max_m: 10.0, speeds_mps: [0.6, 0.9]}
 dataset:
   lidar_stride: 5
+datamodule:
+  # every third val frame (0.45-1.35 m apart): the val MAE of each trained variant's
+  # checkpoint moved by < 0.001 against all frames (README, "Training"), and each of the
+  # 10 checks per variant costs a third (~6 s instead of 18 s)
+  val_frame_stride: 3
 train:
   # optimiser steps per variant (batch 4: ~2 epochs of ~1,700 training frames), peak lr
   # 3e-4. Chosen on the validation routes of this experiment (README, "Training"): the

@@ -3,6 +3,7 @@
 # poses (source: kiss_icp | ground_truth) or pose smoothing (bandwidth_s, 0 = linear).
 variants:
   kiss_icp_linear: {source: kiss_icp, bandwidth_s: 0.0}     # the poses as KISS-ICP gives them
+  kiss_icp_smooth_2s: {source: kiss_icp, bandwidth_s: 2.0}  # the smoothing chosen before the last-pose guess
   ground_truth: {source: ground_truth, bandwidth_s: 0.0}    # the simulator's (diagnostic only)
 # What labels worth learning from look like (issue "The table must mean something").
 targets:

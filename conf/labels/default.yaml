@@ -29,7 +29,8 @@ crop:
 # Positions at IMU stamps from the poses (odometry.source): a cubic smoothing spline
 # per axis with this equivalent-kernel bandwidth (s); 0 = linear between poses.
 # KISS-ICP's 10 Hz poses jitter by centimetres against 3-9 cm true steps: linear
-# interpolation made the training routes' paths 2.4x their true length, 2 s smoothing
-# 1.00x (0.5 s: 1.20x, 5 s: 0.95x; README, "Pose smoothing").
+# interpolation made the training routes' paths 2.4x their true length (README, "Pose
+# smoothing"). With the last-pose ICP guess (conf/odometry) the label-quality
+# cross-drive ratio was 0.668 at 2 s, 0.635 at 1 s, 0.644 at 0.5 s.
 pose_smoothing:
-  bandwidth_s: 2.0
+  bandwidth_s: 1.0

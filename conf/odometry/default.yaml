@@ -8,7 +8,12 @@ max_range_m: 40.0         # points beyond are dropped (the MID-360's rated range
 min_range_m: 0.5          # closer points are dropped (rover body, dust)
 voxel_size_m: 0.6         # KISS-ICP map voxel (its own rule, max_range_m / 100, gives 0.4): on 6 training
                           # routes 0.6 m halved ms/scan, ATE 0.24 vs 0.22 m, final drift 3.1 vs 4.6 % (README)
-deskew: true              # motion compensation with the per-point times (stamp + offset)
+# Chosen on 12 training segments per terrain against ground truth (README, "ICP start
+# and deskewing"): KISS-ICP's constant-velocity guess ran plains routes away (ATE median
+# 0.149 m, mean 0.710, 3 of 12 over 0.5 m); starting at the last pose gave 0.110 / 0.134,
+# and without deskew 0.059 / 0.066 (rocky 0.045 / 0.052, against 0.103 / 0.143).
+initial_guess: last_pose  # last_pose | constant_velocity (KISS-ICP's own prediction)
+deskew: false             # KISS-ICP motion compensation with the per-point times; made ATE worse here
 max_threads: 1            # per bag; the stage runs collect.n_jobs bags at once (0: every core)
 gravity_init_s: 0.5       # mean IMU specific force over this long after the first scan sets roll/pitch
 min_frames: 2             # fewer scans on the LiDAR topic is an error

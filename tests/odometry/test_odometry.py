@@ -18,7 +18,7 @@ from marstrav.odometry import (
     trajectory_metrics,
 )
 from marstrav.odometry.gravity import level_rotation
-from marstrav.odometry.kiss import kiss_config, pose_stamp_ns
+from marstrav.odometry.kiss import LastPoseKissICP, kiss_config, make_kiss_icp, pose_stamp_ns
 from marstrav.odometry.synthetic import MARS_GRAVITY_MPS2, Drive, Mounts, write_synthetic_bag
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "odometry" / "default.yaml"
@@ -97,6 +97,39 @@ def test_pose_stamps_are_sweep_end_when_deskewed_else_sweep_middle():
     assert pose_stamp_ns(cloud, deskewed=True) == 5_100_000_000
     assert pose_stamp_ns(cloud, deskewed=False) == 5_050_000_000
     assert pose_stamp_ns(cloud._replace(time_offset_s=None), deskewed=True) == 5_000_000_000
+
+
+def _registered_twice_after_a_fake_1m_motion(initial_guess: str) -> np.ndarray:
+    """Last pose after the same flat-ground scan is registered twice, the first
+    registration followed by a pretended 1 m forward motion (last_delta)."""
+    rng = np.random.default_rng(0)
+    ground = np.column_stack([rng.uniform(-10, 10, (4000, 2)), np.zeros(4000)])
+    odometry = make_kiss_icp(OdometryConfig(initial_guess=initial_guess, max_range_m=20.0, voxel_size_m=0.5))
+    odometry.register_frame(ground, np.zeros(0))
+    odometry.last_delta = np.eye(4)
+    odometry.last_delta[0, 3] = 1.0
+    odometry.register_frame(ground, np.zeros(0))
+    return odometry.last_pose
+
+
+def test_last_pose_guess_does_not_carry_a_slip_along_flat_ground():
+    """A plane constrains z, roll and pitch only: ICP keeps whatever x it starts from.
+
+    KISS-ICP's constant-velocity guess starts the unchanged scan 1 m ahead and stays
+    most of the way there (only the edges of the 20 m patch pull it back); starting at
+    the last pose keeps the rover where it was (what the plains routes needed, README
+    "Odometry settings").
+    """
+    assert isinstance(make_kiss_icp(OdometryConfig()), LastPoseKissICP)
+    slipped = _registered_twice_after_a_fake_1m_motion("constant_velocity")[0, 3]
+    assert slipped > 0.5, f"constant-velocity guess kept only {slipped:.3f} m of the 1 m slip"
+    last_pose = _registered_twice_after_a_fake_1m_motion("last_pose")
+    np.testing.assert_allclose(last_pose[:3, 3], 0.0, atol=0.02)
+
+
+def test_initial_guess_must_be_known():
+    with pytest.raises(ValueError, match="initial_guess"):
+        OdometryConfig(initial_guess="imu")
 
 
 def test_level_rotation_recovers_roll_and_pitch_with_zero_yaw():

@@ -79,6 +79,17 @@ def test_epoch_sampler_shards_ranks_and_resumes():
     assert list(EpochSampler(10, False, pad=False, num_replicas=3, rank=2)) == [(0, 2), (0, 5), (0, 8)]
 
 
+def test_val_loader_keeps_every_stride_th_frame(synthetic_dataset):
+    assert list(EpochSampler(10, False, pad=False, stride=3)) == [(0, 0), (0, 3), (0, 6), (0, 9)]
+    dm = CostmapDataModule(synthetic_dataset, batch_size=1, val_frame_stride=2)
+    dm.setup()
+    n_val = len(dm.splits["val"])
+    indices = [int(b.frame_index) for b in dm.val_dataloader()]
+    assert indices == list(range(0, n_val, 2))
+    with pytest.raises(ValueError, match="val_frame_stride"):
+        CostmapDataModule(synthetic_dataset, val_frame_stride=0)
+
+
 def test_train_loader_state_resumes_after_the_batches_done(synthetic_dataset):
     dm = CostmapDataModule(synthetic_dataset, batch_size=4, seed=0)
     dm.setup()

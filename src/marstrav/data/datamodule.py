@@ -104,13 +104,15 @@ class EpochSampler(Sampler):
     """Yields (epoch, index) keys: a (seed, epoch) permutation, this rank's share of it.
 
     With `pad` the order is padded by wrapping so every rank gets the same count (as
-    DistributedSampler does). `resume(epoch, n)` makes that epoch's next pass start
-    after its first n keys.
+    DistributedSampler does). Unshuffled, `stride` keeps every stride-th item.
+    `resume(epoch, n)` makes that epoch's next pass start after its first n keys.
     """
 
     def __init__(self, n_items: int, shuffle: bool, seed: int = 0, num_replicas: int = 1, rank: int = 0,
-                 pad: bool = True) -> None:
-        self.n_items, self.shuffle, self.seed = n_items, shuffle, seed
+                 pad: bool = True, stride: int = 1) -> None:
+        if stride < 1:
+            raise ValueError(f"stride must be >= 1, got {stride}")
+        self.n_items, self.shuffle, self.seed, self.stride = n_items, shuffle, seed, stride
         self.num_replicas, self.rank, self.pad = num_replicas, rank, pad
         self.epoch = 0
         self.start = 0  # keys to skip at the next pass (resume mid-epoch)
@@ -125,7 +127,7 @@ class EpochSampler(Sampler):
 
     def _keys(self) -> np.ndarray:
         order = (np.random.default_rng((self.seed, self.epoch)).permutation(self.n_items) if self.shuffle
-                 else np.arange(self.n_items))
+                 else np.arange(0, self.n_items, self.stride))
         if self.pad and self.n_items and len(order) % self.num_replicas:
             order = np.resize(order, len(order) + self.num_replicas - len(order) % self.num_replicas)
         return order[self.rank::self.num_replicas]
@@ -168,10 +170,16 @@ class CostmapDataModule(L.LightningDataModule):
 
     def __init__(self, dataset_dir: str | Path, batch_size: int = 4, num_workers: int = 0, seed: int = 0,
                  augment: Mapping | None = None, embedding_cache_dir: str | Path | None = None,
-                 image_encoder: torch.nn.Module | None = None, pin_memory: bool = False) -> None:
+                 image_encoder: torch.nn.Module | None = None, pin_memory: bool = False,
+                 val_frame_stride: int = 1) -> None:
         super().__init__()
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if val_frame_stride < 1:
+            raise ValueError(f"val_frame_stride must be >= 1, got {val_frame_stride}")
+        # Consecutive frames of a route overlap most of their BEV cells: every k-th
+        # frame validates nearly as well, k times faster.
+        self.val_frame_stride = val_frame_stride
         self.dataset_dir = Path(dataset_dir)
         self.batch_size, self.num_workers, self.seed, self.pin_memory = batch_size, num_workers, seed, pin_memory
         self.augment = AugmentConfig.from_mapping(augment)
@@ -234,16 +242,16 @@ class CostmapDataModule(L.LightningDataModule):
         return self._loader("train", shuffle=True)
 
     def val_dataloader(self) -> ResumableLoader:
-        return self._loader("val", shuffle=False)
+        return self._loader("val", shuffle=False, stride=self.val_frame_stride)
 
     def test_dataloader(self) -> ResumableLoader:
         return self._loader("test", shuffle=False)
 
-    def _loader(self, split: str, shuffle: bool) -> ResumableLoader:
+    def _loader(self, split: str, shuffle: bool, stride: int = 1) -> ResumableLoader:
         samples = self.splits[split]
         world, rank = (1, 0) if self.trainer is None else (self.trainer.world_size, self.trainer.global_rank)
         # Training pads so every rank steps equally; evaluation sees each frame once.
-        sampler = EpochSampler(len(samples), shuffle, self.seed, world, rank, pad=shuffle)
+        sampler = EpochSampler(len(samples), shuffle, self.seed, world, rank, pad=shuffle, stride=stride)
         return ResumableLoader(samples, batch_size=self.batch_size, sampler=sampler, drop_last=shuffle,
                                collate_fn=collate_frames, num_workers=self.num_workers,
                                persistent_workers=self.num_workers > 0, pin_memory=self.pin_memory)

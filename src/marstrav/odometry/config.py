@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
 SOURCES = ("kiss_icp", "ground_truth")
+INITIAL_GUESSES = ("last_pose", "constant_velocity")
 
 
 @dataclass(frozen=True)
@@ -32,7 +33,8 @@ class OdometryConfig:
     max_range_m: float = 40.0
     min_range_m: float = 0.5
     voxel_size_m: float | None = 0.6  # None: KISS-ICP's own default, max_range_m / 100 (README)
-    deskew: bool = True
+    deskew: bool = False
+    initial_guess: str = "last_pose"  # last_pose | constant_velocity (KISS-ICP's own; see kiss.py)
     max_threads: int = 1  # per bag (the stage runs bags in parallel); 0: KISS-ICP uses every core
     gravity_init_s: float = 0.5
     min_frames: int = 2
@@ -51,6 +53,10 @@ class OdometryConfig:
             )
         if self.voxel_size_m is not None and not self.voxel_size_m > 0:
             raise ValueError(f"odometry.voxel_size_m must be > 0 or null, got {self.voxel_size_m}")
+        if self.initial_guess not in INITIAL_GUESSES:
+            raise ValueError(
+                f"odometry.initial_guess must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}"
+            )
         if not self.gravity_init_s > 0:
             raise ValueError(f"odometry.gravity_init_s must be > 0, got {self.gravity_init_s}")
         if self.min_frames < 2:

@@ -18,8 +18,12 @@ yet, or deskew off, or no per-point times) are registered as they are, which pla
 them near the middle of their sweep. Each pose is stamped accordingly: header stamp
 plus the largest point time offset when deskewed, plus the mid offset otherwise.
 
-Nothing here looks at ground truth: KISS-ICP runs with our range and voxel settings
-and its own defaults for everything else.
+ICP start. KISS-ICP starts each registration at the constant-velocity prediction;
+``initial_guess: last_pose`` (the default, `LastPoseKissICP`) starts it at the last
+pose, which keeps a slow rover on near-flat ground from running away.
+
+Nothing here looks at ground truth: KISS-ICP runs with our range, voxel, ICP-start
+and deskew settings and its own defaults for everything else.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from kiss_icp.kiss_icp import KissICP
 from tqdm import tqdm
 
 from marstrav.io.bags import (
@@ -132,12 +137,45 @@ def kiss_config(config: OdometryConfig):
     return kiss
 
 
+def make_kiss_icp(config: OdometryConfig) -> KissICP:
+    """KISS-ICP with ``config.initial_guess``: its constant-velocity prediction, or the last pose."""
+    kiss = kiss_config(config)
+    return KissICP(kiss) if config.initial_guess == "constant_velocity" else LastPoseKissICP(kiss)
+
+
+class LastPoseKissICP(KissICP):
+    """KISS-ICP 1.3's register_frame, with the ICP started at the last pose.
+
+    Why: a rover moves 3-9 cm per 10 Hz scan, so the constant-velocity prediction gains
+    little, and on near-flat ground, where a scan constrains x, y and yaw weakly, it
+    feeds every slip of the registration into the next prediction: plains training
+    routes ran away to 2-3x their length (README, "Odometry settings"). Deskewing still
+    uses the last registered motion, as KISS-ICP does.
+    """
+
+    def register_frame(self, frame, timestamps):
+        frame = self.preprocessor.preprocess(frame, timestamps, self.last_delta)
+        source, frame_downsample = self.voxelize(frame)
+        sigma = self.adaptive_threshold.get_threshold()
+        initial_guess = self.last_pose
+        new_pose = self.registration.align_points_to_map(
+            points=source,
+            voxel_map=self.local_map,
+            initial_guess=initial_guess,
+            max_correspondance_distance=3 * sigma,
+            kernel=sigma,
+        )
+        self.adaptive_threshold.update_model_deviation(np.linalg.inv(initial_guess) @ new_pose)
+        self.local_map.update(frame_downsample, new_pose)
+        self.last_delta = np.linalg.inv(self.last_pose) @ new_pose
+        self.last_pose = new_pose
+        return frame, source
+
+
 def lidar_odometry(bag, topic: str, config: OdometryConfig) -> tuple[np.ndarray, np.ndarray]:
     """(stamp_ns (n,), T_lidar0_lidar (n, 4, 4)): KISS-ICP over every scan on topic."""
-    from kiss_icp.kiss_icp import KissICP
-
     total = _scan_count(bag, topic, config.min_frames)
-    odometry = KissICP(kiss_config(config))
+    odometry = make_kiss_icp(config)
     stamps, poses = [], []
     for cloud in tqdm(iter_pointclouds(bag, topic), total=total, desc="KISS-ICP", unit="scan"):
         _check_frame(bag, topic, cloud.frame_id, config.lidar_frame, "lidar_frame")
