@@ -184,6 +184,7 @@ routes:
     test_side: east
     test_fraction: 0.25
     guard_band_m: 4.0
+    val_fraction: 0.15
   path:
     _target_: marstrav.sim.routes.PathConfig
     waypoint_spacing_m: 0.25

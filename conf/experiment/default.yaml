@@ -6,6 +6,9 @@
 # per variant.
 experiment_name: default
 routes:
+  # validation held out in space as the test is: a strip 15 % of the map wide (12 m) along
+  # the west edge, behind its own 4 m guard band (README, "Validation strip")
+  regions: {val_fraction: 0.15}
   training: {count: 24, length_min_m: 8.0, length_max_m: 15.0}
   # two test speeds, not three: a 0.3 m/s drive costs as much simulation, odometry and
   # evaluation as 0.6 and 0.9 together; that time trains the networks instead

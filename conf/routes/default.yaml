@@ -18,6 +18,7 @@ regions:
   test_side: east           # test strip along this edge: east | west | north | south
   test_fraction: 0.25       # of the map's extent across the strip
   guard_band_m: 4.0         # no route of either kind between the strip and training ground
+  val_fraction: 0.0         # >0: val segments in a strip this wide on the opposite edge (own guard band)
 path:
   _target_: marstrav.sim.routes.PathConfig
   waypoint_spacing_m: 0.25

@@ -12,7 +12,7 @@ from hydra.utils import instantiate
 
 from marstrav.config import compose
 from marstrav.errors import InputError
-from marstrav.sim.hazards import GroundLookup, HazardConfig, hazard_map, region_boxes_m
+from marstrav.sim.hazards import GroundLookup, HazardConfig, RegionConfig, hazard_map, region_boxes_m
 from marstrav.sim.routes import (RouteConfig, RoutePlan, as_route_config, plan_routes, save_route_figure,
                                  select_by_coverage)
 from marstrav.terrain.craters import crater_profile_m
@@ -220,6 +220,35 @@ def test_test_routes_never_enter_training_ground_and_back(planned):
     training_x = all_waypoints(plan.routes_in("train") + plan.routes_in("val"))[:, 0]
     test_x = all_waypoints(plan.routes_in("test"))[:, 0]
     assert training_x.max() < 2.0 and test_x.min() > 6.0
+
+
+def test_validation_strip_boxes_worked_by_hand():
+    """40 m map, test strip a quarter (10 m) east, val 15 % (6 m) west, 4 m guards."""
+    product = product_from(np.zeros((80, 80)), 0.5)
+    boxes = region_boxes_m(product, RegionConfig(test_fraction=0.25, val_fraction=0.15, guard_band_m=4.0))
+    assert boxes == {"test": [10.0, 20.0, -20.0, 20.0], "guard": [6.0, 10.0, -20.0, 20.0],
+                     "val": [-20.0, -14.0, -20.0, 20.0], "val_guard": [-14.0, -10.0, -20.0, 20.0],
+                     "training": [-10.0, 6.0, -20.0, 20.0]}
+    north = region_boxes_m(product, RegionConfig(test_side="north", test_fraction=0.25, val_fraction=0.15))
+    assert north["val"] == [-20.0, 20.0, -20.0, -14.0] and north["training"] == [-20.0, 20.0, -10.0, 6.0]
+    with pytest.raises(ValueError, match="leaves no training ground"):
+        RegionConfig(test_fraction=0.5, val_fraction=0.5)
+
+
+def test_validation_strip_holds_the_val_segments_and_leaves_test_routes_alone(default_cfg):
+    product = product_from(np.zeros((240, 240)), 0.25)  # flat 60 m map
+    cfg = dataclasses.replace(with_training_count(default_cfg, 10),
+                              regions=dataclasses.replace(default_cfg.regions, val_fraction=0.2))
+    plan = plan_routes(product, cfg, seed=0)
+    val_box, training_box = plan.regions_m["val"], plan.regions_m["training"]
+    assert val_box == [-30.0, -18.0, -30.0, 30.0] and training_box == [-14.0, 11.0, -30.0, 30.0]
+    val, train = plan.routes_in("val"), plan.routes_in("train")
+    assert (len(val), len(train)) == (2, 8)  # val_fraction 0.2 of 10 segments
+    assert all_waypoints(val)[:, 0].max() < -18.0
+    train_x = all_waypoints(train)[:, 0]
+    assert train_x.min() > -14.0 and train_x.max() < 11.0
+    without = plan_routes(product, with_training_count(default_cfg, 10), seed=0)
+    assert [r.to_dict() for r in plan.routes_in("test")] == [r.to_dict() for r in without.routes_in("test")]
 
 
 def test_at_least_eight_test_routes_each_at_every_speed(planned):

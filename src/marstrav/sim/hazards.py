@@ -41,17 +41,22 @@ class HazardConfig:
 
 @dataclass
 class RegionConfig:
-    """The test strip along one map edge and the guard band beside it (`routes.regions`)."""
+    """The test strip along one map edge and the guard band beside it (`routes.regions`);
+    optionally a validation strip along the opposite edge, behind its own guard band."""
 
     test_side: str = "east"
     test_fraction: float = 0.25  # of the map's extent across the strip
     guard_band_m: float = 4.0
+    val_fraction: float = 0.0  # 0: val segments are drawn among the training ground's
 
     def __post_init__(self):
         if self.test_side not in TEST_SIDES:
             raise ValueError(f"regions.test_side={self.test_side!r}, expected one of {TEST_SIDES}")
-        if not (0 < self.test_fraction < 1 and self.guard_band_m >= 0):
-            raise ValueError("regions: need 0 < test_fraction < 1 and guard_band_m >= 0")
+        if not (0 < self.test_fraction < 1 and self.guard_band_m >= 0 and 0 <= self.val_fraction < 1):
+            raise ValueError("regions: need 0 < test_fraction < 1, 0 <= val_fraction < 1 and guard_band_m >= 0")
+        if self.test_fraction + self.val_fraction >= 1:
+            raise ValueError(f"regions: test_fraction + val_fraction = {self.test_fraction + self.val_fraction} "
+                             "leaves no training ground")
 
 
 @dataclass
@@ -195,7 +200,9 @@ def hazard_map(product: TerrainProduct, cfg: HazardConfig) -> HazardMap:
 
 def region_boxes_m(product: TerrainProduct, cfg: RegionConfig) -> dict:
     """Boxes [x_min, x_max, y_min, y_max] of the test strip, the guard band beside it
-    and the training ground (the rest of the map), in the local frame."""
+    and the training ground (the rest of the map), in the local frame; with
+    ``val_fraction`` also the validation strip on the opposite edge ("val") and its
+    guard band ("val_guard"), cut from the training ground."""
     width_m, height_m = product.extent_m
     full = [-width_m / 2, width_m / 2, -height_m / 2, height_m / 2]
     axis = 0 if cfg.test_side in ("east", "west") else 2  # index of the cut axis' min bound
@@ -204,9 +211,15 @@ def region_boxes_m(product: TerrainProduct, cfg: RegionConfig) -> dict:
     edge = full[axis + 1] if sign > 0 else full[axis]
     test_from = edge - sign * cfg.test_fraction * span_m
     guard_from = test_from - sign * cfg.guard_band_m
+    far_edge = edge - sign * span_m
+    strips = [("test", test_from, edge), ("guard", guard_from, test_from)]
+    if cfg.val_fraction > 0:
+        val_to = far_edge + sign * cfg.val_fraction * span_m
+        val_guard_to = val_to + sign * cfg.guard_band_m
+        strips += [("val", far_edge, val_to), ("val_guard", val_to, val_guard_to)]
+        far_edge = val_guard_to
     boxes = {}
-    for name, near, far in (("test", test_from, edge), ("guard", guard_from, test_from),
-                            ("training", edge - sign * span_m, guard_from)):
+    for name, near, far in strips + [("training", far_edge, guard_from)]:
         box = list(full)
         box[axis], box[axis + 1] = sorted((near, far))
         boxes[name] = [float(v) for v in box]

@@ -4,18 +4,20 @@ The paper ("Data Production") drives many segments that avoid hazards (craters,
 steep slopes, rocks) and cover the terrain units; its ablation protocol drives fixed
 test routes at several constant speeds. Here: a strip of the map (the test region)
 holds the test routes only, a guard band separates it from the training ground, and
-the split is by route (train/val/test), never by frame. Segments grow from seeded
-random starts with bounded, rate-limited curvature (the rover turns no tighter than
-`min_turn_radius_m`), steering by a look-ahead over the hazard map; the plan keeps
-the candidates whose summed unit coverage best matches the units' share of the
-drivable ground.
+the split is by route (train/val/test), never by frame. Validation segments are a
+share of the training ground's, or (``regions.val_fraction``) drawn in a strip along
+the opposite edge behind its own guard band, so that validation is held out in space
+as the test is. Segments grow from seeded random starts with bounded, rate-limited
+curvature (the rover turns no tighter than `min_turn_radius_m`), steering by a
+look-ahead over the hazard map; the plan keeps the candidates whose summed unit
+coverage best matches the units' share of the drivable ground.
 """
 
 from __future__ import annotations
 
 import json
 import zlib
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -111,8 +113,8 @@ class RoutePlan:
 
     terrain: str
     seed: int
-    regions_m: dict  # "test"/"guard"/"training" -> [x_min, x_max, y_min, y_max]
-    unit_share_drivable: dict  # "training"/"test" region -> unit -> share of free cells
+    regions_m: dict  # "test"/"guard"/"training" (and "val"/"val_guard") -> [x_min, x_max, y_min, y_max]
+    unit_share_drivable: dict  # "training"/"test" (and "val") region -> unit -> share of free cells
     unit_coverage: dict  # split -> unit -> share of that split's route length
     config: dict  # the RouteConfig used, as plain values
     routes: list
@@ -326,18 +328,28 @@ def make_route(route_id: str, base_route_id: str, split: str, planned: tuple, sp
                  polyline_length_m(path), as_unit_dict(unit_lengths))
 
 
-def training_routes(terrain: str, planned: list, share: np.ndarray, cfg: SegmentConfig,
+def val_count(count: int, val_fraction: float) -> int:
+    """Segments held out for validation: the rounded share, at least 1 and at most count - 1."""
+    held_out = int(round(val_fraction * count))
+    if val_fraction > 0 and count >= 2:
+        held_out = min(max(held_out, 1), count - 1)
+    return held_out
+
+
+def val_by_coverage(planned: list, share: np.ndarray, cfg: SegmentConfig) -> np.ndarray:
+    """Val among the training ground's segments: whole routes (never frames), those
+    whose units best match the drivable share, so train and val both stay representative."""
+    is_val = np.zeros(len(planned), dtype=bool)
+    held_out = val_count(len(planned), cfg.val_fraction)
+    if held_out:
+        is_val[select_by_coverage(np.array([item[2] for item in planned]), share, held_out)] = True
+    return is_val
+
+
+def training_routes(terrain: str, planned: list, is_val: np.ndarray, cfg: SegmentConfig,
                     rng: np.random.Generator) -> list:
-    """Training segments, every listed speed equally often (shuffled). Val is a share
-    of whole routes (never frames), those whose units best match the drivable share,
-    so that train and val both stay representative."""
+    """Training and val segments, every listed speed equally often (shuffled)."""
     count = len(planned)
-    val_count = int(round(cfg.val_fraction * count))
-    if cfg.val_fraction > 0 and count >= 2:
-        val_count = min(max(val_count, 1), count - 1)
-    is_val = np.zeros(count, dtype=bool)
-    if val_count:
-        is_val[select_by_coverage(np.array([item[2] for item in planned]), share, val_count)] = True
     speeds = rng.permutation(np.resize(np.asarray(cfg.speeds_mps, dtype=np.float64), count))
     return [make_route(f"{terrain}-seg{k:04d}", f"{terrain}-seg{k:04d}", "val" if is_val[k] else "train",
                        item, speeds[k]) for k, item in enumerate(planned)]
@@ -360,23 +372,34 @@ def split_coverage(routes: list) -> dict:
 
 
 def plan_routes(product: TerrainProduct, cfg, seed: int, hazards: HazardMap | None = None) -> RoutePlan:
-    """Training/val segments outside the test strip and guard band, fixed test routes
-    inside it; the same seed gives the same plan. `cfg`: RouteConfig or `routes` node."""
+    """Training/val segments outside the test strip and guard band (val in its own strip
+    when there is one), fixed test routes inside it; the same seed gives the same plan.
+    `cfg`: RouteConfig or `routes` node."""
     cfg = as_route_config(cfg)
     hazards = hazards if hazards is not None else hazard_map(product, cfg.hazards)
     boxes = region_boxes_m(product, cfg.regions)
-    for kind in ("training", "test"):
-        if boxes[kind][1] <= boxes[kind][0] or boxes[kind][3] <= boxes[kind][2]:
+    for kind in ("training", "test", "val"):
+        if kind in boxes and (boxes[kind][1] <= boxes[kind][0] or boxes[kind][3] <= boxes[kind][2]):
             raise InputError(product.name, f"the {kind} region is empty: map {product.extent_m} m too small for "
                                            f"regions {asdict(cfg.regions)}")
-    training, training_share = plan_region(hazards, boxes["training"], cfg.training, cfg.path,
-                                           route_rng(seed, product.name, "training"), "training")
-    test, test_share = plan_region(hazards, boxes["test"], cfg.test, cfg.path,
-                                   route_rng(seed, product.name, "test"), "test")
-    routes = (training_routes(product.name, training, training_share, cfg.training,
-                              route_rng(seed, product.name, "speeds"))
+    share = {}
+    if "val" in boxes:  # a validation strip: val segments held out in space, as test is
+        n_val = val_count(cfg.training.count, cfg.training.val_fraction)
+        training, share["training"] = plan_region(
+            hazards, boxes["training"], replace(cfg.training, count=cfg.training.count - n_val), cfg.path,
+            route_rng(seed, product.name, "training"), "training")
+        val, share["val"] = plan_region(hazards, boxes["val"], replace(cfg.training, count=n_val), cfg.path,
+                                        route_rng(seed, product.name, "val"), "val")
+        segments, is_val = training + val, np.r_[np.zeros(len(training), bool), np.ones(len(val), bool)]
+    else:
+        segments, share["training"] = plan_region(hazards, boxes["training"], cfg.training, cfg.path,
+                                                  route_rng(seed, product.name, "training"), "training")
+        is_val = val_by_coverage(segments, share["training"], cfg.training)
+    test, share["test"] = plan_region(hazards, boxes["test"], cfg.test, cfg.path,
+                                      route_rng(seed, product.name, "test"), "test")
+    routes = (training_routes(product.name, segments, is_val, cfg.training, route_rng(seed, product.name, "speeds"))
               + fixed_test_routes(product.name, test, cfg.test))
-    share = {"training": as_unit_dict(training_share), "test": as_unit_dict(test_share)}
+    share = {name: as_unit_dict(values) for name, values in share.items()}
     return RoutePlan(product.name, int(seed), boxes, share, split_coverage(routes), asdict(cfg), routes)
 
 
@@ -405,7 +428,10 @@ def save_route_figure(product: TerrainProduct, plan: RoutePlan, path: str | Path
     ax.imshow(hillshade(product.elevation_m, product.resolution_m), cmap="gray", extent=extent)
     ax.imshow(np.ma.masked_where(hazards.free, np.ones(hazards.free.shape)), cmap=ListedColormap(["red"]),
               alpha=0.35, extent=extent)
-    for name, style in (("test", dict(ec="magenta", ls="--")), ("guard", dict(ec="white", hatch="//", ls=":"))):
+    for name, style in (("test", dict(ec="magenta", ls="--")), ("guard", dict(ec="white", hatch="//", ls=":")),
+                        ("val", dict(ec="tab:orange", ls="--")), ("val_guard", dict(ec="white", hatch="//", ls=":"))):
+        if name not in plan.regions_m:
+            continue
         x0, x1, y0, y1 = plan.regions_m[name]
         ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=1.2, **style))
     drawn = set()
