@@ -49,14 +49,15 @@ def main() -> None:
     cfg = compose()
     topics = instantiate(cfg.topics)
     base = OdometryConfig.from_mapping(cfg.odometry)
+    bags = training_bags(cfg, args.per_terrain)
+    by_terrain = {terrain: [b for b in bags if b.parent.name == terrain] for terrain in cfg.terrains}
     result = {"per_terrain": args.per_terrain, "settings": {}}
     for guess, deskew in SETTINGS:
         config = dataclasses.replace(base, initial_guess=guess, deskew=deskew)
         name = f"{guess}, deskew {'on' if deskew else 'off'}"
         result["settings"][name] = {}
-        for terrain in cfg.terrains:
-            bags = [b for b in training_bags(cfg, args.per_terrain) if b.parent.name == terrain]
-            result["settings"][name][terrain] = scores(bags, topics, config)
+        for terrain, terrain_bags in by_terrain.items():
+            result["settings"][name][terrain] = scores(terrain_bags, topics, config)
             print(f"{name} {terrain}: {result['settings'][name][terrain]}", flush=True)
     write_json(Path(cfg.paths.benchmarks) / "odometry_guess.json", result)
 

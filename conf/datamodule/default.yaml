@@ -9,5 +9,5 @@ pin_memory: false
 # Clean-image embeddings of the frozen encoder, encoded once (null: always encode).
 embedding_cache_dir: ${paths.cache}/embeddings
 # Validate on every k-th val frame: neighbouring frames (0.15-0.45 m apart) share most
-# labelled cells; 2 halves the ~18 s of each of the default run's 10 checks.
+# labelled cells, so k > 1 costs little accuracy (the default experiment uses 3).
 val_frame_stride: 1
