@@ -147,6 +147,7 @@ stages:
       - label_quality
       - odometry.source
       - topics
+      - rover.wheels        # the wheel-track features of the oracle
     metrics:
       - ${paths.reports}/label_quality.json:
           cache: false

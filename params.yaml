@@ -267,7 +267,7 @@ labels:
   bgk:
     radius_m: 1.0
     resolution_m: 0.05
-    support_threshold: 0.5
+    support_threshold: 1.0
   crop:
     sampling: nearest
     fill_value: 0.0
@@ -419,11 +419,12 @@ train:
     warmup_steps: 100
     final_lr_ratio: 0.0
   batch_size: 4
-  max_steps: 800
+  max_steps: 600
   max_epochs: null
-  val_every_n_steps: 80
+  val_every_n_steps: 60
   patience_checks: null
   checkpoint_every_n_steps: 50
+  weight_averaging: null
   figure_frames: 4
   models_dir: data/models
   metrics_dir: reports/metrics

@@ -2,7 +2,7 @@
 # What `dvc repro` runs on a 2-core CPU, sized for the whole table in about 45 minutes
 # (install included; about 48 min measured on a fresh clone, README "Status"): 24 training
 # segments and 8 test routes x 2 speeds per terrain, every fifth LiDAR frame (2 Hz,
-# 0.15-0.45 m apart at 0.3-0.9 m/s), ResNet-18 and a budget of 800 optimiser steps
+# 0.15-0.45 m apart at 0.3-0.9 m/s), ResNet-18 and a budget of 600 optimiser steps
 # per variant.
 experiment_name: default
 routes:
@@ -21,11 +21,13 @@ datamodule:
   # 10 checks per variant costs a third (~6 s instead of 18 s)
   val_frame_stride: 3
 train:
-  # optimiser steps per variant (batch 4: ~2 epochs of ~1,700 training frames), peak lr
+  # optimiser steps per variant (batch 4: ~1.4 epochs of ~1,700 training frames), peak lr
   # 3e-4. Chosen on the validation routes of this experiment (README, "Training"): the
   # full model's val MAE was 0.138 at 1e-4 (flat from step 150), 0.129 at step 450 of
-  # 800 at 3e-4 and still falling, and collapsed to the constant's 0.153 at 1e-3.
-  max_steps: 800
-  val_every_n_steps: 80       # 10 validation checks
+  # 800 at 3e-4 and still falling, and collapsed to the constant's 0.153 at 1e-3. 600
+  # steps, not 800, to fit the 45-minute run: best val MAE 0.132 against 0.131 at 700
+  # and 0.128 at 800 (constant 0.157), inside the curves' check-to-check scatter.
+  max_steps: 600
+  val_every_n_steps: 60       # 10 validation checks
   optimizer:
     lr: 3.0e-4

@@ -23,6 +23,8 @@ train:
   val_every_n_steps: 100      # validation checks (curves.json rows, best.ckpt by val/mae); the last step always
   patience_checks: null       # early stopping after this many checks without a better val/mae; null: none
   checkpoint_every_n_steps: 50  # last.ckpt between checks too, so an interrupted run resumes there
+  weight_averaging: null      # {decay, start_step}: validate, keep (best.ckpt) and evaluate an exponential
+                              # moving average of the weights from start_step on; null: the trained weights
   figure_frames: 4            # validation frames in the predicted-vs-label figure
   # Per variant, named in code (params.yaml is resolved, so ${variant} here would
   # freeze one variant's paths): <models_dir>/<variant>/{checkpoints/,curves.csv,curves.json},

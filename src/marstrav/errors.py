@@ -12,3 +12,8 @@ class InputError(Exception):
         self.source = str(source) if source is not None else None
         self.cause = cause
         super().__init__(f"{self.source}: {cause}" if self.source else cause)
+
+    def __reduce__(self):
+        # (source, cause), not the joined message: a worker process's error must reach
+        # the stage intact (joblib pickles it), else its one line is lost
+        return type(self), (self.source, self.cause)

@@ -28,11 +28,12 @@ import lightning as L
 import torch
 import torchmetrics
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import Callback, EarlyStopping, LearningRateMonitor, ModelCheckpoint
+from lightning.pytorch.callbacks import Callback, EarlyStopping, LearningRateMonitor, ModelCheckpoint, WeightAveraging
 from lightning.pytorch.loggers import MLFlowLogger
 from lightning.pytorch.utilities import rank_zero_only
 from omegaconf import DictConfig, OmegaConf
 from torch.optim.lr_scheduler import LambdaLR
+from torch.optim.swa_utils import get_ema_multi_avg_fn
 
 from marstrav.data.datamodule import CostmapBatch, CostmapDataModule, collate_frames
 from marstrav.data.shards import read_index
@@ -183,12 +184,17 @@ class CostmapModule(L.LightningModule):
         restore_frozen_encoder(checkpoint, self.network, self.encoder_key())
 
 
+# The weights a checkpoint holds: "state_dict", and with weight averaging the trained
+# (not averaged) weights too, which a resumed run continues from.
+_WEIGHT_KEYS = ("state_dict", "current_model_state")
+
+
 def strip_frozen_encoder(checkpoint: dict, encoder_key: str | None) -> None:
     if encoder_key is None:
         return
-    state = checkpoint["state_dict"]
-    for key in [k for k in state if k.startswith(_FROZEN_PREFIX)]:
-        del state[key]
+    for state in (checkpoint[k] for k in _WEIGHT_KEYS if k in checkpoint):
+        for key in [k for k in state if k.startswith(_FROZEN_PREFIX)]:
+            del state[key]
     checkpoint["image_encoder_cache_key"] = encoder_key
 
 
@@ -199,8 +205,10 @@ def restore_frozen_encoder(checkpoint: dict, network: CostmapNet, encoder_key: s
     if saved_key != encoder_key:
         raise ValueError("checkpoint was trained with another image encoder (weights or preprocessing "
                          f"differ: cache key {saved_key[:12]} vs {str(encoder_key)[:12]})")
-    encoder_state = network.image_encoder.state_dict()
-    checkpoint["state_dict"].update({_FROZEN_PREFIX + k: v for k, v in encoder_state.items()})
+    encoder_state = {_FROZEN_PREFIX + k: v for k, v in network.image_encoder.state_dict().items()}
+    for key in _WEIGHT_KEYS:
+        if key in checkpoint:
+            checkpoint[key].update(encoder_state)
 
 
 def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> CostmapNet:
@@ -215,6 +223,53 @@ def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> Co
     network.load_state_dict({k[len(prefix):]: v for k, v in checkpoint["state_dict"].items()
                              if k.startswith(prefix)}, strict=True)
     return network
+
+
+class EMAWeights(WeightAveraging):
+    """An exponential moving average of the weights, updated after every optimiser step
+    from `start_step` on: w_ema <- decay * w_ema + (1 - decay) * w (the first update
+    copies w). Validation, best.ckpt's "state_dict" and so evaluation use the average;
+    the trained weights travel in the checkpoint too, so a resumed run goes on exactly.
+    BatchNorm statistics are averaged with the weights. Before the first update,
+    validation sees the trained weights (Lightning's callback would swap in its copy of
+    the initial ones).
+    """
+
+    def __init__(self, decay: float, start_step: int = 0) -> None:
+        if not 0.0 < decay < 1.0:
+            raise ValueError(f"train.weight_averaging.decay must be in (0, 1), got {decay}")
+        if start_step < 0:
+            raise ValueError(f"train.weight_averaging.start_step must be >= 0, got {start_step}")
+        super().__init__(use_buffers=True, multi_avg_fn=get_ema_multi_avg_fn(decay))
+        self.decay, self.start_step = decay, start_step
+        self._swapped = False
+
+    def should_update(self, step_idx: int | None = None, epoch_idx: int | None = None) -> bool:
+        return step_idx is not None and step_idx + 1 >= max(self.start_step, 1)
+
+    def _has_average(self) -> bool:
+        return self._average_model is not None and int(self._average_model.n_averaged) > 0
+
+    def on_validation_epoch_start(self, trainer, pl_module) -> None:
+        self._swapped = self._has_average()
+        if self._swapped:
+            self._swap_models(pl_module)
+
+    def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        if self._swapped:
+            self._swap_models(pl_module)
+            self._swapped = False
+
+    def on_train_end(self, trainer, pl_module) -> None:
+        if self._has_average():
+            self._copy_average_to_current(pl_module)
+
+
+def weight_averaging(settings) -> list[Callback]:
+    """train.weight_averaging: null (none) or {decay, start_step}."""
+    if settings is None:
+        return []
+    return [EMAWeights(float(settings.decay), int(settings.get("start_step", 0)))]
 
 
 class ValidationCurves(Callback):
@@ -465,8 +520,8 @@ def _callbacks(cfg: DictConfig, paths: RunPaths) -> list[Callback]:
                                   enable_version_counter=False, every_n_epochs=1)  # on validation end
     between = StepCheckpoint(cfg.train.val_every_n_steps, dirpath=paths.checkpoints, filename="last", save_top_k=1,
                              enable_version_counter=False, every_n_train_steps=cfg.train.checkpoint_every_n_steps)
-    callbacks = [best, after_check, between, ValidateLastStep(), ValidationCurves(paths.output),
-                 LearningRateMonitor(logging_interval="step")]
+    callbacks = [*weight_averaging(cfg.train.get("weight_averaging")), best, after_check, between,
+                 ValidateLastStep(), ValidationCurves(paths.output), LearningRateMonitor(logging_interval="step")]
     if cfg.train.get("patience_checks") is not None:  # counts validation checks, not epochs
         callbacks.append(EarlyStopping(monitor="val/mae", mode="min", patience=cfg.train.patience_checks,
                                        check_finite=True))

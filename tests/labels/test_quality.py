@@ -89,3 +89,49 @@ def test_oracle_beats_the_constant_when_the_label_follows_the_terrain():
     # the constant (training mean 0.8/3) scores ~0.18; a regression on x0 nearly 0
     assert got["oracle_constant_mae"] == pytest.approx(np.mean(np.abs(tc(x_test) - tc(x_train).mean())))
     assert got["oracle_mae"] < 0.1 * got["oracle_constant_mae"]
+
+
+def test_wheel_contacts_of_a_rover_facing_north():
+    # wheelbase 0.5 m, track 0.7 m, base at (10, 20) heading +y: front-left is 0.25 m
+    # ahead (north) and 0.35 m to the left (west)
+    got = q.wheel_contacts_m(np.array([[10.0, 20.0]]), np.array([np.pi / 2]), 0.5, 0.7)[:, 0]
+    np.testing.assert_allclose(got, [[9.65, 20.25], [10.35, 20.25], [9.65, 19.75], [10.35, 19.75]], atol=1e-12)
+
+
+@pytest.mark.parametrize("yaw, pitch, roll", [(0.0, 0.1, 0.0), (np.pi / 2, 0.0, -0.1), (np.pi, -0.1, 0.0)])
+def test_attitude_on_a_plane_rising_along_x(yaw, pitch, roll):
+    # z = 0.1 x: facing +x the rover pitches up 0.1 m per m; facing +y its left side
+    # (-x) is lower, roll -0.1; a plane has no twist
+    wheels = q.wheel_contacts_m(np.array([[3.0, 4.0]]), np.array([yaw]), 0.5, 0.7)
+    got = q.attitude_from_wheels(0.1 * wheels[..., 0], 0.5, 0.7)
+    np.testing.assert_allclose(got, [[pitch, roll, 0.0]], atol=1e-12)
+
+
+def test_twist_is_the_height_of_one_lifted_wheel():
+    z = np.array([[0.04], [0.0], [0.0], [0.0]])  # the front-left wheel on a 4 cm stone
+    np.testing.assert_allclose(q.attitude_from_wheels(z, 0.5, 0.7), [[0.04 / 1.0, 0.04 / 1.4, 0.04]])
+
+
+def test_heading_follows_the_nearest_stretch_of_path():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0], [2.0, 2.0]])  # east, then north
+    got = q.heading_along_path(np.array([[0.4, 0.1], [2.1, 1.9]]), path)
+    np.testing.assert_allclose(got, [0.0, np.pi / 2], atol=1e-12)
+
+
+def test_wheel_features_see_a_stone_the_cell_misses():
+    # a 10 cm stone in the 5 cm cell centred at (1.675, 2.025); the rover's base 0.35 m to
+    # its right and 0.25 m ahead of it, so heading east its rear-left wheel is on the stone
+    res = 0.05
+    z = np.zeros((80, 80))
+    z[40, 33] = 0.1
+
+    def to_rowcol(x, y):
+        return np.asarray(y) / res, np.asarray(x) / res
+
+    base = np.array([[1.925, 1.675]])
+    assert q.features_at(z[..., None], to_rowcol(*base.T))[0, 0] == 0.0  # the cell itself is flat
+    east = q.wheel_features(z[..., None], z, to_rowcol, base, np.array([0.0]), 0.5, 0.7)
+    # max and mean over the wheels 0.1 and 0.025; pitch -0.1 / (2 x 0.5); roll 0.1 / (2 x 0.7); twist 0.1
+    np.testing.assert_allclose(east, [[0.1, 0.025, -0.1, 0.1 / 1.4, 0.1]], atol=1e-12)
+    north = q.wheel_features(z[..., None], z, to_rowcol, base, np.array([np.pi / 2]), 0.5, 0.7)
+    np.testing.assert_allclose(north, 0.0, atol=1e-12)  # heading north, no wheel meets it

@@ -94,3 +94,37 @@ def test_speed_invariance_is_reported_for_both_domains(staged):
 def test_labels_use_the_configured_poses(staged):
     report = json.loads((staged / "reports/labels.json").read_text())
     assert report["poses"] == compose(["experiment=smoke"]).odometry.source
+
+
+def _labels_run(staged, out, *extra):
+    args = [*_overrides(staged), f"paths.labels={out}/labels", f"paths.reports={out}/reports", *extra]
+    return subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / "labels.py"), *args],
+                          cwd=staged, capture_output=True, text=True, timeout=600)
+
+
+def test_labels_are_the_same_bytes_with_one_and_two_jobs(staged, tmp_path):
+    for jobs in (1, 2):
+        result = _labels_run(staged, tmp_path / f"j{jobs}", f"collect.n_jobs={jobs}")
+        assert result.returncode == 0, result.stderr[-2000:]
+    one, two = (sorted(p.relative_to(tmp_path / f"j{j}") for p in (tmp_path / f"j{j}/labels").rglob("*") if p.is_file())
+                for j in (1, 2))
+    assert one == two and len(one) > 4
+    for rel in one:
+        assert (tmp_path / "j1" / rel).read_bytes() == (tmp_path / "j2" / rel).read_bytes(), rel
+
+
+def test_a_broken_bag_in_a_worker_is_one_line_naming_it(staged, tmp_path):
+    import shutil
+
+    bags = tmp_path / "bags"
+    shutil.copytree(staged / "data/bags", bags)
+    manifest = json.loads((bags / "rocky/manifest.json").read_text())
+    bag = next(s["bag"] for s in manifest["segments"] if s["status"] == "ok")
+    for f in (bags / "rocky" / bag).glob("*.mcap"):
+        f.write_bytes(f.read_bytes()[:200])  # cut short
+    result = _labels_run(staged, tmp_path, f"paths.bags={bags}", "collect.n_jobs=2")
+    assert result.returncode == 2, result.stderr[-2000:]
+    lines = [line for line in result.stderr.replace("\r", "\n").splitlines()
+             if line.strip() and "bag/s" not in line]  # but the progress bar
+    assert len(lines) == 1 and lines[0].startswith("error: ") and bag in lines[0], result.stderr[-2000:]
+    assert "Traceback" not in result.stderr

@@ -311,3 +311,56 @@ def test_augmented_images_are_encoded_afresh_clean_ones_come_from_the_cache(synt
     torch.testing.assert_close(embedding[1], module.network.encode_image(image[1:])[0])
     batch.image_embedding = batch.embedding_valid = None  # no cache at all: everything encoded
     torch.testing.assert_close(module.image_embedding(batch), module.network.encode_image(image))
+
+
+class TrainedWeights(Callback):
+    """The trained (not averaged) value of one tensor after every optimiser step."""
+
+    def __init__(self, name):
+        self.name, self.after_step = name, {}
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        self.after_step[trainer.global_step] = pl_module.state_dict()[self.name].detach().clone()
+
+
+EMA = ("train.weight_averaging={decay: 0.5, start_step: 2}",)
+
+
+@pytest.fixture(scope="module")
+def ema_run(tmp_path_factory, synthetic_dataset, training_config):
+    root = tmp_path_factory.mktemp("ema")
+    recorder = TrainedWeights("network.head.reduce.weight")
+    cfg = training_config(root, synthetic_dataset, *EMA)
+    return root, cfg, train_in(root, cfg, extra_callbacks=[recorder]), recorder.after_step
+
+
+def test_weight_averaging_keeps_the_ema_of_the_trained_weights_worked_by_hand(ema_run):
+    # decay 0.5 from step 2 on: ema(2) = w2, ema(3) = (w2 + w3) / 2, ema(4) = (ema(3) + w4) / 2
+    root, _, metrics, w = ema_run
+    ema = (0.5 * (0.5 * (w[2] + w[3])) + 0.5 * w[4])
+    last = torch.load(root / "data/models/full/checkpoints/last.ckpt", weights_only=True)
+    torch.testing.assert_close(last["state_dict"]["network.head.reduce.weight"], ema)
+    torch.testing.assert_close(last["current_model_state"]["network.head.reduce.weight"], w[4], rtol=0, atol=0)
+    assert not torch.allclose(ema, w[4])  # the average is not the trained weights
+    for state in (last["state_dict"], last["current_model_state"]):  # the frozen encoder stays out of both
+        assert not [k for k in state if k.startswith("network.image_encoder.")]
+    # The best checkpoint, which evaluation loads, holds the average of its step.
+    best = torch.load(root / metrics["best_checkpoint"], weights_only=True)
+    expected = w[2] if metrics["best_step"] == 2 else ema
+    torch.testing.assert_close(best["state_dict"]["network.head.reduce.weight"], expected)
+
+
+def test_weight_averaged_run_resumes_to_the_same_average(ema_run, synthetic_dataset, tmp_path, training_config):
+    root, _, metrics, _ = ema_run
+    cfg = training_config(tmp_path, synthetic_dataset, *EMA)
+    with pytest.raises(SimulatedCrash):
+        train_in(tmp_path, cfg, extra_callbacks=[CrashAt(3)])
+    assert train_in(tmp_path, cfg) == metrics and outputs(tmp_path) == outputs(root)
+    for name in ("last", "best"):
+        assert_same_weights(weights(root, name=name), weights(tmp_path, name=name))
+
+
+def test_weight_averaging_decay_must_lie_between_0_and_1(synthetic_dataset, tmp_path, training_config):
+    cfg = training_config(tmp_path, synthetic_dataset, "train.weight_averaging={decay: 1.5}")
+    with pytest.raises(ValueError, match=r"decay must be in \(0, 1\), got 1.5"):
+        train_in(tmp_path, cfg)

@@ -10,10 +10,11 @@ before trusting a model trained on them:
 - Do labels measure steering? `path_curvature_per_m` along the driven path and its
   Spearman correlation with TC over all labelled cells (`spearman_r`).
 - Do labels measure terrain? `dtm_feature_rasters` describes the true DTM under every
-  cell (slope, roughness and step height at the rover's footprint scales), and
-  `oracle_errors` fits a regression from them on training routes and scores it on test
-  routes against the constant: the best a model that sees the terrain perfectly could
-  hope for, by this regression.
+  cell (slope, roughness and step height at the rover's footprint scales),
+  `wheel_features` the ground under the four wheels of a rover on that cell at the
+  driven heading, and `oracle_errors` fits a regression from them on training routes
+  and scores it on test routes against the constant: the best a model that sees the
+  terrain perfectly could hope for, by this regression.
 """
 
 from __future__ import annotations
@@ -174,6 +175,54 @@ def dtm_feature_rasters(elevation_m: np.ndarray, resolution_m: float,
         layers.append(np.sqrt(np.maximum(ndimage.uniform_filter(micro**2, max(3, int(round(w / resolution_m)) | 1)), 0)))
         names.append(f"micro_roughness_m_{w}m")
     return np.stack(layers, axis=-1).astype(np.float32), names
+
+
+def heading_along_path(cells_xy_m: np.ndarray, path_xy_m: np.ndarray) -> np.ndarray:
+    """Heading (rad) of the driven path at the path point nearest each cell centre."""
+    from scipy.spatial import cKDTree
+
+    path = np.asarray(path_xy_m, dtype=np.float64)
+    tangent = np.gradient(path, axis=0) if len(path) > 1 else np.array([[1.0, 0.0]])
+    _, nearest = cKDTree(path).query(np.asarray(cells_xy_m, dtype=np.float64))
+    return np.arctan2(tangent[nearest, 1], tangent[nearest, 0])
+
+
+def wheel_contacts_m(xy_m: np.ndarray, yaw_rad: np.ndarray, wheelbase_m: float, track_m: float) -> np.ndarray:
+    """(4, n, 2) wheel positions, front-left, front-right, rear-left, rear-right, of a rover
+    whose base_link (the wheel centres' midpoint) is at xy_m with heading yaw_rad."""
+    xy, yaw = np.asarray(xy_m, dtype=np.float64), np.asarray(yaw_rad, dtype=np.float64)
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = []
+    for fx, ly in ((0.5, 0.5), (0.5, -0.5), (-0.5, 0.5), (-0.5, -0.5)):
+        dx, dy = fx * wheelbase_m, ly * track_m
+        out.append(np.column_stack([xy[:, 0] + c * dx - s * dy, xy[:, 1] + s * dx + c * dy]))
+    return np.stack(out)
+
+
+def attitude_from_wheels(z_m: np.ndarray, wheelbase_m: float, track_m: float) -> np.ndarray:
+    """(n, 3) from the terrain heights (4, n) under the wheels (wheel_contacts_m order):
+    pitch and roll slopes (rise per metre forward and to the left) of the rover, and
+    twist (m): how far the four contacts lie off one plane, which the chassis must flex
+    or a wheel lift to follow."""
+    fl, fr, rl, rr = np.asarray(z_m, dtype=np.float64)
+    pitch = ((fl + fr) - (rl + rr)) / (2.0 * wheelbase_m)
+    roll = ((fl + rl) - (fr + rr)) / (2.0 * track_m)
+    return np.column_stack([pitch, roll, np.abs(fl - fr - rl + rr)])
+
+
+def wheel_features(rasters: np.ndarray, elevation_m: np.ndarray, to_rowcol, cells_xy_m: np.ndarray,
+                   yaw_rad: np.ndarray, wheelbase_m: float, track_m: float) -> np.ndarray:
+    """(n, 2k + 3) features under the four wheels of a rover at each cell heading yaw_rad:
+    each raster's max and mean over the wheels, then attitude_from_wheels. The IMU
+    feels what the wheels roll over, up to half a wheelbase and half a track away from
+    the cell its sample labels, and which ground that is depends on the heading."""
+    wheels = wheel_contacts_m(cells_xy_m, yaw_rad, wheelbase_m, track_m)
+    at = [features_at(rasters, to_rowcol(w[:, 0], w[:, 1])) for w in wheels]
+    z = [features_at(np.asarray(elevation_m, dtype=np.float64)[..., None], to_rowcol(w[:, 0], w[:, 1]))[:, 0]
+         for w in wheels]
+    under = np.stack(at)
+    return np.column_stack([under.max(axis=0), under.mean(axis=0),
+                            attitude_from_wheels(np.stack(z), wheelbase_m, track_m)])
 
 
 def features_at(rasters: np.ndarray, rowcol: tuple[np.ndarray, np.ndarray]) -> np.ndarray:

@@ -113,25 +113,34 @@ class TerrainFeatures:
     names: list[str]
     product: object
     starts: dict
+    wheelbase_m: float
+    track_m: float
 
 
 def terrain_features(cfg: DictConfig) -> dict[str, TerrainFeatures]:
     from marstrav.terrain.dtm import read_terrain
 
     out = {}
+    wheels = cfg.rover.wheels
     for terrain in cfg.terrains:
         product = read_terrain(Path(cfg.paths.terrain) / terrain)
         rasters, names = q.dtm_feature_rasters(product.elevation_m, product.resolution_m)
-        out[terrain] = TerrainFeatures(rasters, names, product, _route_starts(Path(cfg.paths.bags) / terrain))
+        out[terrain] = TerrainFeatures(rasters, names, product, _route_starts(Path(cfg.paths.bags) / terrain),
+                                       float(wheels.wheelbase_m), float(wheels.track_m))
     return out
 
 
 def _cell_features(bag: BagCells, features: TerrainFeatures, in_map_frame: bool) -> np.ndarray:
-    xy = bag.xy_m
+    """The DTM features at each cell, then those under the wheels at the driven heading."""
+    xy, path = bag.xy_m, bag.path_xy_m
     if not in_map_frame:
         start_xy, start_yaw = features.starts[bag.segment["route_id"]]
-        xy = to_map_frame(xy, start_xy, start_yaw)
-    return q.features_at(features.rasters, features.product.xy_to_rowcol(xy[:, 0], xy[:, 1]))
+        xy, path = to_map_frame(xy, start_xy, start_yaw), to_map_frame(path, start_xy, start_yaw)
+    to_rowcol = features.product.xy_to_rowcol
+    at_cell = q.features_at(features.rasters, to_rowcol(xy[:, 0], xy[:, 1]))
+    under_wheels = q.wheel_features(features.rasters, features.product.elevation_m, to_rowcol, xy,
+                                    q.heading_along_path(xy, path), features.wheelbase_m, features.track_m)
+    return np.column_stack([at_cell, under_wheels])
 
 
 def smoothed_at_cells(bag: BagCells) -> np.ndarray:

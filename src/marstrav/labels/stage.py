@@ -51,6 +51,7 @@ def label_all_bags(cfg: DictConfig, source: str | None = None,
     """(terrain, route_id) -> (segment, BagLabels) for every OK bag, with the poses of
     `source` (default odometry.source) smoothed at `bandwidth_s` (default
     labels.pose_smoothing.bandwidth_s)."""
+    from joblib import Parallel, delayed
     from tqdm import tqdm
 
     if bandwidth_s is None:
@@ -58,10 +59,13 @@ def label_all_bags(cfg: DictConfig, source: str | None = None,
     topics, out = _topics(cfg), {}
     for terrain in cfg.terrains:
         bags_dir = Path(cfg.paths.bags) / terrain
-        for seg in tqdm(ok_segments(bags_dir), desc=f"labels {terrain}", unit="bag"):
-            poses = poses_for(cfg, terrain, seg["route_id"], source)
-            out[(terrain, seg["route_id"])] = (seg, label_bag(bags_dir / seg["bag"], topics, cfg.labels, poses,
-                                                              bandwidth_s))
+        segments = ok_segments(bags_dir)
+        # collect.n_jobs bags at once, as the odometry stage; results come back in order
+        jobs = (delayed(label_bag)(bags_dir / seg["bag"], topics, cfg.labels,
+                                   poses_for(cfg, terrain, seg["route_id"], source), bandwidth_s) for seg in segments)
+        labelled = Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs)
+        for seg, labels in zip(segments, tqdm(labelled, total=len(segments), desc=f"labels {terrain}", unit="bag")):
+            out[(terrain, seg["route_id"])] = (seg, labels)
     return out
 
 
