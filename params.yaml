@@ -267,7 +267,7 @@ labels:
   bgk:
     radius_m: 1.0
     resolution_m: 0.05
-    support_threshold: 1.0
+    support_threshold: 0.5
   crop:
     sampling: nearest
     fill_value: 0.0

@@ -19,10 +19,11 @@ bgk:
   resolution_m: 0.05      # fine grid; the paper uses 0.01 (must divide cell_size_m)
   # Labelled where sum K exceeds this. Along a straight drive (cells every 0.2 m) the
   # support is 3.33 on the line, 1.04 at 0.4 m, 0.50 at 0.5 m, 0.18 at 0.6 m to the side;
-  # an isolated cell (K(0) = 1) labels nothing. 1.0 labels the ground the wheels (0.35 m
-  # to each side) rolled over, not the extrapolation beyond them: the label-quality
-  # cross-drive ratio fell from 0.61 (at 0.5) to 0.58, on 13 % fewer cells (README, "Labels")
-  support_threshold: 1.0
+  # an isolated cell (K(0) = 1) labels a disc of 0.32 m radius. 1.0 (the ground the wheels
+  # rolled over) made the labels repeat better (label-quality cross-drive 0.58 x the
+  # constant against 0.61) but the network learn worse: full-model validation MAE 0.867 x
+  # the constant against 0.843 at 0.5, both at 600 steps (README, "Interpolation")
+  support_threshold: 0.5
 
 crop:
   sampling: nearest       # nearest | bilinear sampling of the fine map at BEV cell centres
