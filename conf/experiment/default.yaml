@@ -1,6 +1,6 @@
 # @package _global_
 # What `dvc repro` runs on a 2-core CPU, sized for the whole table in about 45 minutes
-# (install included; about 48 min measured on a fresh clone, README "Status"): 24 training
+# (install included; about 42 min measured on a fresh clone, README "Status"): 24 training
 # segments and 8 test routes x 2 speeds per terrain, every fifth LiDAR frame (2 Hz,
 # 0.15-0.45 m apart at 0.3-0.9 m/s), ResNet-18 and a budget of 600 optimiser steps
 # per variant.
