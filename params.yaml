@@ -195,11 +195,10 @@ routes:
     attempts_per_route: 30
   training:
     _target_: marstrav.sim.routes.SegmentConfig
-    count: 24
+    count: 35
     length_min_m: 8.0
     length_max_m: 15.0
     speeds_mps:
-    - 0.3
     - 0.6
     - 0.9
     val_fraction: 0.2

@@ -1,22 +1,25 @@
 # @package _global_
 # What `dvc repro` runs on a 2-core CPU, sized for the whole table in about 45 minutes
-# (install included; about 42 min measured on a fresh clone, README "Status"): 24 training
-# segments and 8 test routes x 2 speeds per terrain, every fifth LiDAR frame (2 Hz,
-# 0.15-0.45 m apart at 0.3-0.9 m/s), ResNet-18 and a budget of 600 optimiser steps
-# per variant.
+# (install included; about 42 min measured on a fresh clone, README "Status"): 35 training
+# segments (7 of them validation) and 8 test routes x 2 speeds per terrain, every fifth
+# LiDAR frame (2 Hz, 0.3-0.45 m apart at 0.6-0.9 m/s), ResNet-18 and a budget of 600
+# optimiser steps per variant.
 experiment_name: default
 routes:
   # validation held out in space as the test is: a strip 15 % of the map wide (12 m) along
   # the west edge, behind its own 4 m guard band (README, "Validation strip")
   regions: {val_fraction: 0.15}
-  training: {count: 24, length_min_m: 8.0, length_max_m: 15.0}
+  # trained at the speeds it is tested at: TC rises with speed on the same ground, and
+  # the network does not know the speed; without the slow 0.3 m/s drives the same
+  # simulation time drives 35 segments instead of 24 (README, "Training speeds")
+  training: {count: 35, length_min_m: 8.0, length_max_m: 15.0, speeds_mps: [0.6, 0.9]}
   # two test speeds, not three: a 0.3 m/s drive costs as much simulation, odometry and
   # evaluation as 0.6 and 0.9 together; that time trains the networks instead
   test: {count: 8, length_min_m: 6.0, length_max_m: 10.0, speeds_mps: [0.6, 0.9]}
 dataset:
   lidar_stride: 5
 datamodule:
-  # every third val frame (0.45-1.35 m apart): the val MAE of each trained variant's
+  # every third val frame (0.9-1.35 m apart): the val MAE of each trained variant's
   # checkpoint moved by < 0.001 against all frames (README, "Training"), and each of the
   # 10 checks per variant costs a third (~6 s instead of 18 s)
   val_frame_stride: 3

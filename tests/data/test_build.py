@@ -490,6 +490,15 @@ def test_same_inputs_give_byte_identical_shards(world, tmp_path):
     assert summary["past_scans_per_frame"] == 0 and summary["points_voxel_merged_fraction"] == 0
 
 
+def test_one_and_two_jobs_give_the_same_shards_and_summary(world, tmp_path):
+    root, cfg, _, summary = world
+    assert int(cfg.collect.n_jobs) == 2  # the module's build read its segments in two processes
+    serial = compose(overrides(root, SINGLE_SCAN, "collect.n_jobs=1", f"dataset.out_dir={tmp_path}/serial",
+                               f"dataset.metrics_path={tmp_path}/m.json"))
+    assert build_dataset(serial) == {k: v for k, v in summary.items() if k not in ("duration_s", "frames_per_s")}
+    assert _tree_bytes(Path(cfg.dataset.out_dir)) == _tree_bytes(tmp_path / "serial")
+
+
 def test_stride_and_point_cap(world, tmp_path):
     root, _, _, _ = world
     cfg = compose(overrides(root, "dataset.lidar_stride=3", "dataset.max_points_per_frame=200",

@@ -28,13 +28,14 @@ from __future__ import annotations
 import logging
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from contextlib import closing
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 from hydra.utils import instantiate
+from joblib import Parallel, delayed
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.bev_grid import BevGrid
@@ -199,16 +200,16 @@ def count_scans(segment: Segment, topics: Topics) -> int:
     return counts[topics.lidar][1]
 
 
-def check_inputs(cfg: DictConfig, segments: list[Segment], topics: Topics) -> int:
-    """Every input exists and parses before anything is written; returns the total scan count."""
-    total = 0
+def check_inputs(cfg: DictConfig, segments: list[Segment], topics: Topics) -> list[int]:
+    """Every input exists and parses before anything is written; returns each segment's scan count."""
+    scans = []
     for segment in segments:
-        total += count_scans(segment, topics)
+        scans.append(count_scans(segment, topics))
         segment_poses(cfg, segment)  # parses the TUM file: InputError naming it
         if not segment.tc_map_path.is_file():
             raise InputError(segment.tc_map_path, f"missing TC map of ok segment {segment.route_id} "
                                                   "(run the labels stage)")
-    return total
+    return scans
 
 
 def load_tc_map(path: Path) -> TCMap:
@@ -321,7 +322,7 @@ def check_image(image: CameraFrame, camera: Camera, bag: Path, topic: str) -> No
 
 
 def segment_frames(segment: Segment, poses: PoseSeries, tc_map: TCMap, ctx: BuildContext, base_frame: str,
-                   counts: BuildCounts, on_scan: Callable[[], None] = lambda: None) -> Iterator[tuple]:
+                   counts: BuildCounts) -> Iterator[tuple]:
     """(FrameMeta, points, image, label, mask, pose) of each used scan of one bag, in bag order."""
     topics, bag = ctx.topics, segment.bag_path
     rig = BagRig(bag, topics, base_frame)
@@ -334,7 +335,6 @@ def segment_frames(segment: Segment, poses: PoseSeries, tc_map: TCMap, ctx: Buil
         if camera_frames.empty:
             raise InputError(bag, f"no camera frames on {topics.camera}")
         for index, cloud in enumerate(clouds):
-            on_scan()
             counts.scans += 1
             is_frame = index % ctx.config.lidar_stride == 0
             if not is_frame:
@@ -415,6 +415,17 @@ class BuildCounts:
     observed_per_band: Counter = field(default_factory=Counter)
     points_per_frame: list[int] = field(default_factory=list)
     segments_without_frames: list[str] = field(default_factory=list)
+
+    def add(self, other: BuildCounts) -> None:
+        """Adds another build's counts (a worker's segment) field by field."""
+        for f in fields(self):
+            mine, theirs = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(mine, Counter):
+                mine.update(theirs)
+            elif isinstance(mine, list):
+                mine.extend(theirs)
+            else:
+                setattr(self, f.name, mine + theirs)
 
     def count_points(self, n_read: int, n_inside: int, n_kept: int, n_voxels: int | None = None) -> None:
         """Points merged into a frame, inside the grid box, left by the voxel filter, kept by the cap."""
@@ -534,22 +545,27 @@ def _normaliser_path(cfg: DictConfig) -> str | None:
     return None
 
 
-def write_segment(writer: ShardWriter, cfg: DictConfig, segment: Segment, ctx: BuildContext,
-                  counts: BuildCounts, on_scan: Callable[[], None]) -> int:
-    """Appends the frames of one segment; returns how many."""
+def segment_rows(cfg: DictConfig, segment: Segment, ctx: BuildContext) -> tuple[list[tuple], BuildCounts]:
+    """The frames of one segment, (meta, points, image, label, mask, pose) in bag order,
+    and what reading them counted (a worker's share of the summary)."""
+    counts = BuildCounts()
     poses, tc_map = segment_poses(cfg, segment), load_tc_map(segment.tc_map_path)
-    before = counts.frames
-    for meta, points, image, label, mask, pose in segment_frames(segment, poses, tc_map, ctx,
-                                                                 str(cfg.odometry.base_frame), counts, on_scan):
+    rows = list(segment_frames(segment, poses, tc_map, ctx, str(cfg.odometry.base_frame), counts))
+    return rows, counts
+
+
+def write_segment(writer: ShardWriter, segment: Segment, rows: list[tuple], ctx: BuildContext,
+                  counts: BuildCounts) -> int:
+    """Appends the frames of one segment; returns how many."""
+    for meta, points, image, label, mask, pose in rows:
         writer.append(meta, points, image, label, mask, pose)
         counts.count_frame(meta, points, mask, ctx.grid)
     counts.segments += 1
-    written = counts.frames - before
-    if written == 0:
+    if not rows:
         counts.segments_without_frames.append(f"{segment.terrain}/{segment.route_id}")
         log.warning("segment %s/%s gave no frame (poses or camera never cover a scan)", segment.terrain,
                     segment.route_id)
-    return written
+    return len(rows)
 
 
 def build_dataset(cfg: DictConfig) -> dict:
@@ -561,14 +577,20 @@ def build_dataset(cfg: DictConfig) -> dict:
     if not segments:
         raise InputError(None, "no terrain selected: the config's terrains is empty")
     topics = _topics(cfg)
-    total_scans = check_inputs(cfg, segments, topics)
+    scans = check_inputs(cfg, segments, topics)
     ctx = build_context(cfg, segments, topics)
     counts = BuildCounts()
+    # Segments are read in collect.n_jobs processes; their frames come back, and are
+    # written, in segment order: the shards are the same bytes with any number of jobs.
+    jobs = (delayed(segment_rows)(cfg, segment, ctx) for segment in segments)
     with ShardWriter(ctx.config.out_dir, OmegaConf.to_container(cfg.bev), ctx.image_hw, _normaliser_path(cfg),
                      ctx.config.frames_per_shard, _metadata(cfg, ctx, terrains)) as writer, \
-            tqdm(total=total_scans, desc="dataset", unit="scan", disable=None) as bar:
-        for segment in segments:
-            write_segment(writer, cfg, segment, ctx, counts, lambda: bar.update(1))
+            tqdm(total=sum(scans), desc="dataset", unit="scan", disable=None) as bar:
+        results = Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs)
+        for segment, n_scans, (rows, read_counts) in zip(segments, scans, results):
+            counts.add(read_counts)
+            write_segment(writer, segment, rows, ctx, counts)
+            bar.update(n_scans)
         if counts.frames == 0:  # the writer aborts: no empty dataset for training to trip on
             raise InputError(cfg.paths.bags, f"no frame could be built from {len(segments)} ok segments "
                                              f"({counts.skipped_pose} scans outside pose coverage, "

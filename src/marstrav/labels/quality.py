@@ -218,8 +218,9 @@ def wheel_features(rasters: np.ndarray, elevation_m: np.ndarray, to_rowcol, cell
     the cell its sample labels, and which ground that is depends on the heading."""
     wheels = wheel_contacts_m(cells_xy_m, yaw_rad, wheelbase_m, track_m)
     at = [features_at(rasters, to_rowcol(w[:, 0], w[:, 1])) for w in wheels]
-    z = [features_at(np.asarray(elevation_m, dtype=np.float64)[..., None], to_rowcol(w[:, 0], w[:, 1]))[:, 0]
-         for w in wheels]
+    # A view, not a float64 copy of the whole DTM per wheel: features_at returns float64.
+    elevation = np.asarray(elevation_m)[..., None]
+    z = [features_at(elevation, to_rowcol(w[:, 0], w[:, 1]))[:, 0] for w in wheels]
     under = np.stack(at)
     return np.column_stack([under.max(axis=0), under.mean(axis=0),
                             attitude_from_wheels(np.stack(z), wheelbase_m, track_m)])
