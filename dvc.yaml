@@ -157,6 +157,18 @@ stages:
       - ${paths.figures}/label_quality.png:
           cache: false
 
+  encoder:
+    cmd: python pipelines/encoder.py ${hydra}
+    deps:
+      - pipelines/encoder.py
+      - src/marstrav/models/encoder_stage.py
+      - src/marstrav/models/packaged_dinov2.py
+      - src/marstrav/models/image_encoder.py
+    params:
+      - image_encoder
+    outs:
+      - ${paths.encoders}
+
   train:
     foreach: [full, no_color, no_image_encoder]
     do:
@@ -169,6 +181,7 @@ stages:
         - src/marstrav/data/augment.py
         - src/marstrav/data/embedding_cache.py
         - ${paths.dataset}
+        - ${paths.encoders}
       params:
         - seed
         - bev
@@ -191,6 +204,7 @@ stages:
       - pipelines/evaluate.py
       - src/marstrav/evaluation
       - ${paths.dataset}
+      - ${paths.encoders}
       - ${paths.data}/models/full
       - ${paths.data}/models/no_color
       - ${paths.data}/models/no_image_encoder

@@ -3,9 +3,11 @@
     .venv/bin/python benchmarks/train.py [--steps 3] [--runs 5] [--threads 2]
 
 Writes reports/benchmarks/train.json. Two configs: `default` (the CPU default:
-ResNet-18, batch 4) and `paper` (ResNet-50, batch 8), both the full variant with a
-ViT-S/16 DINOv3 (random init: no weights here) on the default 100 x 100 BEV grid, fed
-synthetic frames of 20,000 points (a MID-360 at 10 Hz) and 240 x 320 images.
+ResNet-18, batch 4) and `paper` (ResNet-50, batch 8), both the full variant with the
+default image encoder (the packaged DINOv2 ViT-S/14 at 112 px) on the default 100 x 100
+BEV grid, fed synthetic frames of 20,000 points (a MID-360 at 10 Hz) and 240 x 320 images.
+`image_encoders` times each encoder choice alone, per image, at the sizes that matter
+for the 45-minute budget (112 px, the CPU default; 224 px, the ViTs' own size).
 
 Training is timed twice: with cached image embeddings (clean images) and with every
 image encoded afresh (augmented images). The ONNX graph is the network after point
@@ -152,6 +154,29 @@ def bench_onnx(network, grouped, embedding, reference, runs: int, folder: Path) 
             "onnxruntime_version": onnxruntime.__version__}
 
 
+ENCODER_CHOICES = {"dinov2_s14_pkg_112px": ["image_encoder=dinov2_s14_pkg"],
+                   "dinov2_s14_pkg_224px": ["image_encoder=dinov2_s14_pkg", "image_encoder.image_size_px=224"],
+                   "random_dinov3_s16_112px": ["image_encoder=random"]}
+
+
+def bench_encoders(runs: int, cache_dir: Path) -> dict:
+    """ms per image of each frozen encoder, batch 1 and batch 4 (the training batch)."""
+    from marstrav.models.costmap_net import build_image_encoder
+    from omegaconf import OmegaConf
+
+    out = {}
+    for name, overrides in ENCODER_CHOICES.items():
+        cfg = training_config([*overrides, f"paths.encoders={cache_dir}"])
+        encoder = build_image_encoder(OmegaConf.to_container(cfg.image_encoder, resolve=True))
+        with torch.no_grad():
+            images = torch.rand(4, 3, *IMAGE_HW, generator=torch.Generator().manual_seed(0))
+            out[name] = {"image_size_px": encoder.image_size_px, "pretrained": encoder.pretrained,
+                         "batch1_ms_per_image": 1e3 * best_s(lambda: encoder(images[:1]), runs),
+                         "batch4_ms_per_image": 1e3 * best_s(lambda: encoder(images), runs) / 4}
+        print(name, out[name], flush=True)
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--steps", type=int, default=3, help="timed training steps per mode")
@@ -166,7 +191,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for name, overrides in CONFIGS.items():
-            cfg = training_config(overrides)
+            cfg = training_config([*overrides, f"paths.encoders={tmp}/encoders"])
             dataset = tmp / "dataset"
             if not dataset.exists():
                 report["inputs"]["bev_shape"] = [round((cfg.bev.x_max_m - cfg.bev.x_min_m) / cfg.bev.cell_size_m),
@@ -187,6 +212,7 @@ def main() -> None:
             entry["inference_batch1"] = bench_inference(network, batch, args.runs, folder)
             report["configs"][name] = entry
             print(name, entry, flush=True)
+        report["image_encoders"] = bench_encoders(args.runs, tmp / "encoders")
     report["machine"]["load_average_1m_end"] = os.getloadavg()[0]
     out = ROOT / training_config([]).paths.benchmarks / "train.json"
     write_json(out, report)

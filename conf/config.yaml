@@ -14,6 +14,7 @@ defaults:
   - labels: default
   - label_quality: default
   - dataset: default
+  - image_encoder: dinov2_s14_pkg
   - model@models.full: full
   - model@models.no_color: no_color
   - model@models.no_image_encoder: no_image_encoder

@@ -1,7 +1,7 @@
 # @package _global_
 # What `dvc repro` runs on a 2-core CPU, sized for the whole table in about 45 minutes
-# (install included; about 42 min measured on a fresh clone, README "Status"): 35 training
-# segments (7 of them validation) and 8 test routes x 2 speeds per terrain, every fifth
+# (install included; README "Status"): 35 training segments (7 of them validation) and
+# 16 test routes x 2 speeds per terrain, every fifth
 # LiDAR frame (2 Hz, 0.3-0.45 m apart at 0.6-0.9 m/s), ResNet-18 and a budget of 600
 # optimiser steps per variant.
 experiment_name: default
@@ -14,8 +14,11 @@ routes:
   # simulation time drives 35 segments instead of 24 (README, "Training speeds")
   training: {count: 35, length_min_m: 8.0, length_max_m: 15.0, speeds_mps: [0.6, 0.9]}
   # two test speeds, not three: a 0.3 m/s drive costs as much simulation, odometry and
-  # evaluation as 0.6 and 0.9 together; that time trains the networks instead
-  test: {count: 8, length_min_m: 6.0, length_max_m: 10.0, speeds_mps: [0.6, 0.9]}
+  # evaluation as 0.6 and 0.9 together; that time trains the networks instead.
+  # 16 routes, not 8: the paired bootstrap resamples whole routes, and the spread of the
+  # validation segments' (constant - model) MAE (sd 0.046) gives a 95 % half-width of
+  # 0.023 on 16 routes and 0.016 on 32 (README, "Test routes")
+  test: {count: 16, length_min_m: 6.0, length_max_m: 10.0, speeds_mps: [0.6, 0.9]}
 dataset:
   lidar_stride: 5
 datamodule:

@@ -2,10 +2,11 @@
 # The paper's scale, for a GPU machine: 1,432 segments over two terrains, a MID-360 at
 # 200,000 points/s, a 1280 x 720 camera at 30 Hz, labels interpolated at 0.01 m,
 # ResNet-50 + FPN, DINOv3 ViT-S/16 with pretrained weights (required: pass
-# a Hugging Face folder at data/weights/dinov3-vits16, or set models.*.image_encoder.weights_path),
+# a Hugging Face folder at data/weights/dinov3-vits16, or set image_encoder.weights_path),
 # Adam at 1e-4 with batch size 8 on one GPU.
 defaults:
   - override /trainer: gpu
+  - override /image_encoder: dinov3_local  # weights at data/weights/dinov3-vits16, 224 px
 
 experiment_name: paper
 world:
@@ -36,15 +37,9 @@ models:
   full:
     backbone_depth: 50
     fpn_channels: 256
-    image_encoder:
-      weights_path: ${paths.data}/weights/dinov3-vits16
-      image_size_px: 224
   no_color:
     backbone_depth: 50
     fpn_channels: 256
-    image_encoder:
-      weights_path: ${paths.data}/weights/dinov3-vits16
-      image_size_px: 224
   no_image_encoder:
     backbone_depth: 50
     fpn_channels: 256

@@ -1,6 +1,7 @@
 # @package _global_
 defaults:
   - override /routes: smoke
+  - override /image_encoder: random
 
 # Tiny: seconds to a minute per stage; the tests use it.
 experiment_name: smoke
@@ -35,16 +36,15 @@ models:
     fpn_channels: 32
     film_hidden_channels: 32
     head_channels: 32
-    image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}
   no_color:
     pillar_channels: 16
     fpn_channels: 32
     film_hidden_channels: 32
     head_channels: 32
-    image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}
   no_image_encoder:
     pillar_channels: 16
     fpn_channels: 32
     film_hidden_channels: 32
     head_channels: 32
-    image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}
+# a tiny random-init encoder: the smoke run checks the plumbing, not the image branch
+image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}

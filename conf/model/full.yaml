@@ -1,6 +1,8 @@
-# The paper's costmap network: PointPillars (x,y,z,r,g,b) -> ResNet + FPN -> DINOv3/FiLM
+# The paper's costmap network: PointPillars (x,y,z,r,g,b) -> ResNet + FPN -> image encoder/FiLM
 # on p3, p4 -> head. Channel counts and grid shapes are derived in code.
 _target_: marstrav.models.costmap_net.CostmapNet
+# the image encoder is built by CostmapNet, and only when use_image_encoder is true
+_recursive_: false
 grid:  # the shared BEV grid (conf/bev); H', W' follow from it
   x_min_m: ${bev.x_min_m}
   x_max_m: ${bev.x_max_m}
@@ -19,13 +21,6 @@ fpn_channels: 128
 film_levels: [3, 4]          # FPN levels FiLM modulates (the paper: p3, p4)
 film_hidden_channels: 256
 head_channels: 64            # the paper's head width
-image_encoder:               # DINOv3 ViT-S/16, frozen
-  weights_path: null         # HF folder or official .pth; null = seeded random init (logged)
-  hidden_size: 384
-  num_hidden_layers: 12
-  num_attention_heads: 6
-  intermediate_size: 1536
-  patch_size: 16
-  num_register_tokens: 4
-  image_size_px: 112         # CPU default: 7 x 7 patches, 34 ms/image here; the paper experiment uses 224
-  seed: 0
+# The frozen image encoder: the top-level `image_encoder` group (conf/image_encoder:
+# dinov2_s14_pkg, dinov3_local, random), e.g. `image_encoder=random`.
+image_encoder: ${image_encoder}

@@ -4,3 +4,4 @@ defaults:
   - _self_
 
 use_image_encoder: false
+image_encoder: null          # none is built; the encoder choice does not touch this variant

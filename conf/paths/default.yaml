@@ -9,3 +9,4 @@ reports: reports
 figures: reports/figures
 benchmarks: reports/benchmarks
 cache: data/cache
+encoders: data/encoders

@@ -454,7 +454,7 @@ def _fix_threads(num_threads: int | None) -> None:
 def _network(cfg: DictConfig) -> CostmapNet:
     network = instantiate(variant_model_config(cfg))
     if network.image_encoder_pretrained is False:
-        log.warning("!!! variant %s trains with a RANDOM-INIT DINOv3 image encoder (no weights_path): "
+        log.warning("!!! variant %s trains with a RANDOM-INIT image encoder (image_encoder=random): "
                     "its image features carry no pretrained semantics; the MLflow run is tagged "
                     "image_encoder_pretrained=false !!!", cfg.variant)
     return network
@@ -503,6 +503,9 @@ def _logger(cfg: DictConfig, network: CostmapNet, datamodule: CostmapDataModule,
             "mlflow.source.git.commit": sha, "input_data_hash": datamodule.fingerprint(),
             "experiment_config": str(cfg.get("experiment_name", "unknown")),
             "image_encoder_pretrained": "none" if pretrained is None else str(pretrained).lower()}
+    if network.image_encoder is not None:
+        tags["image_encoder"] = network.image_encoder.name
+        tags["image_encoder_sha256"] = network.image_encoder.weights_sha256 or "none"
     artifact_root = Path(cfg.tracking.artifact_root).absolute().as_uri()
     return MLFlowLogger(experiment_name=cfg.tracking.experiment, run_name=cfg.variant,
                         tracking_uri=cfg.tracking.uri, tags=tags, artifact_location=artifact_root,

@@ -23,15 +23,16 @@ from marstrav.labels.bev import observed_cells
 
 torch.set_num_threads(2)
 
-TINY = {"pillar_channels": 8, "fpn_channels": 16, "film_hidden_channels": 16, "head_channels": 16,
-        "image_encoder.hidden_size": 32, "image_encoder.num_hidden_layers": 2,
-        "image_encoder.num_attention_heads": 2, "image_encoder.intermediate_size": 64,
-        "image_encoder.image_size_px": 32}
+TINY = {"pillar_channels": 8, "fpn_channels": 16, "film_hidden_channels": 16, "head_channels": 16}
+TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_encoder.num_hidden_layers=2",
+                "image_encoder.num_attention_heads=2", "image_encoder.intermediate_size=64",
+                "image_encoder.image_size_px=32"]
 
 
 def tiny_config(root=None):
     overrides = [f"bev.{k}={v}" for k, v in SYNTHETIC_GRID.items()]
     overrides += [f"models.{variant}.{k}={v}" for variant in TRAINED_ROWS for k, v in TINY.items()]
+    overrides += TINY_ENCODER
     if root is not None:
         overrides += [f"paths.data={root}/data", f"paths.reports={root}/reports", f"paths.cache={root}/cache",
                       "eval.bootstrap.n_boot=200"]

@@ -17,18 +17,19 @@ CONF_DIR = "/work/main/conf"
 # 6.4 m x 6.4 m at 0.1 m: a 64 x 64 grid, small enough for CPU tests.
 SMALL_GRID = ["bev.x_min_m=0.0", "bev.x_max_m=6.4", "bev.y_min_m=-3.2", "bev.y_max_m=3.2", "bev.cell_size_m=0.1"]
 TINY_ENCODER = [
-    "model.image_encoder.hidden_size=32",
-    "model.image_encoder.num_hidden_layers=2",
-    "model.image_encoder.num_attention_heads=2",
-    "model.image_encoder.intermediate_size=64",
-    "model.image_encoder.image_size_px=32",
+    "image_encoder.hidden_size=32",
+    "image_encoder.num_hidden_layers=2",
+    "image_encoder.num_attention_heads=2",
+    "image_encoder.intermediate_size=64",
+    "image_encoder.image_size_px=32",
     "model.fpn_channels=32",
 ]
 
 
 def compose_config(variant, *overrides):
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        return compose(overrides=[f"+model={variant}", "+bev=default", "+loss=default", *overrides])
+        return compose(overrides=[f"+model={variant}", "+image_encoder=random", "+paths=default", "+bev=default",
+                                  "+loss=default", *overrides])
 
 
 def build(variant="full", *overrides):
@@ -180,7 +181,7 @@ def test_missing_weights_path_is_a_clear_error(tmp_path):
         CostmapNet(grid, image_encoder={"weights_path": str(missing)})
     # Through Hydra the same error is the cause of its InstantiationException.
     with pytest.raises(InstantiationException) as error:
-        build("full", f"model.image_encoder.weights_path={missing}")
+        build("full", f"image_encoder.weights_path={missing}")
     assert isinstance(error.value.__cause__, FileNotFoundError)
 
 

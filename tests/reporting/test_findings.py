@@ -1,5 +1,7 @@
 """The findings text follows the numbers: paper-like numbers, reversed numbers, random encoder."""
 
+import dataclasses
+
 import pytest
 from omegaconf import OmegaConf
 
@@ -131,3 +133,15 @@ def test_every_claim_names_the_rows_that_decide_it():
     from marstrav.reporting.findings import CLAIM_ROWS
 
     assert [f.claim for f in paper_findings(results(PAPER_LIKE))] == list(CLAIM_ROWS) == list(CLAIMS)
+
+
+def test_a_pretrained_encoder_decides_the_image_findings_and_keeps_its_caveat():
+    encoder = {"name": "dinov2_s14_pkg", "pretrained": True, "caveat": "may be fine-tuned for saliency"}
+    res = dataclasses.replace(results(PAPER_LIKE), image_encoder=encoder)
+    found = dict(zip(CLAIMS, outcomes(res)))
+    assert found["Occluding the image barely matters"] is Outcome.HOLDS  # paper-like: [-0.001, +0.001]
+    assert found["The image branch (DINOv3 + FiLM) adds little"] is Outcome.HOLDS
+    text = findings_paragraph(res)
+    assert "not testable" not in text
+    assert ("The image findings ran with the frozen dinov2_s14_pkg encoder, whose weights carry a caveat: "
+            "may be fine-tuned for saliency.") in text

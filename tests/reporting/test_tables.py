@@ -10,7 +10,7 @@ import pytest
 
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums
 from marstrav.reporting.tables import (PAPER_ABLATION, ROW_LABELS, AblationResults, RowResult, csv_table,
-                                       markdown_table, paper_delta_mae, write_ablation_report)
+                                       image_encoder_note, markdown_table, paper_delta_mae, write_ablation_report)
 
 PAPER_LABELS = ["Full model (baseline)", "No-Color-PointCloud (train)", "No-Image-Encoder (train)",
                 "Occlude Image (test)", "Sparse Point Cloud (test)", "Add Gaussian Noise (test)"]
@@ -166,3 +166,15 @@ def test_notes_give_the_share_of_observed_cells():
     note = next(n for n in report_notes(res) if n.startswith("MAE (observed)"))
     assert f"{n_observed} of {n_all} labelled cells ({100 * n_observed / n_all:.1f} %)" in note
     assert not any(n.startswith("MAE (observed)") for n in report_notes(dataclasses.replace(res, observed_rows={})))
+
+
+def test_the_notes_name_the_encoder_its_weights_and_its_caveat():
+    encoder = {"name": "dinov2_s14_pkg", "pretrained": True, "weights_sha256": "198644e37de36674" + "0" * 48,
+               "image_size_px": 112, "caveat": "may be fine-tuned for saliency"}
+    assert image_encoder_note(dataclasses.replace(results(), image_encoder=encoder)) == (
+        "Image encoder: pretrained dinov2_s14_pkg, frozen, 112 px input (weights sha256 198644e37de36674...). "
+        "Caveat: may be fine-tuned for saliency.")
+    assert image_encoder_note(results(pretrained=False)).startswith("Image encoder: random initialisation")
+    # and it survives ablation.json
+    with_encoder = dataclasses.replace(results(), image_encoder=encoder)
+    assert AblationResults.from_dict(with_encoder.to_dict()).image_encoder == encoder

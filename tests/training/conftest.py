@@ -30,10 +30,13 @@ def tiny_model(variant: str) -> list[str]:
     """A 20 x 20 grid network with ResNet-18 and a 2-layer, 32-wide DINOv3."""
     m = f"models.{variant}"
     return [f"{m}.pillar_channels=16", f"{m}.fpn_channels=16", f"{m}.film_hidden_channels=16",
-            f"{m}.head_channels=16", f"{m}.max_pillars=400",
-            f"{m}.image_encoder.hidden_size=32", f"{m}.image_encoder.num_hidden_layers=2",
-            f"{m}.image_encoder.num_attention_heads=2", f"{m}.image_encoder.intermediate_size=64",
-            f"{m}.image_encoder.image_size_px=32"]
+            f"{m}.head_channels=16", f"{m}.max_pillars=400"]
+
+
+# The image encoder every variant shares (conf/image_encoder): a 2-layer, 32-wide random DINOv3.
+TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_encoder.num_hidden_layers=2",
+                "image_encoder.num_attention_heads=2", "image_encoder.intermediate_size=64",
+                "image_encoder.image_size_px=32"]
 
 
 def training_overrides(root, dataset, variant: str = "full", store=None, trainer: str = "cpu") -> list[str]:
@@ -44,7 +47,7 @@ def training_overrides(root, dataset, variant: str = "full", store=None, trainer
     """
     store = store or root
     return [*missing_defaults(trainer), f"variant={variant}",
-            *[f"bev.{key}={value}" for key, value in SYNTHETIC_GRID.items()], *tiny_model(variant),
+            *[f"bev.{key}={value}" for key, value in SYNTHETIC_GRID.items()], *tiny_model(variant), *TINY_ENCODER,
             f"paths.data={root}/data", f"paths.reports={root}/reports", f"paths.figures={root}/reports/figures",
             f"paths.cache={root}/cache", f"tracking.uri=sqlite:///{store}/mlflow.db",
             f"tracking.artifact_root={store}/mlartifacts", "tracking.experiment=test",

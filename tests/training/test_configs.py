@@ -82,3 +82,15 @@ def test_proposed_config_yaml_lines_give_the_same_composition(added, tmp_path):
         listed = hydra_compose(config_name="config")
     OmegaConf.resolve(listed)
     assert OmegaConf.to_container(listed) == OmegaConf.to_container(compose(added))  # key order aside
+
+
+def test_each_experiment_names_its_image_encoder(added):
+    default, paper, smoke = (compose([*added, f"experiment={e}"]) for e in ("default", "paper", "smoke"))
+    assert default.image_encoder.name == "dinov2_s14_pkg" and default.image_encoder.image_size_px == 112
+    assert default.image_encoder.onnx_sha256 == "198644e37de36674974f453a9aebfc0120b168b9414cce18d4dceb576fbdf355"
+    assert (paper.image_encoder.name, paper.image_encoder.image_size_px) == ("dinov3_local", 224)
+    assert paper.image_encoder.weights_path == "data/weights/dinov3-vits16"
+    assert (smoke.image_encoder.name, smoke.image_encoder.hidden_size) == ("random", 64)
+    for cfg in (default, paper, smoke):  # one encoder, shared; none for No-Image-Encoder
+        assert cfg.models.full.image_encoder == cfg.models.no_color.image_encoder == cfg.image_encoder
+        assert cfg.models.no_image_encoder.image_encoder is None

@@ -172,6 +172,7 @@ def test_mlflow_run_holds_params_curves_tags_and_artifacts(reference, synthetic_
     assert tags["git_commit"] == tags["mlflow.source.git.commit"]
     assert re.fullmatch(r"[0-9a-f]{40}|unknown", tags["git_commit"])
     assert tags["image_encoder_pretrained"] == "false"
+    assert (tags["image_encoder"], tags["image_encoder_sha256"]) == ("random", "none")
     assert tags["input_data_hash"] == ShardedDataset(synthetic_dataset).fingerprint()
     history = client.get_metric_history(run.info.run_id, "val/mae")
     assert [h.step for h in history] == [2, 4]  # every val_every_n_steps = 2 steps
@@ -197,7 +198,7 @@ def test_checkpoints_leave_out_the_frozen_encoder_and_reload(reference, syntheti
     assert not [k for k in state["state_dict"] if k.startswith("network.image_encoder.")]
     network = load_network_weights(instantiate(cfg.models.full), best)
     assert torch.equal(network.head.reduce.weight, state["state_dict"]["network.head.reduce.weight"])
-    other = instantiate(training_config(root, synthetic_dataset, "models.full.image_encoder.seed=1").models.full)
+    other = instantiate(training_config(root, synthetic_dataset, "image_encoder.seed=1").models.full)
     with pytest.raises(ValueError, match="another image encoder"):
         load_network_weights(other, best)
 

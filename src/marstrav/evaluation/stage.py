@@ -194,7 +194,8 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
         terrain_units_appearance_only=units_differ_in_appearance_only(cfg.get("terrains")),
         bootstrap=bootstrap, corruption=OmegaConf.to_container(cfg.eval.corruptions),
         notes=(f"{len(test)} test frames; backbone ResNet-{cfg.models.full.backbone_depth}",),
-        observed_rows=_observed_row_results(accumulators.by_unit_observed, rows, bootstrap))
+        observed_rows=_observed_row_results(accumulators.by_unit_observed, rows, bootstrap),
+        image_encoder={} if networks["full"].image_encoder is None else networks["full"].image_encoder.describe())
     reports = Path(cfg.paths.reports)
     results.to_json(reports / "metrics" / "ablation.json")
     groups = {row: {"per_speed": _per_key(accumulators.by_speed[row]),

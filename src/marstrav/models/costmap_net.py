@@ -2,11 +2,11 @@
 
 Stages, in order, each built from the size the previous one reports:
     vfe (PointPillars) -> scatter (BEV pseudo-image) -> backbone (ResNet + FPN, p1..p4)
-    -> film (DINOv3 embedding modulates p3, p4) -> head (costmap in [0, 1]).
+    -> film (the frozen image encoder's CLS embedding modulates p3, p4) -> head (costmap in [0, 1]).
 
 Variants (constructor arguments):
 - ``use_color=False`` (no_color): points carry x, y, z only; encoder and FiLM stay.
-- ``use_image_encoder=False`` (no_image_encoder): no DINOv3, no FiLM; the raw point
+- ``use_image_encoder=False`` (no_image_encoder): no image encoder, no FiLM; the raw point
   colours are the only image information.
 """
 
@@ -21,7 +21,7 @@ from torch import nn
 from marstrav.models.backbone import ResNetFpnBackbone
 from marstrav.models.film import FiLM
 from marstrav.models.head import CostmapHead
-from marstrav.models.image_encoder import DinoV3ImageEncoder
+from marstrav.models.image_encoder import DinoV3ImageEncoder, FrozenImageEncoder
 from marstrav.models.pillars import BevGrid, PillarFeatureNet, PillarScatter
 
 POINT_FIELDS = 6  # x, y, z [m] in base_link; r, g, b in [0, 1]
@@ -56,7 +56,7 @@ class CostmapNet(nn.Module):
         film_levels: Sequence[int] = (3, 4),
         film_hidden_channels: int = 256,
         head_channels: int = 64,
-        image_encoder: Mapping[str, Any] | None = None,
+        image_encoder: Mapping[str, Any] | FrozenImageEncoder | None = None,
     ) -> None:
         super().__init__()
         self.grid = grid if isinstance(grid, BevGrid) else BevGrid(**dict(grid))
@@ -70,7 +70,7 @@ class CostmapNet(nn.Module):
         self.backbone = ResNetFpnBackbone(self.scatter.out_channels, backbone_depth, fpn_channels)
         level_channels = (self.backbone.out_channels,) * len(self.backbone.strides)
         if use_image_encoder:
-            self.image_encoder = DinoV3ImageEncoder(**dict(image_encoder or {}))
+            self.image_encoder = build_image_encoder(image_encoder)
             self.film = FiLM(
                 self.image_encoder.embedding_dim, level_channels, film_levels, film_hidden_channels
             )
@@ -89,7 +89,7 @@ class CostmapNet(nn.Module):
         return None if self.image_encoder is None else self.image_encoder.pretrained
 
     def encode_image(self, image: torch.Tensor) -> torch.Tensor:
-        """Frozen DINOv3 CLS embedding (B, d) of an image (B, 3, H, W) in [0, 1]."""
+        """Frozen image-encoder CLS embedding (B, d) of an image (B, 3, H, W) in [0, 1]."""
         if self.image_encoder is None:
             raise RuntimeError("encode_image: this CostmapNet has no image encoder (use_image_encoder=False)")
         return self.image_encoder(image)
@@ -118,6 +118,25 @@ class CostmapNet(nn.Module):
         if tuple(embedding.shape) != expected:
             raise ValueError(f"image embedding has shape {tuple(embedding.shape)}, expected {expected}")
         return embedding
+
+
+def build_image_encoder(config: Mapping[str, Any] | FrozenImageEncoder | None) -> FrozenImageEncoder:
+    """An encoder from its config (conf/image_encoder: `_target_` and its arguments), or as
+    given. A mapping without `_target_` means DinoV3ImageEncoder's arguments."""
+    if isinstance(config, FrozenImageEncoder):
+        return config
+    config = dict(config or {})
+    if "_target_" not in config:
+        return DinoV3ImageEncoder(**config)
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate
+
+    try:
+        return instantiate(config)
+    except InstantiationException as error:  # one wrapper, not two: the model's own says where
+        if error.__cause__ is None:
+            raise
+        raise error.__cause__ from None
 
 
 def _check_points(points: torch.Tensor, point_valid: torch.Tensor) -> None:

@@ -47,7 +47,69 @@ _SHAPE_FIELDS = (
 )
 
 
-class DinoV3ImageEncoder(nn.Module):
+class FrozenImageEncoder(nn.Module):
+    """A frozen ViT behind one interface: forward(image (B, 3, H, W) in [0, 1]) -> CLS (B, d).
+
+    ``vit`` is a transformers model whose ``pooler_output`` is the CLS token after the
+    final layer norm. ``name``, ``pretrained`` and ``weights_sha256`` say which
+    weights ran (MLflow tags and the report); ``caveat`` is a line the report keeps.
+    """
+
+    def __init__(self, vit: nn.Module, image_size_px: int, name: str, pretrained: bool,
+                 weights_sha256: str | None = None, caveat: str | None = None) -> None:
+        super().__init__()
+        self.vit = vit
+        self.vit.requires_grad_(False)
+        self.vit.eval()
+        self.name = name
+        self.pretrained = pretrained
+        self.weights_sha256 = weights_sha256
+        self.caveat = caveat
+        self.image_size_px = image_size_px
+        self.embedding_dim = self.vit.config.hidden_size
+        self.register_buffer("pixel_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("pixel_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+
+    def train(self, mode: bool = True) -> FrozenImageEncoder:
+        # Frozen: stay in eval mode (DINOv3 jitters its RoPE coordinates in training mode).
+        super().train(mode)
+        self.vit.eval()
+        return self
+
+    def preprocess(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 3, H, W) RGB in [0, 1] -> normalised (B, 3, S, S) pixel values, S = image_size_px."""
+        if image.ndim != 4 or image.shape[1] != 3 or not image.is_floating_point():
+            raise ValueError(
+                f"image must be float (B, 3, H, W) RGB in [0, 1], got {tuple(image.shape)} {image.dtype}"
+            )
+        size = (self.image_size_px, self.image_size_px)
+        if tuple(image.shape[-2:]) != size:
+            image = F.interpolate(image, size=size, mode="bilinear", align_corners=False, antialias=True)
+        return (image - self.pixel_mean) / self.pixel_std
+
+    @torch.no_grad()
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        pixels = self.preprocess(image).to(next(self.vit.parameters()).dtype)
+        return self.vit(pixel_values=pixels).pooler_output
+
+    def describe(self) -> dict:
+        """Which encoder ran, for tags and the report."""
+        return {"name": self.name, "pretrained": self.pretrained, "weights_sha256": self.weights_sha256,
+                "image_size_px": self.image_size_px, "caveat": self.caveat}
+
+    def cache_key(self) -> str:
+        """SHA-256 over the weights and the preprocessing: a cached embedding is valid
+        only while this key is unchanged."""
+        digest = hashlib.sha256()
+        recipe = {"image_size_px": self.image_size_px, "mean": IMAGENET_MEAN, "std": IMAGENET_STD}
+        digest.update(json.dumps(recipe, sort_keys=True).encode())
+        for name, tensor in sorted(self.vit.state_dict().items()):
+            digest.update(name.encode())
+            digest.update(tensor.detach().cpu().contiguous().view(torch.uint8).numpy().tobytes())
+        return digest.hexdigest()
+
+
+class DinoV3ImageEncoder(FrozenImageEncoder):
     """Frozen DINOv3 ViT; forward(image (B, 3, H, W) in [0, 1]) -> CLS embedding (B, d).
 
     The defaults are the published ViT-S/16 shape (hidden 384, 12 layers, 6 heads,
@@ -66,8 +128,9 @@ class DinoV3ImageEncoder(nn.Module):
         image_size_px: int = 224,
         seed: int = 0,
         attn_implementation: str = "sdpa",
+        name: str | None = None,
+        caveat: str | None = None,
     ) -> None:
-        super().__init__()
         declared = DINOv3ViTConfig(
             hidden_size=hidden_size,
             num_hidden_layers=num_hidden_layers,
@@ -84,51 +147,14 @@ class DinoV3ImageEncoder(nn.Module):
                 "semantics; this run is tagged pretrained=False.",
                 seed,
             )
-            self.vit = _seeded_random_model(declared, seed, attn_implementation)
+            vit = _seeded_random_model(declared, seed, attn_implementation)
         else:
-            self.vit = load_dinov3_weights(weights_path, declared, attn_implementation)
-        self.vit.requires_grad_(False)
-        self.vit.eval()
-        self.pretrained = weights_path is not None
+            vit = load_dinov3_weights(weights_path, declared, attn_implementation)
+        pretrained = weights_path is not None
+        super().__init__(vit, image_size_px, name=name or ("dinov3_local" if pretrained else "random"),
+                         pretrained=pretrained, caveat=caveat)
         self.weights_path = None if weights_path is None else str(weights_path)
         self.seed = seed
-        self.image_size_px = image_size_px
-        self.embedding_dim = self.vit.config.hidden_size
-        self.register_buffer("pixel_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("pixel_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
-
-    def train(self, mode: bool = True) -> DinoV3ImageEncoder:
-        # Frozen: stay in eval mode (DINOv3 jitters its RoPE coordinates in training mode).
-        super().train(mode)
-        self.vit.eval()
-        return self
-
-    def preprocess(self, image: torch.Tensor) -> torch.Tensor:
-        """(B, 3, H, W) RGB in [0, 1] -> normalised (B, 3, 224, 224) pixel values."""
-        if image.ndim != 4 or image.shape[1] != 3 or not image.is_floating_point():
-            raise ValueError(
-                f"image must be float (B, 3, H, W) RGB in [0, 1], got {tuple(image.shape)} {image.dtype}"
-            )
-        size = (self.image_size_px, self.image_size_px)
-        if tuple(image.shape[-2:]) != size:
-            image = F.interpolate(image, size=size, mode="bilinear", align_corners=False, antialias=True)
-        return (image - self.pixel_mean) / self.pixel_std
-
-    @torch.no_grad()
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        pixels = self.preprocess(image).to(self.vit.embeddings.patch_embeddings.weight.dtype)
-        return self.vit(pixel_values=pixels).pooler_output
-
-    def cache_key(self) -> str:
-        """SHA-256 over the weights and the preprocessing: a cached embedding is valid
-        only while this key is unchanged."""
-        digest = hashlib.sha256()
-        recipe = {"image_size_px": self.image_size_px, "mean": IMAGENET_MEAN, "std": IMAGENET_STD}
-        digest.update(json.dumps(recipe, sort_keys=True).encode())
-        for name, tensor in sorted(self.vit.state_dict().items()):
-            digest.update(name.encode())
-            digest.update(tensor.detach().cpu().contiguous().view(torch.uint8).numpy().tobytes())
-        return digest.hexdigest()
 
 
 def _seeded_random_model(config: DINOv3ViTConfig, seed: int, attn_implementation: str) -> DINOv3ViTModel:

@@ -24,7 +24,7 @@ ABLATION_ROWS = ("no_color", "no_image_encoder", "occluded_image", "sparse_point
 TERRAIN_SENTENCE = ("In the default terrain the terrain units differ in appearance only: every unit has the same "
                     "rigid contact with one friction coefficient, as in the paper's simulator, so colour and image "
                     "features can help only where appearance coincides with geometry.")
-RANDOM_ENCODER_SENTENCE = ("The image encoder ran from a random initialisation (no pretrained DINOv3 weights), so "
+RANDOM_ENCODER_SENTENCE = ("The image encoder ran from a random initialisation (no pretrained weights), so "
                            "the findings about the image branch (No-Image-Encoder, Occlude Image and the image part "
                            "of Add Gaussian Noise) are not testable in this run: a random encoder makes them true "
                            "by construction.")
@@ -235,6 +235,9 @@ def findings_paragraph(results: AblationResults, config: FindingsConfig = Findin
     sentences = [intro, *(f.sentence() for f in paper)]
     if not results.image_encoder_pretrained:
         sentences.append(RANDOM_ENCODER_SENTENCE)
+    elif results.image_encoder.get("caveat"):
+        sentences.append(f"The image findings ran with the frozen {results.image_encoder.get('name')} encoder, "
+                         f"whose weights carry a caveat: {results.image_encoder['caveat']}.")
     if results.terrain_units_appearance_only:
         sentences.append(TERRAIN_SENTENCE)
     observed = observed_cell_sentence(results, config)

@@ -104,6 +104,7 @@ class AblationResults:
     stage_durations_s: dict[str, float] = field(default_factory=dict)  # not stored in ablation.json
     notes: tuple[str, ...] = ()
     observed_rows: dict[str, RowResult] = field(default_factory=dict)  # on observed cells only
+    image_encoder: dict = field(default_factory=dict)  # FrozenImageEncoder.describe() of the full model
 
     def to_dict(self) -> dict:
         """ablation.json: everything but `stage_durations_s` (run-specific)."""
@@ -111,7 +112,8 @@ class AblationResults:
                 "rows_observed_cells": {k: r.to_dict() for k, r in self.observed_rows.items()},
                 "image_encoder_pretrained": self.image_encoder_pretrained, "bootstrap": asdict(self.bootstrap),
                 "corruption": dict(self.corruption),
-                "terrain_units_appearance_only": self.terrain_units_appearance_only, "notes": list(self.notes)}
+                "terrain_units_appearance_only": self.terrain_units_appearance_only, "notes": list(self.notes),
+                "image_encoder": dict(self.image_encoder)}
 
     @classmethod
     def from_dict(cls, data: Mapping, stage_durations_s: Mapping[str, float] | None = None) -> AblationResults:
@@ -124,7 +126,8 @@ class AblationResults:
         return cls({k: RowResult.from_dict(r) for k, r in data["rows"].items()}, bool(data["image_encoder_pretrained"]),
                    BootstrapConfig.from_mapping(data["bootstrap"]), dict(data["corruption"]),
                    bool(data["terrain_units_appearance_only"]), dict(stage_durations_s or {}), tuple(data["notes"]),
-                   {k: RowResult.from_dict(r) for k, r in data["rows_observed_cells"].items()})
+                   {k: RowResult.from_dict(r) for k, r in data["rows_observed_cells"].items()},
+                   dict(data.get("image_encoder") or {}))
 
     def to_json(self, path: str | Path) -> Path:
         return write_json(path, self.to_dict())
@@ -230,8 +233,7 @@ def report_notes(results: AblationResults) -> list[str]:
         "Baselines (not in the paper): the constant predictor is the training split's mean label; the geometric "
         "costmap combines slope, step height and roughness per cell from the LiDAR points alone, linearly, with "
         "weights fitted by least squares on the training split (clipped to [0, 1]).",
-        "Image encoder: " + ("pretrained DINOv3 weights." if results.image_encoder_pretrained else
-                             "random initialisation (no pretrained DINOv3 weights were given)."),
+        image_encoder_note(results),
     ]
     observed, every = results.observed_rows.get(REFERENCE_ROW), results.rows.get(REFERENCE_ROW)
     if observed is not None and every is not None and every.n_cells:
@@ -263,3 +265,16 @@ def write_ablation_report(results: AblationResults, markdown_path: str | Path, c
         with atomic_path(path) as tmp:
             tmp.write_text(text)
     return Path(markdown_path), Path(csv_path)
+
+
+def image_encoder_note(results: AblationResults) -> str:
+    """Which frozen image encoder the full model ran, and the caveat its weights carry."""
+    encoder = results.image_encoder
+    if not results.image_encoder_pretrained:
+        return ("Image encoder: random initialisation (image_encoder=random, or no pretrained weights given); "
+                "its embeddings carry no pretrained semantics.")
+    name = encoder.get("name", "pretrained weights")
+    size = f", {encoder['image_size_px']} px input" if encoder.get("image_size_px") else ""
+    sha = f" (weights sha256 {encoder['weights_sha256'][:16]}...)" if encoder.get("weights_sha256") else ""
+    caveat = f" Caveat: {encoder['caveat']}." if encoder.get("caveat") else ""
+    return f"Image encoder: pretrained {name}, frozen{size}{sha}.{caveat}"
