@@ -23,7 +23,11 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
+import shutil
+import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -67,18 +71,19 @@ def _odometry(moving=True):
     return stamps, np.column_stack([x, np.full(len(x), Y_M), np.zeros(len(x))])
 
 
-def _write_odometry(bag, moving=True):
-    for stamp, position in zip(*_odometry(moving)):
+def _write_odometry(bag, moving=True, nan_poses=()):
+    for k, (stamp, position) in enumerate(zip(*_odometry(moving))):
+        position = np.full(3, np.nan) if k in nan_poses else position
         bag.write_odometry(ODOM_TOPIC, int(stamp), "world", "rover_base", position, (0.0, 0.0, 0.0, 1.0))
 
 
-def write_route_bag(path, with_imu=True, moving=True):
+def write_route_bag(path, with_imu=True, moving=True, nan_poses=()):
     with BagWriter(path) as bag:
         bag.write_tf_static([("rover_base", "rover_imu", (0.1, 0.0, 0.2), (0.0, 0.0, 0.0, 1.0))])
         if with_imu:
             stamps, accel, gyro = _imu_signals()
             bag.write_imu_batch(IMU_TOPIC, stamps, "rover_imu", accel, gyro)
-        _write_odometry(bag, moving)
+        _write_odometry(bag, moving, nan_poses)
     return path
 
 
@@ -217,6 +222,16 @@ def _assert_nothing_written(out):
     assert not out.exists() or list(out.iterdir()) == []
 
 
+def test_non_finite_odometry_poses_are_skipped_and_the_map_still_drawn(tmp_path):
+    # poses 0-2 lie before the first IMU sample, 30-31 after the last: NaN there changes no cell
+    bag = write_route_bag(tmp_path / "user_bag", nan_poses=(0, 1, 30, 31))
+    out = tmp_path / "out"
+    assert label(bag, out, normalizer=write_normalizer(tmp_path / "norm.json")) == 0
+    assert [float(c["tc_raw"]) for c in read_cells(out)] == pytest.approx(EXPECTED_TC_RAW, rel=1e-9)
+    assert (out / "tc_map.png").stat().st_size > 5_000
+    assert json.loads((out / "label_report.json").read_text())["report"]["n_poses_dropped"] == 4
+
+
 def test_a_bag_without_the_imu_topic_names_the_bag_and_its_topics(tmp_path, capsys):
     bag = write_route_bag(tmp_path / "no_imu", with_imu=False)
     out = tmp_path / "out"
@@ -289,3 +304,69 @@ def test_a_bag_copied_as_its_mcap_file_is_accepted(tmp_path):
     out = tmp_path / "out"
     assert label(bag / "user_bag.mcap", out, normalizer=write_normalizer(tmp_path / "n.json")) == 0
     assert len(read_cells(out)) == 3
+
+
+# ---- a regular install (not editable) ------------------------------------------------
+
+
+def test_a_regular_install_labels_a_bag_with_its_packaged_configs(tmp_path):
+    """`pip install --target DIR .` carries conf/ inside the package; `label` works from there."""
+    repo, source = Path(__file__).resolve().parents[1], tmp_path / "source"  # built from a copy: no build/ here
+    skip = shutil.ignore_patterns("__pycache__", "*.egg-info")
+    shutil.copytree(repo / "src", source / "src", symlinks=True, ignore=skip)
+    shutil.copytree(repo / "conf", source / "conf")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(repo / name, source / name)
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+                    "--target", str(target), str(source)], check=True, capture_output=True, timeout=600)
+    conf = target / "marstrav" / "conf"
+    assert (conf / "config.yaml").is_file() and not conf.is_symlink()
+    assert (conf / "image_encoder" / "dinov2_s14_pkg.yaml").is_file()  # nested groups too
+    bag = write_route_bag(tmp_path / "user_bag")
+    norm = write_normalizer(tmp_path / "norm.json")
+    script = ("import sys, marstrav; from marstrav.cli import main; "
+              "assert marstrav.__file__.startswith(sys.argv[1]), marstrav.__file__; sys.exit(main(sys.argv[2:]))")
+    argv = ["label", str(bag), "--out", str(tmp_path / "out"), "--imu-topic", IMU_TOPIC, "--odom-topic", ODOM_TOPIC,
+            "--poses", "odom", "--normalizer", str(norm), "--config-override", "labels.pose_smoothing.bandwidth_s=0"]
+    done = subprocess.run([sys.executable, "-c", script, str(target), *argv], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600, env={**os.environ, "PYTHONPATH": str(target)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert [float(c["tc_raw"]) for c in read_cells(tmp_path / "out")] == pytest.approx(EXPECTED_TC_RAW, rel=1e-9)
+
+
+def test_a_directory_in_the_way_of_one_output_leaves_the_others_as_they_were(tmp_path, capsys):
+    out = tmp_path / "out"
+    bag, norm = write_route_bag(tmp_path / "user_bag"), write_normalizer(tmp_path / "n.json")
+    assert label(bag, out, normalizer=norm) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / "tc_map.png").unlink()
+    (out / "tc_map.png").mkdir()  # a rename onto it cannot succeed
+    assert label(bag, out, "--config-override", "labels.weights.w3=0", normalizer=norm) == 2
+    assert one_line_error(capsys) == f"error: {out / 'tc_map.png'}: is a directory, so the output of that name cannot be written"
+    after = sorted(p.name for p in out.iterdir())
+    assert after == ["label_report.json", "tc_cells.csv", "tc_map.png"]  # no temporary or backup files
+    assert (out / "tc_cells.csv").read_bytes() == before["tc_cells.csv"]  # the old run's, not the new one's
+    assert (out / "label_report.json").read_bytes() == before["label_report.json"]
+
+
+def test_a_rename_that_fails_midway_puts_the_previous_outputs_back(tmp_path, monkeypatch):
+    import marstrav.cli as cli
+
+    out = tmp_path / "out"
+    bag, norm = write_route_bag(tmp_path / "user_bag"), write_normalizer(tmp_path / "n.json")
+    assert label(bag, out, normalizer=norm) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    real_replace, calls = os.replace, []
+
+    def third_placement_fails(src, dst):
+        calls.append(Path(src).name)
+        if Path(dst).parent == out and Path(src).name.startswith(".label_report.json.tmp"):
+            raise OSError(28, "No space left on device")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", third_placement_fails)
+    assert label(bag, out, "--config-override", "labels.weights.w3=0", normalizer=norm) == 2
+    monkeypatch.setattr(os, "replace", real_replace)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert any(c.startswith(".tc_cells.csv.tmp") for c in calls)  # it got as far as placing the first file

@@ -27,7 +27,6 @@ import argparse
 import dataclasses
 import json
 import sys
-from contextlib import ExitStack
 from pathlib import Path
 
 from marstrav.errors import InputError
@@ -43,12 +42,13 @@ def _compose(overrides: list[str]):
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from marstrav.config import compose
+    from marstrav.config import CONF_DIR, compose
 
     try:
         return compose(overrides)
     except (HydraException, OmegaConfBaseException) as err:
-        raise InputError("--config-override", _one_line(err)) from None
+        # blame the overrides only when there are some
+        raise InputError("--config-override" if overrides else CONF_DIR, _one_line(err)) from None
 
 
 def _one_line(err: BaseException) -> str:
@@ -141,18 +141,50 @@ def _normalizer(args, cfg, cells):
 
 
 def _write_outputs(out_dir: Path, writers: dict) -> None:
-    """All files or none: each goes to a temporary name and all are renamed at the end."""
-    from marstrav.io.files import atomic_path
+    """All files or none: each is written to a temporary name, then all are renamed; a
+    rename that fails puts back what was there before."""
+    import os
 
+    tmps = {name: out_dir / f".{name}.tmp{os.getpid()}{Path(name).suffix}" for name in writers}
+    backups = {name: out_dir / f".{name}.bak{os.getpid()}" for name in writers}
     try:
-        with ExitStack() as stack:
-            for name, write in writers.items():
-                write(stack.enter_context(atomic_path(out_dir / name)))
+        out_dir.mkdir(parents=True, exist_ok=True)
+        for name, write in writers.items():
+            write(tmps[name])
+        for name in writers:
+            if (out_dir / name).is_dir():
+                raise InputError(out_dir / name, "is a directory, so the output of that name cannot be written")
+        _swap_in(out_dir, tmps, backups)
     except OSError as err:
         raise InputError(out_dir, f"cannot write the outputs: {_one_line(err)}") from None
+    finally:
+        for tmp in (*tmps.values(), *backups.values()):
+            tmp.unlink(missing_ok=True)
+
+
+def _swap_in(out_dir: Path, tmps: dict, backups: dict) -> None:
+    import os
+
+    moved_aside, placed = [], []
+    try:
+        for name in tmps:
+            if (out_dir / name).exists():
+                os.replace(out_dir / name, backups[name])
+                moved_aside.append(name)
+        for name, tmp in tmps.items():
+            os.replace(tmp, out_dir / name)
+            placed.append(name)
+    except OSError:
+        for name in placed:
+            (out_dir / name).unlink(missing_ok=True)
+        for name in moved_aside:
+            os.replace(backups[name], out_dir / name)
+        raise
 
 
 def _label_outputs(args, labels, tc, poses, normalizer, normalizer_source, topics, config) -> dict:
+    import numpy as np
+
     from marstrav.labels.from_bag import tc_cells_csv
     from marstrav.labels.maps import save_label_map_png
 
@@ -166,10 +198,12 @@ def _label_outputs(args, labels, tc, poses, normalizer, normalizer_source, topic
         "report": labels.report,
     }
     title = f"{args.bag.name}: {len(cells)} cells, tc normalised ({normalizer_source})"
+    path_xy = poses.position[:, :2]
+    path_xy = path_xy[np.isfinite(path_xy).all(axis=1)]  # the labels skip non-finite poses; so does the figure
     return {
         "tc_cells.csv": lambda tmp: tmp.write_text(tc_cells_csv(cells, tc)),
         "tc_map.png": lambda tmp: save_label_map_png(
-            tmp, cells.x_m, cells.y_m, tc, cells.cell_size_m, poses.position[:, :2], title, "tc (normalised)"
+            tmp, cells.x_m, cells.y_m, tc, cells.cell_size_m, path_xy, title, "tc (normalised)"
         ),
         "label_report.json": lambda tmp: tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n"),
     }

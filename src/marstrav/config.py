@@ -21,7 +21,8 @@ from omegaconf import DictConfig
 from marstrav.errors import InputError
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-CONF_DIR = REPO_ROOT / "conf"
+# The package's conf/: a link to the checkout's conf/ in a checkout, a copy in an install.
+CONF_DIR = Path(__file__).resolve().parent / "conf"
 CONFIG_NAME = "config"
 
 log = logging.getLogger("marstrav")

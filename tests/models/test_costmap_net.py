@@ -8,12 +8,13 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 
+import marstrav.config
 from marstrav.models.costmap_net import CostmapNet
 from marstrav.models.loss import CostmapLoss
 
 torch.set_num_threads(2)
 
-CONF_DIR = "/work/main/conf"
+CONF_DIR = str(marstrav.config.CONF_DIR)
 # 6.4 m x 6.4 m at 0.1 m: a 64 x 64 grid, small enough for CPU tests.
 SMALL_GRID = ["bev.x_min_m=0.0", "bev.x_max_m=6.4", "bev.y_min_m=-3.2", "bev.y_max_m=3.2", "bev.cell_size_m=0.1"]
 TINY_ENCODER = [
