@@ -260,6 +260,9 @@ labels:
   diff_across_cells: false
   domain: spatial
   min_samples: 2
+  max_abs_accel_mps2: 160.0
+  max_abs_gyro_radps: 35.0
+  max_pose_gap_s: 0.5
   normalize:
     percentiles:
     - 1.0

@@ -71,19 +71,26 @@ def _odometry(moving=True):
     return stamps, np.column_stack([x, np.full(len(x), Y_M), np.zeros(len(x))])
 
 
-def _write_odometry(bag, moving=True, nan_poses=()):
+def _write_odometry(bag, moving=True, nan_poses=(), missing_poses=()):
     for k, (stamp, position) in enumerate(zip(*_odometry(moving))):
+        if k in missing_poses:
+            continue
         position = np.full(3, np.nan) if k in nan_poses else position
         bag.write_odometry(ODOM_TOPIC, int(stamp), "world", "rover_base", position, (0.0, 0.0, 0.0, 1.0))
 
 
-def write_route_bag(path, with_imu=True, moving=True, nan_poses=()):
+def write_route_bag(path, with_imu=True, moving=True, nan_poses=(), missing_poses=(), extra_imu=()):
+    """extra_imu: (stamp offset after sample k in ns, k, accel, gyro) samples added in time order."""
     with BagWriter(path) as bag:
         bag.write_tf_static([("rover_base", "rover_imu", (0.1, 0.0, 0.2), (0.0, 0.0, 0.0, 1.0))])
         if with_imu:
             stamps, accel, gyro = _imu_signals()
-            bag.write_imu_batch(IMU_TOPIC, stamps, "rover_imu", accel, gyro)
-        _write_odometry(bag, moving, nan_poses)
+            for offset_ns, k, a, w in extra_imu:
+                stamps = np.append(stamps, stamps[k] + offset_ns)
+                accel, gyro = np.vstack([accel, a]), np.vstack([gyro, w])
+            order = np.argsort(stamps, kind="stable")
+            bag.write_imu_batch(IMU_TOPIC, stamps[order], "rover_imu", accel[order], gyro[order])
+        _write_odometry(bag, moving, nan_poses, missing_poses)
     return path
 
 
@@ -216,6 +223,66 @@ def test_nan_and_out_of_order_samples_are_counted_and_skipped(tmp_path, capsys):
     report = json.loads((dirty / "label_report.json").read_text())["report"]
     assert (report["n_imu_samples"], report["n_nonfinite"], report["n_out_of_order"]) == (16, 2, 2)
     assert report["n_samples_used"] == 12
+
+
+def test_impossible_imu_readings_are_counted_and_left_out(tmp_path, capsys):
+    # A finite 1e300 (which made tc_raw inf) and a flipped exponent bit (3.5 -> 230,471 m/s^2),
+    # 50 ms after samples 2 and 6: used, they would change cells 0 and 1.
+    extra = [(50_000_000, 2, (1e300, 0.0, 0.0), (0.0, 0.0, 0.0)), (50_000_000, 6, (0.0, 0.0, 230_471.0), (0.0, 0.0, 0.0)),
+             (70_000_000, 6, (0.0, 0.0, 3.0), (0.0, 40.0, 0.0))]  # 40 rad/s: beyond 2000 deg/s
+    norm = write_normalizer(tmp_path / "norm.json")
+    out = tmp_path / "out"
+    assert label(write_route_bag(tmp_path / "spiky", extra_imu=extra), out, normalizer=norm) == 0
+    assert "implausible 3" in capsys.readouterr().out
+    assert [float(c["tc_raw"]) for c in read_cells(out)] == pytest.approx(EXPECTED_TC_RAW, rel=1e-9)
+    report = json.loads((out / "label_report.json").read_text())["report"]
+    assert (report["n_imu_samples"], report["n_implausible"], report["n_samples_used"]) == (15, 3, 12)
+
+
+def test_with_the_limits_off_the_impossible_reading_reaches_the_label(tmp_path):
+    extra = [(50_000_000, 2, (1e300, 0.0, 0.0), (0.0, 0.0, 0.0))]
+    out = tmp_path / "out"
+    assert label(write_route_bag(tmp_path / "spiky", extra_imu=extra), out, "--config-override",
+                 "labels.max_abs_accel_mps2=null", normalizer=write_normalizer(tmp_path / "norm.json")) == 0
+    assert float(read_cells(out)[0]["tc_raw"]) > 1e300
+
+
+def test_imu_samples_in_a_long_odometry_gap_get_no_label(tmp_path, caplog):
+    # The poses at 0.185-0.658 s missing: those at 0.142 and 0.701 s are 0.559 s apart,
+    # longer than max_pose_gap_s 0.5. IMU samples 2-7 (0.2-0.7 s) lie inside; cell 1
+    # (samples 4-7) is gone, cell 0 keeps samples 0-1 (one pair: TC 3.2 as before) and
+    # cell 2 all of 8-11 (5 + 2/3 as before).
+    bag = write_route_bag(tmp_path / "gappy", missing_poses=range(7, 19))
+    norm = write_normalizer(tmp_path / "norm.json")
+    out = tmp_path / "out"
+    assert label(bag, out, normalizer=norm) == 0
+    assert f"{bag}: 1 odometry gaps longer than 0.50 s (longest 0.56 s); 6 IMU samples in them get no label" in caplog.text
+    cells = read_cells(out)
+    assert [float(c["x"]) for c in cells] == pytest.approx([0.1, 0.5])
+    assert [float(c["tc_raw"]) for c in cells] == pytest.approx([3.2, 5.0 + 2.0 / 3.0], rel=1e-9)
+    assert [int(c["n_samples"]) for c in cells] == [2, 4]
+    report = json.loads((out / "label_report.json").read_text())["report"]
+    assert (report["n_in_pose_gaps"], report["n_pose_gaps"]) == (6, 1)
+    assert report["longest_pose_gap_s"] == pytest.approx(0.559, abs=1e-9)
+    # Without the limit the straight line across the gap fills cell 1 in (here it is
+    # right: the rover did drive straight at constant speed).
+    bridged = tmp_path / "bridged"
+    assert label(bag, bridged, "--config-override", "labels.max_pose_gap_s=null", normalizer=norm) == 0
+    assert [float(c["tc_raw"]) for c in read_cells(bridged)] == pytest.approx(EXPECTED_TC_RAW, rel=1e-9)
+
+
+@pytest.mark.parametrize(("override", "expected"), [
+    ("labels.diff_across_cells=no", "labels.diff_across_cells must be true or false, got 'no'"),
+    ("labels.include_gravity=maybe", "labels.include_gravity must be true or false, got 'maybe'"),
+    ("labels.cell_size_m=abc", "labels.cell_size_m must be a number, got 'abc'"),
+    ("labels.weights.w2=heavy", "labels.weights must be numbers, got"),
+    ("labels.max_pose_gap_s=-1", "labels.max_pose_gap_s must be a number > 0 or null, got -1"),
+])
+def test_a_config_value_of_the_wrong_type_is_a_one_line_error_naming_the_key(tmp_path, capsys, override, expected):
+    out = tmp_path / "out"
+    assert label(write_route_bag(tmp_path / "user_bag"), out, "--config-override", override) == 2
+    assert one_line_error(capsys).startswith(f"error: conf/labels: {expected}")
+    _assert_nothing_written(out)
 
 
 def _assert_nothing_written(out):

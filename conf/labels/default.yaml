@@ -10,6 +10,15 @@ gravity_world_mps2: [0.0, 0.0, -3.72076]
 diff_across_cells: false  # differences only between consecutive samples inside a cell
 domain: spatial           # spatial (the paper) | time (da/dt, time-mean |w|: comparison only)
 min_samples: 2            # a cell needs >= 2 samples (and one difference) to be labelled
+# Readings no IMU can make are dropped and counted (n_implausible), per axis; null: no
+# limit. 16 g and 2000 deg/s, the widest MEMS full-scale ranges (the default data peak
+# at 94.6 m/s^2 and 2.8 rad/s): a flipped bit or a corrupt message, not terrain.
+max_abs_accel_mps2: 160.0
+max_abs_gyro_radps: 35.0
+# IMU samples between two poses further apart than this get no position and no label
+# (n_in_pose_gaps, with a warning): a straight line across an odometry dropout would
+# invent the cells it crosses. KISS-ICP poses come at 10 Hz (longest gap seen 0.14 s).
+max_pose_gap_s: 0.5
 
 normalize:
   percentiles: [1.0, 99.0]  # min-max between these percentiles of training-route cells, clipped

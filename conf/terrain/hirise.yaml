@@ -18,4 +18,7 @@ crop_size_m: ${world.extent_m}
 resolution_m: ${world.resolution_m}
 max_hole_m2: 25.0
 max_nodata_fraction: 0.5
+# Elevations outside this range (m, against the areoid) are nodata: Mars spans -8.2 km
+# (Hellas) to +21.2 km (Olympus Mons), so a 1e20 m spike is a bad value, not relief.
+elevation_range_m: [-9000.0, 22000.0]
 rocks: null

@@ -12,7 +12,9 @@ from __future__ import annotations
 import argparse
 import functools
 import logging
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Callable
 
@@ -28,18 +30,50 @@ CONFIG_NAME = "config"
 log = logging.getLogger("marstrav")
 
 
+class Interrupted(KeyboardInterrupt):
+    """SIGTERM delivered to a stage, raised where the stage is, as Ctrl-C is.
+
+    Python's default SIGTERM ends the process on the spot: joblib's worker processes
+    live on, orphaned, writing bags nobody records, and the MLflow run stays RUNNING.
+    Unwinding instead lets every ``with`` block close (joblib stops its workers,
+    `tracking.stage_run` ends the run KILLED).
+    """
+
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+def _raise_interrupted(signum, _frame) -> None:
+    raise Interrupted(signum)
+
+
+@functools.lru_cache(maxsize=1)
+def _once_per_process() -> None:
+    # Set once, in the main thread: later stages in the same process keep it.
+    signal.signal(signal.SIGTERM, _raise_interrupted)
+
+
 def stage_main(task: Callable[[DictConfig], object]) -> Callable[[], None]:
     """Decorate a stage's ``main(cfg)``: Hydra app over `conf/`, bad input as one line.
 
     An :class:`InputError` ends the process with exit code 2 and one line on stderr
-    naming the file and the cause, instead of a traceback.
+    naming the file and the cause, instead of a traceback. SIGTERM and Ctrl-C unwind
+    the stage (`Interrupted`) and end it with one line and exit code 128 + the signal.
     """
     import hydra
 
     @functools.wraps(task)
     def guarded(cfg: DictConfig) -> object:
+        if threading.current_thread() is threading.main_thread():
+            _once_per_process()
         try:
             return task(cfg)
+        except KeyboardInterrupt as err:
+            signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
+            print(f"error: stopped by {signal.Signals(signum).name}; run the stage again to resume",
+                  file=sys.stderr)
+            sys.exit(128 + int(signum))
         except Exception as err:  # noqa: BLE001 - only InputError (maybe wrapped) is ours
             cause = err if isinstance(err, InputError) else err.__cause__
             if not isinstance(cause, InputError):  # e.g. raised inside hydra's instantiate

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pickle
 from pathlib import Path
 
 
@@ -17,3 +18,17 @@ class InputError(Exception):
         # (source, cause), not the joined message: a worker process's error must reach
         # the stage intact (joblib pickles it), else its one line is lost
         return type(self), (self.source, self.cause)
+
+
+def unreadable_file_cause(error: BaseException) -> str:
+    """One clause for a file torch or safetensors could not read, without torch's advice.
+
+    torch's weights_only refusal suggests ``weights_only=False``, i.e. running the
+    file's pickled code; never pass that on.
+    """
+    text = str(error).strip().splitlines()[0] if str(error).strip() else ""
+    if isinstance(error, pickle.UnpicklingError) or "weights_only" in str(error) or "Weights only" in str(error):
+        return "not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)"
+    if "central directory" in text or "zip archive" in text:
+        return "truncated or corrupt (its zip directory is missing)"
+    return f"{type(error).__name__}: {text}"[:200]

@@ -83,7 +83,8 @@ def stage_run(cfg: DictConfig, stage: str, params: DictConfig | dict | None = No
     """Open an MLflow run tagged with the git commit and the stage name.
 
     `params` (a config subtree) is logged flattened; the whole composed config goes in
-    as the `config.yaml` artifact so a run can be reproduced from the UI.
+    as the `config.yaml` artifact so a run can be reproduced from the UI. The run ends
+    FINISHED, FAILED on an error, or KILLED on Ctrl-C or SIGTERM (`config.Interrupted`).
     """
     import mlflow
 
@@ -95,7 +96,11 @@ def stage_run(cfg: DictConfig, stage: str, params: DictConfig | dict | None = No
     all_tags.update(tags or {})
     with mlflow.start_run(experiment_id=_experiment_id(cfg.tracking),
                           run_name=run_name or stage, tags=all_tags) as run:
-        if params is not None:
-            mlflow.log_params(flatten(params))
-        mlflow.log_text(OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
-        yield run
+        try:
+            if params is not None:
+                mlflow.log_params(flatten(params))
+            mlflow.log_text(OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
+            yield run
+        except KeyboardInterrupt:
+            mlflow.end_run(status="KILLED")
+            raise

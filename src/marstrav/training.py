@@ -19,6 +19,7 @@ import json
 import logging
 import math
 import shutil
+import zipfile
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -37,7 +38,7 @@ from torch.optim.swa_utils import get_ema_multi_avg_fn
 
 from marstrav.data.datamodule import CostmapBatch, CostmapDataModule, collate_frames
 from marstrav.data.shards import read_index
-from marstrav.errors import InputError
+from marstrav.errors import InputError, unreadable_file_cause
 from marstrav.io.files import atomic_path, write_json
 from marstrav.models.costmap_net import CostmapNet
 from marstrav.tracking import flatten, git_commit
@@ -216,7 +217,11 @@ def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> Co
     path = Path(checkpoint_path)
     if not path.is_file():
         raise InputError(path, "checkpoint does not exist")
-    checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # truncated, foreign or not tensors: one line, no torch advice
+        raise InputError(path, f"cannot read the checkpoint: {unreadable_file_cause(error)}; "
+                         "retrain it (dvc repro train@<variant>)") from None
     key = None if network.image_encoder is None else network.image_encoder.cache_key()
     restore_frozen_encoder(checkpoint, network, key)
     prefix = "network."
@@ -480,17 +485,32 @@ def _run_fingerprint(cfg: DictConfig, datamodule: CostmapDataModule) -> str:
     return hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()
 
 
+def _read_run_state_file(path: Path) -> dict:
+    """run.json, or {} (start afresh) when it is unreadable: it only says what to resume."""
+    try:
+        state = json.loads(path.read_text())
+    except (OSError, ValueError):
+        log.warning("%s: unreadable; not resuming from it", path)
+        return {}
+    return state if isinstance(state, dict) else {}
+
+
 def _resume_point(checkpoint_dir: Path, fingerprint: str) -> tuple[str | None, str | None]:
     """(last.ckpt, MLflow run id) when the checkpoints there match this run, else fresh."""
     last = checkpoint_dir / "last.ckpt"
     state_file = checkpoint_dir / RUN_STATE
     if last.is_file() and state_file.is_file():
-        state = json.loads(state_file.read_text())
+        state = _read_run_state_file(state_file)
         if state.get("fingerprint") == fingerprint:
-            log.info("resuming from %s", last)
-            return str(last), state.get("mlflow_run_id")
+            # Lightning writes checkpoints atomically, but a disk or a copy can still cut
+            # one short: resuming from it would fail on every rerun. Training is
+            # deterministic, so starting afresh gives the same weights.
+            if zipfile.is_zipfile(last):
+                log.info("resuming from %s", last)
+                return str(last), state.get("mlflow_run_id")
+            log.warning("%s: truncated or corrupt (no zip directory); starting afresh", last)
     if checkpoint_dir.exists() and rank_zero_only.rank == 0:
-        log.warning("%s holds no checkpoint of this config and dataset: starting afresh", checkpoint_dir)
+        log.warning("%s holds no usable checkpoint of this config and dataset: starting afresh", checkpoint_dir)
         shutil.rmtree(checkpoint_dir)
     return None, None
 

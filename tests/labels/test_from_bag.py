@@ -165,3 +165,16 @@ def test_csv_has_the_promised_columns_and_one_row_per_cell(tmp_path):
         "0.300000,0.100000,3,0.5,4",
         "0.500000,0.100000,3,1,4",
     ]
+
+
+def test_stamps_inside_a_long_pose_gap_are_marked():
+    from marstrav.labels.from_bag import in_pose_gaps
+
+    poses = _poses([0.0, 0.1, 0.2, 1.0, 1.1, 2.5], np.zeros((6, 3)))
+    at = T0_NS + np.round(np.array([0.05, 0.2, 0.5, 1.0, 1.05, 1.2, 2.5, 3.0]) * S).astype(np.int64)
+    inside, gaps = in_pose_gaps(poses, at, 0.5)
+    # Gaps 0.2-1.0 s (0.8) and 1.1-2.5 s (1.4) are long; the poses' own stamps are not inside.
+    assert inside.tolist() == [False, False, True, False, False, True, False, False]
+    assert gaps == pytest.approx([0.8, 1.4])
+    assert not in_pose_gaps(poses, at, None)[0].any()
+    assert in_pose_gaps(poses, at, 1.0)[0].tolist() == [False] * 5 + [True, False, False]

@@ -107,7 +107,7 @@ def _cells(ix, iy, tc) -> CellCosts:
     return CellCosts(
         ix=np.array(ix), iy=np.array(iy), x_m=ones, y_m=ones, tc_raw=np.array(tc, float), accel_rms_mps2=ones,
         angular_radps=ones, jerk_rms=ones, n_samples=np.full(n, 4), n_pairs=np.full(n, 3),
-        counts=SampleCounts(4 * n, 0, 0, 0, 0, 4 * n), cell_size_m=0.2, domain="spatial",
+        counts=SampleCounts(4 * n, 0, 0, 0, 0, 0, 4 * n), cell_size_m=0.2, domain="spatial",
     )
 
 

@@ -286,3 +286,37 @@ def test_default_yaml_builds_the_paper_config():
     )
     with pytest.raises(ValueError, match="unknown labels config keys"):
         TCConfig.from_mapping({**cfg, "cell_size": 0.2})
+
+
+def test_readings_beyond_the_imu_limits_are_counted_and_dropped():
+    t, p, a, w = _random_stream(300, seed=4)
+    bad_a, bad_w = a.copy(), w.copy()
+    bad_a[30, 0] = 1e300  # finite: made tc_raw inf
+    bad_a[50, 2] = 230_471.0  # 3.5 m/s^2 with a flipped exponent bit
+    bad_w[70, 1] = -36.0  # beyond 2000 deg/s = 34.9 rad/s
+    bad_a[90, 1] = np.nan  # non-finite is counted apart
+    out = cell_costs(t, p, bad_a, bad_w)
+    assert (out.counts.n_nonfinite, out.counts.n_implausible, out.counts.n_out_of_order) == (1, 3, 0)
+    keep = np.setdiff1d(np.arange(300), [30, 50, 70, 90])
+    np.testing.assert_array_equal(out.tc_raw, cell_costs(t[keep], p[keep], a[keep], w[keep]).tc_raw)
+    # At the limit is still a reading; no limit lets everything finite through.
+    at_limit = a.copy()
+    at_limit[30, 0] = 160.0
+    assert cell_costs(t, p, at_limit, w).counts.n_implausible == 0
+    unlimited = cell_costs(t, p, bad_a, bad_w, TCConfig(max_abs_accel_mps2=None, max_abs_gyro_radps=None))
+    assert unlimited.counts.n_implausible == 0 and not np.isfinite(unlimited.tc_raw).all()
+
+
+@pytest.mark.parametrize(("field", "value", "message"), [
+    ("include_gravity", "maybe", "labels.include_gravity must be true or false, got 'maybe'"),
+    ("diff_across_cells", "no", "labels.diff_across_cells must be true or false, got 'no'"),
+    ("diff_across_cells", 1, "labels.diff_across_cells must be true or false, got 1"),
+    ("cell_size_m", "abc", "labels.cell_size_m must be a number, got 'abc'"),
+    ("eps_m", True, "labels.eps_m must be a number, got True"),
+    ("min_samples", 2.5, "labels.min_samples must be a whole number, got 2.5"),
+    ("max_abs_accel_mps2", 0.0, "labels.max_abs_accel_mps2 must be a number > 0 or null, got 0.0"),
+])
+def test_config_values_of_the_wrong_type_name_the_key(field, value, message):
+    with pytest.raises(ValueError) as err:
+        TCConfig.from_mapping({field: value})
+    assert str(err.value) == message

@@ -9,7 +9,8 @@ import pytest
 import torch
 from transformers import DINOv3ViTConfig, DINOv3ViTModel
 
-from marstrav.models.image_encoder import IMAGENET_MEAN, IMAGENET_STD, DinoV3ImageEncoder
+from marstrav.errors import InputError
+from marstrav.models.image_encoder import IMAGENET_MEAN, IMAGENET_STD, DinoV3ImageEncoder, WeightsError
 
 torch.set_num_threads(2)
 
@@ -134,6 +135,38 @@ def test_unreadable_file_is_refused(tmp_path):
     junk.write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="junk.pth"):
         DinoV3ImageEncoder(weights_path=junk, **TINY)
+
+
+@pytest.mark.parametrize(("name", "damage", "cause"), [
+    ("random.pth", lambda p, good: p.write_bytes(bytes(range(256)) * 8),
+     "cannot read DINOv3 weights: not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)"),
+    ("cut.pth", lambda p, good: p.write_bytes(good[: len(good) // 2]),
+     "cannot read DINOv3 weights: truncated or corrupt (its zip directory is missing)"),
+    ("objects.pth", lambda p, good: torch.save({"callable": print}, p),
+     "cannot read DINOv3 weights: not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)"),
+    ("missing.pth", None, "DINOv3 weights not found: the path does not exist"),
+])
+def test_bad_weights_are_one_line_input_errors_without_torchs_advice(tmp_path, name, damage, cause):
+    good_file = tmp_path / "good.pth"
+    torch.save(to_official_layout(tiny_reference()), good_file)
+    bad = tmp_path / name
+    if damage is not None:
+        damage(bad, good_file.read_bytes())
+    with pytest.raises(WeightsError) as error:
+        DinoV3ImageEncoder(weights_path=bad, **TINY)
+    assert isinstance(error.value, InputError)
+    assert str(error.value) == f"{bad}: {cause}"
+    assert "weights_only" not in str(error.value)
+
+
+def test_a_cut_safetensors_file_in_a_folder_names_the_file(tmp_path):
+    tiny_reference().save_pretrained(tmp_path)
+    weights = tmp_path / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:100])
+    with pytest.raises(WeightsError) as error:
+        DinoV3ImageEncoder(weights_path=tmp_path, **TINY)
+    assert str(error.value).startswith(f"{weights}: cannot read DINOv3 weights: ")
+    assert "\n" not in str(error.value)
 
 
 def test_random_init_is_seeded_loud_and_leaves_global_rng_alone(caplog, image):

@@ -149,3 +149,107 @@ def test_a_corrupt_terrain_is_a_one_line_error(tmp_path, collected):
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1].startswith(f"error: {root}/data/terrain/rocky/dtm.tif: ")
     assert not (root / "data" / "bags" / "rocky" / "manifest.json").exists()
+
+
+def test_a_bad_sensor_value_is_one_line_before_anything_is_written(tmp_path, collected):
+    import shutil
+
+    root = tmp_path / "p"
+    shutil.copytree(collected[0].parent.parent / "terrain", root / "data" / "terrain")
+    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines/simulate.py"), "experiment=smoke", "only=rocky",
+                             "sensors.lidar.points_per_s=abc", *_paths(root)], cwd=tmp_path, capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert result.stderr.strip().splitlines()[-1] == "error: sensors.lidar.points_per_s must be a number, got 'abc'"
+    assert not (root / "data" / "bags").exists()  # not even routes.json
+
+
+def _descendants(pid: int) -> set[int]:
+    """Child processes of pid, recursively, from /proc (what joblib's workers are)."""
+    found, todo = set(), [pid]
+    while todo:
+        for children in Path(f"/proc/{todo.pop()}/task").glob("*/children"):
+            try:
+                kids = {int(k) for k in children.read_text().split()}
+            except OSError:  # the task ended meanwhile
+                continue
+            todo += sorted(kids - found)
+            found |= kids
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_sigterm_stops_every_worker_and_the_rerun_gives_the_same_bags(tmp_path, collected):
+    """Acceptance 3 of the faults issue: SIGTERM to simulate with 2 jobs, then a rerun."""
+    import shutil
+    import signal
+    import time
+
+    import mlflow
+
+    root = tmp_path / "p"
+    shutil.copytree(collected[0].parent.parent / "terrain", root / "data" / "terrain")
+    bags = root / "data" / "bags" / "rocky"
+    argv = [sys.executable, str(REPO_ROOT / "pipelines/simulate.py"), "experiment=smoke", "only=rocky",
+            "collect.n_jobs=2", *SMALL_ROUTES, *_paths(root)]
+    stage = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while not list(bags.glob(".*.partial-*")) and time.monotonic() < deadline and stage.poll() is None:
+        time.sleep(0.05)  # until a worker is writing a bag
+    assert stage.poll() is None, "the stage ended before a bag was begun"
+    time.sleep(1.0)
+    workers = _descendants(stage.pid)
+    assert workers, "no worker processes seen"
+    stage.send_signal(signal.SIGTERM)
+    stderr = stage.communicate(timeout=60)[1]
+    assert stage.returncode == 128 + signal.SIGTERM, stderr[-2000:]
+    assert stderr.strip().splitlines()[-1] == "error: stopped by SIGTERM; run the stage again to resume"
+    time.sleep(10)
+    assert [pid for pid in workers if _alive(pid)] == []
+    assert list(bags.glob(".*.partial-*")) == []
+
+    mlflow.set_tracking_uri(f"sqlite:///{root}/mlflow.db")
+    (run,) = mlflow.search_runs(search_all_experiments=True, output_format="list")
+    assert run.info.status == "KILLED"
+
+    _run("simulate.py", argv[2:], tmp_path)
+    assert list(bags.glob(".*.partial-*")) == []
+    expected = {p.relative_to(collected[0]): p.read_bytes() for p in sorted(collected[0].rglob("*")) if p.is_file()}
+    got = {p.relative_to(bags): p.read_bytes() for p in sorted(bags.rglob("*")) if p.is_file()}
+    assert got.keys() == expected.keys()
+    assert [str(name) for name in expected if got[name] != expected[name]] == []
+
+
+def test_a_full_disk_while_driving_is_one_line_and_leaves_no_partial_bag(tmp_path, collected, monkeypatch):
+    import errno
+    import os
+    import shutil
+
+    from marstrav.errors import InputError
+    from marstrav.sim import stage
+
+    root = tmp_path / "p"
+    shutil.copytree(collected[0].parent.parent / "terrain", root / "data" / "terrain")
+    bags = root / "data" / "bags" / "rocky"
+
+    def drive_until_the_disk_fills(*args):
+        bag = Path(args[-1])
+        partial = bag.parent / f".{bag.name}.partial-x"
+        partial.mkdir(parents=True)
+        (partial / "half.mcap").write_bytes(b"\0" * 1000)
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(partial / "half.mcap"))
+
+    monkeypatch.setattr(stage, "_drive_one", drive_until_the_disk_fills)
+    cfg = compose(["experiment=smoke", "only=rocky", "collect.n_jobs=1", *SMALL_ROUTES, *_paths(root)])
+    with pytest.raises(InputError) as error:
+        stage.collect_terrain(cfg, "rocky")
+    assert str(error.value).endswith("half.mcap: cannot write the bags: No space left on device")
+    assert list(bags.glob(".*.partial-*")) == []
+    assert not (bags / "manifest.json").exists()

@@ -128,3 +128,28 @@ def test_a_broken_bag_in_a_worker_is_one_line_naming_it(staged, tmp_path):
              if line.strip() and "bag/s" not in line]  # but the progress bar
     assert len(lines) == 1 and lines[0].startswith("error: ") and bag in lines[0], result.stderr[-2000:]
     assert "Traceback" not in result.stderr
+
+
+def test_a_failed_odometry_run_leaves_the_previous_outputs_as_they_were(staged, tmp_path):
+    import shutil
+
+    bags, odometry = tmp_path / "bags", tmp_path / "odometry"
+    shutil.copytree(staged / "data/bags", bags)
+    shutil.copytree(staged / "data/odometry", odometry)
+    before = {p.relative_to(odometry): p.read_bytes() for p in sorted(odometry.rglob("*")) if p.is_file()}
+    manifest = json.loads((bags / "rocky/manifest.json").read_text())
+    last = [s["bag"] for s in manifest["segments"] if s["status"] == "ok"][-1]  # the others finish first
+    for f in (bags / "rocky" / last).glob("*.mcap"):
+        f.write_bytes(f.read_bytes()[:200])
+    args = [*_overrides(staged), f"paths.bags={bags}", f"paths.odometry={odometry}",
+            f"paths.reports={tmp_path}/reports", "collect.n_jobs=2"]
+    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / "odometry.py"), *args],
+                            cwd=staged, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 2, result.stderr[-2000:]
+    # One error line; the workers stopped mid-bag may add multiprocessing's note on leaked semaphores.
+    errors = [line for line in result.stderr.replace("\r", "\n").splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and last in errors[0] and "Traceback" not in result.stderr, result.stderr[-2000:]
+    after = {p.relative_to(odometry): p.read_bytes() for p in sorted(odometry.rglob("*")) if p.is_file()}
+    assert after == before
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging folder left
+    assert not (tmp_path / "reports" / "odometry.json").exists()

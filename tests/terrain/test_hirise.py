@@ -106,6 +106,18 @@ def test_small_holes_are_filled_and_texture_is_read(tmp_path, hirise_dtm):
     assert product.texture_rgb.shape == (160, 160, 3) and product.texture_rgb.std() > 10
 
 
+def test_an_impossible_elevation_spike_is_nodata_not_relief(tmp_path, hirise_dtm, caplog):
+    # One 1e20 m cell (it gave "RMS slope 90 deg") in the crop's centre: taken as a hole
+    # and filled from its neighbours, like any small nodata region.
+    elevation = _ramp()
+    elevation[60, 50] = 1e20
+    product = _hirise(tmp_path, hirise_dtm(tmp_path / f"{JEZERO}.IMG", elevation)).build()
+    clean = _hirise(tmp_path, hirise_dtm(tmp_path / "clean.IMG", _ramp())).build()
+    assert "1 elevations outside the plausible -9000 to 22000 m (e.g. 1e+20 m) taken as nodata" in caplog.text
+    assert np.isfinite(product.elevation_m).all()
+    assert float(np.abs(product.elevation_m - clean.elevation_m).max()) < 1.0  # a ramp of 0.5 m per 1 m cell
+
+
 def test_truncated_img(tmp_path, hirise_dtm):
     path = hirise_dtm(tmp_path / f"{JEZERO}.IMG", _ramp())
     path.write_bytes(path.read_bytes()[:-1000])
@@ -162,6 +174,8 @@ def test_bad_input_exits_with_one_line_and_leaves_nothing(tmp_path, hirise_dtm):
 
 class _RangeHandler(http.server.BaseHTTPRequestHandler):
     payload = b""
+    content_type = "application/octet-stream"
+    send_length = True  # False: no Content-Length, the body ends when the connection closes
 
     def do_GET(self):  # noqa: N802 (http.server's name)
         start = 0
@@ -169,7 +183,11 @@ class _RangeHandler(http.server.BaseHTTPRequestHandler):
             start = int(self.headers["Range"].split("=")[1].split("-")[0])
         body = self.payload[start:]
         self.send_response(206 if start else 200)
-        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Content-Type", self.content_type)
+        if self.send_length:
+            self.send_header("Content-Length", str(len(body)))
+        else:
+            self.close_connection = True
         self.end_headers()
         self.wfile.write(body)
 
@@ -184,6 +202,53 @@ def archive_server():
     thread.start()
     yield server
     server.shutdown()
+    _RangeHandler.content_type, _RangeHandler.send_length = "application/octet-stream", True
+
+
+def _product(tmp_path, hirise_dtm) -> bytes:
+    (tmp_path / "made").mkdir(exist_ok=True)
+    return hirise_dtm(tmp_path / "made" / f"{JEZERO}.IMG", _ramp()).read_bytes()
+
+
+def test_a_valid_product_passes_the_label_check_and_is_cached(tmp_path, archive_server, hirise_dtm):
+    _RangeHandler.payload = _product(tmp_path, hirise_dtm)
+    url = f"http://127.0.0.1:{archive_server.server_port}/{JEZERO}.IMG"
+    target = tmp_path / "cache" / f"{JEZERO}.IMG"
+    assert download(url, target, validate=read_pds3_label).read_bytes() == _RangeHandler.payload
+
+
+@pytest.mark.parametrize(("served", "cause"), [
+    ("html", "the archive answered with an HTML page, not the product (moved, or an error page?); nothing was cached"),
+    ("html_as_binary", "the download is not a valid product (no PDS3 label (no END line in the first MiB)); "
+                       "nothing was cached"),
+    ("cut_without_length", "the download is not a valid product (truncated: "),
+])
+def test_an_error_page_or_a_cut_file_is_never_cached(tmp_path, archive_server, hirise_dtm, served, cause):
+    product = _product(tmp_path, hirise_dtm)
+    if served == "html":
+        _RangeHandler.payload, _RangeHandler.content_type = b"<html><body>Not here</body></html>", "text/html"
+    elif served == "html_as_binary":
+        _RangeHandler.payload = b"<html><body>Not here</body></html>"
+    else:
+        _RangeHandler.payload, _RangeHandler.send_length = product[: len(product) * 2 // 3], False
+    url = f"http://127.0.0.1:{archive_server.server_port}/{JEZERO}.IMG"
+    cache = tmp_path / "cache"
+    for _ in range(2):  # the rerun meets the same fault, not "using cached"
+        with pytest.raises(InputError) as error:
+            download(url, cache / f"{JEZERO}.IMG", validate=read_pds3_label)
+        assert str(error.value).startswith(f"{url}: {cause}")
+        assert not cache.exists() or not list(cache.iterdir())
+
+
+def test_a_bad_file_already_in_the_cache_is_downloaded_again(tmp_path, archive_server, hirise_dtm, caplog):
+    _RangeHandler.payload = _product(tmp_path, hirise_dtm)
+    target = tmp_path / "cache" / f"{JEZERO}.IMG"
+    target.parent.mkdir()
+    target.write_bytes(b"<html>an error page an earlier version cached</html>")
+    url = f"http://127.0.0.1:{archive_server.server_port}/{JEZERO}.IMG"
+    assert download(url, target, validate=read_pds3_label).read_bytes() == _RangeHandler.payload
+    assert "cached file is not a valid product (no PDS3 label" in caplog.text
+    assert "plain HTTP" in caplog.text
 
 
 def test_download_resumes_and_verifies(tmp_path, archive_server):

@@ -140,11 +140,52 @@ def test_killed_run_resumes_to_the_same_weights_and_metrics(reference, synthetic
 def test_checkpoints_of_another_config_are_not_resumed(tmp_path):
     folder = tmp_path / "checkpoints"
     folder.mkdir()
-    (folder / "last.ckpt").write_bytes(b"weights")
+    torch.save({"state_dict": {}}, folder / "last.ckpt")
     (folder / "run.json").write_text(json.dumps({"fingerprint": "abc", "mlflow_run_id": "r1"}))
     assert _resume_point(folder, "abc") == (str(folder / "last.ckpt"), "r1")
     assert _resume_point(folder, "changed") == (None, None)
     assert not folder.exists()  # stale checkpoints are cleared, not mixed with new ones
+
+
+def test_a_truncated_last_checkpoint_or_bad_run_json_is_not_resumed(tmp_path, caplog):
+    folder = tmp_path / "checkpoints"
+    folder.mkdir()
+    torch.save({"state_dict": {"w": torch.zeros(1000)}}, folder / "last.ckpt")
+    cut = (folder / "last.ckpt").read_bytes()
+    (folder / "last.ckpt").write_bytes(cut[: len(cut) // 2])
+    (folder / "run.json").write_text(json.dumps({"fingerprint": "abc", "mlflow_run_id": "r1"}))
+    assert _resume_point(folder, "abc") == (None, None)
+    assert "last.ckpt: truncated or corrupt (no zip directory); starting afresh" in caplog.text
+    assert not folder.exists()
+    folder.mkdir()
+    torch.save({"state_dict": {}}, folder / "last.ckpt")
+    (folder / "run.json").write_text('{"fingerprint": "ab')  # cut short
+    assert _resume_point(folder, "abc") == (None, None)
+
+
+def test_a_run_whose_last_checkpoint_was_cut_short_retrains_to_the_same_result(reference, synthetic_dataset, tmp_path,
+                                                                               training_config):
+    root, _, metrics = reference
+    cfg = training_config(tmp_path, synthetic_dataset)
+    with pytest.raises(SimulatedCrash):
+        train_in(tmp_path, cfg, extra_callbacks=[CrashAt(3)])
+    last = tmp_path / "data/models/full/checkpoints/last.ckpt"
+    last.write_bytes(last.read_bytes()[: last.stat().st_size // 2])
+    assert train_in(tmp_path, cfg) == metrics and outputs(tmp_path) == outputs(root)
+    assert_same_weights(weights(root, name="best"), weights(tmp_path, name="best"))
+
+
+@pytest.mark.parametrize("damage", ["truncated", "foreign"])
+def test_an_unreadable_best_checkpoint_is_a_one_line_input_error(reference, tmp_path, damage):
+    root, cfg, _ = reference
+    best = (root / "data/models/full/checkpoints/best.ckpt").read_bytes()
+    broken = tmp_path / "best.ckpt"
+    broken.write_bytes(best[: len(best) // 3] if damage == "truncated" else b"\x80\x04not a checkpoint")
+    with pytest.raises(InputError) as error:
+        load_network_weights(instantiate(cfg.models.full), broken)
+    cause = {"truncated": "truncated or corrupt (its zip directory is missing)",
+             "foreign": "not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)"}
+    assert str(error.value) == f"{broken}: cannot read the checkpoint: {cause[damage]}; retrain it (dvc repro train@<variant>)"
 
 
 def test_fingerprint_ignores_when_to_validate_but_not_the_recipe(reference, synthetic_dataset, training_config):

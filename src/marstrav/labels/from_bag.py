@@ -11,8 +11,12 @@ What is dropped, and where it is counted (``BagLabels.report``):
 - IMU samples outside the pose time span (no extrapolation): ``n_outside_pose_span``,
   here; poses with non-finite values or a stamp not later than every earlier one:
   ``n_poses_dropped``, here.
-- Non-finite and out-of-order IMU samples, cells with too few samples: counted by
-  ``cell_costs`` (``n_nonfinite``, ``n_out_of_order``, ``n_cells_dropped``, ...).
+- IMU samples inside a gap between consecutive poses longer than ``max_pose_gap_s``
+  (an odometry dropout; no position is invented across it): ``n_in_pose_gaps``, with
+  ``n_pose_gaps`` and ``longest_pose_gap_s``, here, and a warning.
+- Non-finite, physically impossible and out-of-order IMU samples, cells with too few
+  samples: counted by ``cell_costs`` (``n_nonfinite``, ``n_implausible``,
+  ``n_out_of_order``, ``n_cells_dropped``, ...).
 
 A trajectory whose poses never get one cell size (0.2 m) away from the first one, in
 x-y, is an error ("rover never moved"): odometry jitter of a parked rover would
@@ -27,6 +31,7 @@ with the base (identity) and the report says so.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +44,7 @@ from marstrav.labels.tc import CellCosts, TCConfig, cell_costs, gravity_in_imu_f
 from marstrav.odometry.smoothing import positions_at
 
 _NS_PER_S = 1_000_000_000
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,21 @@ def distance_from_start_m(poses: PoseSeries) -> float:
     return float(np.sqrt((xy**2).sum(axis=1)).max())
 
 
+def in_pose_gaps(poses: PoseSeries, stamps_ns, max_gap_s: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Mask of stamps strictly inside a pose gap longer than max_gap_s, and the gaps (s)."""
+    stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+    if max_gap_s is None or len(poses.stamp_ns) < 2:
+        return np.zeros(len(stamps_ns), dtype=bool), np.zeros(0)
+    t = np.asarray(poses.stamp_ns, dtype=np.int64)
+    gap_s = np.diff(t) / _NS_PER_S
+    long_gaps = np.flatnonzero(gap_s > max_gap_s)
+    # Pose k at or before each stamp; the stamp is in gap k when k starts a long gap and
+    # the stamp is not on pose k itself.
+    k = np.searchsorted(t, stamps_ns, side="right") - 1
+    inside = np.isin(k, long_gaps) & (stamps_ns > t[np.clip(k, 0, len(t) - 1)])
+    return inside, gap_s[long_gaps]
+
+
 def _check_trajectory(bag, poses: PoseSeries, cell_size_m: float) -> None:
     if len(poses.stamp_ns) < 2:
         raise InputError(bag, f"trajectory has {len(poses.stamp_ns)} valid poses, need at least 2")
@@ -160,10 +181,17 @@ def imu_on_trajectory(bag, topics: Topics, labels_cfg, poses: PoseSeries,
     imu = read_imu(bag, topics.imu)
     if len(imu.stamp_ns) == 0:
         raise InputError(bag, f"no IMU samples on {topics.imu}")
-    inside = (imu.stamp_ns >= poses.stamp_ns[0]) & (imu.stamp_ns <= poses.stamp_ns[-1])
+    in_span = (imu.stamp_ns >= poses.stamp_ns[0]) & (imu.stamp_ns <= poses.stamp_ns[-1])
+    if not in_span.any():
+        raise InputError(bag, f"no IMU sample on {topics.imu} lies within the {len(poses.stamp_ns)} poses' time span")
+    in_gap, gaps_s = in_pose_gaps(poses, imu.stamp_ns, config.max_pose_gap_s)
+    inside = in_span & ~in_gap
+    if len(gaps_s):
+        log.warning("%s: %d odometry gaps longer than %.2f s (longest %.2f s); %d IMU samples in them get no label",
+                    bag, len(gaps_s), config.max_pose_gap_s, gaps_s.max(), int((in_span & in_gap).sum()))
     stamps_ns = imu.stamp_ns[inside]
     if len(stamps_ns) == 0:
-        raise InputError(bag, f"no IMU sample on {topics.imu} lies within the {len(poses.stamp_ns)} poses' time span")
+        raise InputError(bag, f"every IMU sample on {topics.imu} lies in an odometry gap longer than {config.max_pose_gap_s} s")
     gravity, gravity_source = None, "included (specific force as recorded)"
     if not config.include_gravity:
         rotation, extrinsic_source = base_to_imu_rotation(bag, topics, poses.child_frame_id, imu.frame_id)
@@ -174,7 +202,10 @@ def imu_on_trajectory(bag, topics: Topics, labels_cfg, poses: PoseSeries,
         gravity_source = f"removed, base->IMU rotation from {extrinsic_source}"
     report = {
         "n_imu_samples": int(len(imu.stamp_ns)),
-        "n_outside_pose_span": int((~inside).sum()),
+        "n_outside_pose_span": int((~in_span).sum()),
+        "n_in_pose_gaps": int((in_span & in_gap).sum()),
+        "n_pose_gaps": int(len(gaps_s)),
+        "longest_pose_gap_s": float(np.diff(poses.stamp_ns).max() / _NS_PER_S),
         "n_poses": int(len(poses.stamp_ns)),
         "n_poses_dropped": int(n_poses_dropped),
         "distance_from_start_m": distance_from_start_m(poses),
@@ -200,6 +231,7 @@ def label_samples(samples: ImuOnTrajectory, config: TCConfig, source: str | Path
     report = {
         **samples.report,
         "n_nonfinite": c.n_nonfinite,
+        "n_implausible": c.n_implausible,
         "n_out_of_order": c.n_out_of_order,
         "n_cells": len(cells),
         "n_cells_dropped": c.n_cells_dropped,
@@ -223,7 +255,8 @@ def label_cells_from_bag(bag, topics: Topics, labels_cfg: TCConfig | Mapping, po
     return label_bag(bag, topics, labels_cfg, poses).cells
 
 
-_DROPPED = ("n_outside_pose_span", "n_nonfinite", "n_out_of_order", "n_samples_in_dropped_cells")
+_DROPPED = ("n_outside_pose_span", "n_in_pose_gaps", "n_nonfinite", "n_implausible", "n_out_of_order",
+            "n_samples_in_dropped_cells")
 
 
 def _counts_line(report: dict) -> str:

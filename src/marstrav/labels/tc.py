@@ -28,8 +28,10 @@ Conventions where the paper is silent (each one a `TCConfig` field):
 - theta_cum of a cell where the rover did not move (sum Delta s = 0) is 0: its
   numerator is 0 too. (Its jerk is then Delta a / eps, as the formula says.)
 - Bad samples are counted and dropped, never used: first any non-finite value in stamp,
-  position, acceleration, rate or gravity; then every sample whose stamp is not later
-  than all earlier kept stamps (out of order; duplicates included).
+  position, acceleration, rate or gravity; then any acceleration or rate component
+  beyond what an IMU can measure (``max_abs_accel_mps2``, ``max_abs_gyro_radps``: a
+  flipped bit or a corrupt message, not terrain); then every sample whose stamp is not
+  later than all earlier kept stamps (out of order; duplicates included).
 - ``domain: time`` is the comparison variant for the speed-invariance study: jerk
   Delta a / Delta t and the angular term as the time mean of ||w||,
   sum ||w_i|| Delta t_i / sum Delta t_i, over the same pairs.
@@ -65,8 +67,17 @@ class TCConfig:
     min_samples: int = 2
     # Used only with include_gravity false, by gravity_in_imu_frame (Mars: 3.72076).
     gravity_world_mps2: tuple[float, float, float] = (0.0, 0.0, -3.72076)
+    # Physically possible readings, per axis (None: no limit): 16 g and 2000 deg/s, the
+    # widest full-scale ranges of MEMS IMUs. The default data peak at 94.6 m/s^2, 2.8 rad/s.
+    max_abs_accel_mps2: float | None = 160.0
+    max_abs_gyro_radps: float | None = 35.0
+    # IMU samples between two poses further apart than this get no position (None: no
+    # limit): a straight line across a long odometry dropout would invent the cells it
+    # crosses (from_bag.imu_on_trajectory). KISS-ICP at 10 Hz: 0.1 s; longest seen 0.14 s.
+    max_pose_gap_s: float | None = 0.5
 
     def __post_init__(self) -> None:
+        _check_types(self)
         if not self.cell_size_m > 0:
             raise ValueError(f"labels.cell_size_m must be > 0, got {self.cell_size_m}")
         if not self.eps_m > 0:
@@ -92,10 +103,44 @@ class TCConfig:
                 if set(w) != {"w1", "w2", "w3"}:
                     raise ValueError(f"labels.weights needs exactly w1, w2, w3, got {sorted(w)}")
                 w = (w["w1"], w["w2"], w["w3"])
-            kwargs["weights"] = tuple(float(x) for x in w)
+            kwargs["weights"] = _floats("weights", w)
         if "gravity_world_mps2" in kwargs:
-            kwargs["gravity_world_mps2"] = tuple(float(x) for x in kwargs["gravity_world_mps2"])
+            kwargs["gravity_world_mps2"] = _floats("gravity_world_mps2", kwargs["gravity_world_mps2"])
         return cls(**kwargs)
+
+
+def _floats(name: str, values) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in values)
+    except (TypeError, ValueError):
+        raise ValueError(f"labels.{name} must be numbers, got {values!r}") from None
+
+
+_BOOL_FIELDS = ("include_gravity", "diff_across_cells")
+_NUMBER_FIELDS = ("cell_size_m", "eps_m", "min_samples")
+_OPTIONAL_LIMITS = ("max_abs_accel_mps2", "max_abs_gyro_radps", "max_pose_gap_s")
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def _check_types(config: TCConfig) -> None:
+    """Name the key and the value: "no" or "maybe" is not a boolean, "abc" not a size."""
+    for name in _BOOL_FIELDS:
+        value = getattr(config, name)
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"labels.{name} must be true or false, got {value!r}")
+    for name in _NUMBER_FIELDS:
+        value = getattr(config, name)
+        if not _is_number(value):
+            raise ValueError(f"labels.{name} must be a number, got {value!r}")
+    for name in _OPTIONAL_LIMITS:
+        value = getattr(config, name)
+        if value is not None and not (_is_number(value) and value > 0):
+            raise ValueError(f"labels.{name} must be a number > 0 or null, got {value!r}")
+    if not isinstance(config.min_samples, (int, np.integer)):
+        raise ValueError(f"labels.min_samples must be a whole number, got {config.min_samples!r}")
 
 
 @dataclass(frozen=True)
@@ -104,6 +149,7 @@ class SampleCounts:
 
     n_input: int
     n_nonfinite: int  # any NaN/inf in stamp, position, accel, gyro (or gravity)
+    n_implausible: int  # finite, but an accel or rate component beyond the config's limits
     n_out_of_order: int  # stamp not later than every earlier kept stamp
     n_cells_dropped: int  # cells with no pair or fewer than min_samples samples
     n_samples_in_dropped_cells: int
@@ -247,16 +293,25 @@ def _check_shapes(stamps_s, positions_m, accel_mps2, gyro_radps, gravity_imu_mps
             raise ValueError(f"{name} must be ({n}, 3), got {arr.shape}")
 
 
-def _valid_samples(stamps_s, arrays):
-    """Masks of finite samples and, among them, samples in strictly increasing time."""
+def _within(values: np.ndarray, limit: float | None) -> np.ndarray:
+    """Rows whose every component is at most limit in magnitude (all rows for None)."""
+    if limit is None:
+        return np.ones(len(values), dtype=bool)
+    with np.errstate(invalid="ignore"):
+        return (np.abs(values) <= limit).all(axis=1)
+
+
+def _valid_samples(stamps_s, arrays, accel_mps2, gyro_radps, config: TCConfig):
+    """Masks: finite samples; finite and plausible; among those, strictly increasing time."""
     finite = np.isfinite(stamps_s)
     for arr in arrays:
         finite &= np.isfinite(arr).all(axis=1)
-    t = stamps_s[finite]
+    plausible = finite & _within(accel_mps2, config.max_abs_accel_mps2) & _within(gyro_radps, config.max_abs_gyro_radps)
+    t = stamps_s[plausible]
     # Running maximum of the earlier stamps: a sample must be later than all of them.
     earlier_max = np.maximum.accumulate(np.concatenate(([-np.inf], t[:-1]))) if len(t) else t
     in_order = t > earlier_max
-    return finite, in_order
+    return finite, plausible, in_order
 
 
 def _label_cells(ix, iy):
@@ -310,8 +365,8 @@ def cell_costs(
     _check_shapes(stamps_s, positions_m, accel_mps2, gyro_radps, gravity_imu_mps2)
 
     arrays = [positions_m, accel_mps2, gyro_radps] + ([gravity_imu_mps2] if gravity_imu_mps2 is not None else [])
-    finite, in_order = _valid_samples(stamps_s, arrays)
-    keep = np.flatnonzero(finite)[in_order]
+    finite, plausible, in_order = _valid_samples(stamps_s, arrays, accel_mps2, gyro_radps, config)
+    keep = np.flatnonzero(plausible)[in_order]
     t, p, w = stamps_s[keep], positions_m[keep], gyro_radps[keep]
     a = accel_mps2[keep] if gravity_imu_mps2 is None else accel_mps2[keep] + gravity_imu_mps2[keep]
 
@@ -342,6 +397,7 @@ def cell_costs(
     counts = SampleCounts(
         n_input=len(stamps_s),
         n_nonfinite=int(len(stamps_s) - finite.sum()),
+        n_implausible=int(finite.sum() - plausible.sum()),
         n_out_of_order=int(len(in_order) - in_order.sum()),
         n_cells_dropped=int(n_cells - ok.sum()),
         n_samples_in_dropped_cells=int(n_samples[~ok].sum()),

@@ -15,7 +15,8 @@ Weights come from a local path only, never from the network:
 - an official checkpoint (``dinov3_vits16_pretrain_lvd1689m-08c60483.pth``), whose
   keys are mapped as transformers' ``convert_dinov3_vit_to_hf.py`` does.
 Without a path the same architecture runs from a fixed, seeded random init, with a
-loud warning; ``pretrained`` says which one a run used.
+loud warning; ``pretrained`` says which one a run used. Missing, unreadable or
+ill-fitting weights raise `WeightsError` (an `InputError`: one line naming the file).
 """
 
 from __future__ import annotations
@@ -31,7 +32,17 @@ from torch import nn
 from torch.nn import functional as F
 from transformers import DINOv3ViTConfig, DINOv3ViTModel
 
+from marstrav.errors import InputError, unreadable_file_cause
+
 log = logging.getLogger(__name__)
+
+
+class WeightsError(InputError, ValueError):
+    """Image-encoder weights that cannot be read or do not fit the declared model."""
+
+
+class WeightsNotFoundError(WeightsError, FileNotFoundError):
+    """The weights path does not exist."""
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -171,12 +182,12 @@ def load_dinov3_weights(
 ) -> DINOv3ViTModel:
     """Builds a DINOv3ViTModel and loads local weights into it, strictly.
 
-    Raises FileNotFoundError when ``path`` does not exist, ValueError (naming the path
-    and the cause) when the weights do not fit the declared architecture.
+    Raises `WeightsNotFoundError` when ``path`` does not exist, `WeightsError` (naming the
+    path and the cause) when the weights are unreadable or do not fit the architecture.
     """
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"DINOv3 weights not found: {path} does not exist")
+        raise WeightsNotFoundError(path, "DINOv3 weights not found: the path does not exist")
     if path.is_dir():
         config = _read_folder_config(path, declared)
         state_dict = _read_folder_weights(path)
@@ -193,13 +204,13 @@ def load_dinov3_weights(
 def _read_folder_config(folder: Path, declared: DINOv3ViTConfig) -> DINOv3ViTConfig:
     config_file = folder / "config.json"
     if not config_file.is_file():
-        raise ValueError(f"{folder}: not a Hugging Face model folder (no config.json)")
+        raise WeightsError(folder, "not a Hugging Face model folder (no config.json)")
     try:
         model_type = json.loads(config_file.read_text()).get("model_type")
     except json.JSONDecodeError as error:
-        raise ValueError(f"{config_file}: not valid JSON ({error})") from error
+        raise WeightsError(config_file, f"not valid JSON ({error})") from error
     if model_type != "dinov3_vit":
-        raise ValueError(f"{folder}: config.json is model_type {model_type!r}, expected 'dinov3_vit'")
+        raise WeightsError(folder, f"config.json is model_type {model_type!r}, expected 'dinov3_vit'")
     config = DINOv3ViTConfig.from_json_file(str(config_file))
     differences = [
         f"{field} {getattr(config, field)} != expected {getattr(declared, field)}"
@@ -207,7 +218,7 @@ def _read_folder_config(folder: Path, declared: DINOv3ViTConfig) -> DINOv3ViTCon
         if getattr(config, field) != getattr(declared, field)
     ]
     if differences:
-        raise ValueError(f"{folder}: DINOv3 weights of the wrong architecture: {'; '.join(differences)}")
+        raise WeightsError(folder, f"DINOv3 weights of the wrong architecture: {'; '.join(differences)}")
     config.image_size = declared.image_size
     return config
 
@@ -215,17 +226,26 @@ def _read_folder_config(folder: Path, declared: DINOv3ViTConfig) -> DINOv3ViTCon
 def _read_folder_weights(folder: Path) -> dict[str, torch.Tensor]:
     from safetensors.torch import load_file
 
+    def read(file: Path) -> dict[str, torch.Tensor]:
+        try:
+            return load_file(str(file))
+        except Exception as error:  # truncated or foreign: name the file
+            raise WeightsError(file, f"cannot read DINOv3 weights: {unreadable_file_cause(error)}") from None
+
     single = folder / "model.safetensors"
     index = folder / "model.safetensors.index.json"
     if single.is_file():
-        return load_file(str(single))
+        return read(single)
     if index.is_file():
-        shards = sorted(set(json.loads(index.read_text())["weight_map"].values()))
+        try:
+            shards = sorted(set(json.loads(index.read_text())["weight_map"].values()))
+        except (ValueError, KeyError, TypeError, AttributeError) as error:
+            raise WeightsError(index, f"not a safetensors index ({type(error).__name__}: {error})") from None
         state_dict: dict[str, torch.Tensor] = {}
         for shard in shards:
-            state_dict.update(load_file(str(folder / shard)))
+            state_dict.update(read(folder / shard))
         return state_dict
-    raise ValueError(f"{folder}: no model.safetensors (or sharded index) in the folder")
+    raise WeightsError(folder, "no model.safetensors (or sharded index) in the folder")
 
 
 def _read_checkpoint_file(path: Path) -> dict[str, torch.Tensor]:
@@ -236,7 +256,7 @@ def _read_checkpoint_file(path: Path) -> dict[str, torch.Tensor]:
             return load_file(str(path))
         loaded = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # corrupt or foreign file: say which one
-        raise ValueError(f"{path}: cannot read DINOv3 weights ({type(error).__name__}: {error})") from error
+        raise WeightsError(path, f"cannot read DINOv3 weights: {unreadable_file_cause(error)}") from None
     return _unwrap_checkpoint(loaded, path)
 
 
@@ -247,7 +267,7 @@ def _unwrap_checkpoint(loaded: object, path: Path) -> dict[str, torch.Tensor]:
             loaded = loaded[container]
             break
     if not isinstance(loaded, dict) or not all(isinstance(v, torch.Tensor) for v in loaded.values()):
-        raise ValueError(f"{path}: not a DINOv3 state dict (expected a mapping of names to tensors)")
+        raise WeightsError(path, "not a DINOv3 state dict (expected a mapping of names to tensors)")
     if any(key.startswith("backbone.") for key in loaded):
         # A training checkpoint: keep the ViT, drop the heads beside it.
         return {k.removeprefix("backbone."): v for k, v in loaded.items() if k.startswith("backbone.")}
@@ -324,7 +344,5 @@ def _load_strict(model: DINOv3ViTModel, state_dict, path: Path, config: DINOv3Vi
             causes.append(f"missing ({len(missing)}): {', '.join(missing[:3])}")
         if unexpected:
             causes.append(f"unexpected ({len(unexpected)}): {', '.join(unexpected[:3])}")
-        raise ValueError(
-            f"{path}: weights do not fit DINOv3 ViT ({shape}): {'; '.join(causes)}"
-        )
+        raise WeightsError(path, f"weights do not fit DINOv3 ViT ({shape}): {'; '.join(causes)}")
     model.load_state_dict(state_dict, strict=True)

@@ -21,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from marstrav.errors import InputError
 from marstrav.io.bags import Topics
-from marstrav.io.files import write_json
+from marstrav.io.files import atomic_dir, write_json
 
 log = logging.getLogger(__name__)
 SOURCES = ("kiss_icp", "ground_truth")
@@ -56,7 +56,11 @@ def _odometry_one(bag: str, topics: dict, odometry: dict, out: dict) -> dict:
 
 
 def run_odometry_stage(cfg: DictConfig) -> dict:
-    """Odometry of every OK bag of every terrain; writes reports/odometry.json."""
+    """Odometry of every OK bag of every terrain; writes reports/odometry.json.
+
+    The trajectories of all terrains are written to a temporary folder that replaces
+    <paths.odometry> only when every bag is done: a failure leaves the previous outputs.
+    """
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
@@ -66,19 +70,22 @@ def run_odometry_stage(cfg: DictConfig) -> dict:
     odometry = OmegaConf.to_container(cfg.odometry, resolve=True)
     report: dict = {"source_for_labels": cfg.odometry.source, "terrains": {}}
     started = time.perf_counter()
-    for terrain in cfg.terrains:
-        bags_dir = Path(cfg.paths.bags) / terrain
+    segments_of = {terrain: ok_segments(Path(cfg.paths.bags) / terrain) for terrain in cfg.terrains}
+    longest_of = {}
+    with atomic_dir(cfg.paths.odometry) as staging:
+        for terrain, segments in segments_of.items():
+            bags_dir = Path(cfg.paths.bags) / terrain
+            jobs = []
+            for seg in segments:
+                out = {src: str(staging / terrain / src / f"{seg['route_id']}.tum") for src in SOURCES}
+                jobs.append(delayed(_odometry_one)(str(bags_dir / seg["bag"]), topics, odometry, out))
+            results = list(tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs),
+                                total=len(jobs), desc=f"odometry {terrain}", unit="bag"))
+            per_bag = {seg["route_id"]: res for seg, res in zip(segments, results)}
+            report["terrains"][terrain] = {"bags": per_bag, "summary": _summary(per_bag)}
+            longest_of[terrain] = max(segments, key=lambda s: s["length_m"])["route_id"]
+    for terrain, longest in longest_of.items():
         out_dir = Path(cfg.paths.odometry) / terrain
-        segments = ok_segments(bags_dir)
-        jobs = []
-        for seg in segments:
-            out = {src: str(out_dir / src / f"{seg['route_id']}.tum") for src in SOURCES}
-            jobs.append(delayed(_odometry_one)(str(bags_dir / seg["bag"]), topics, odometry, out))
-        results = list(tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs),
-                            total=len(jobs), desc=f"odometry {terrain}", unit="bag"))
-        per_bag = {seg["route_id"]: res for seg, res in zip(segments, results)}
-        report["terrains"][terrain] = {"bags": per_bag, "summary": _summary(per_bag)}
-        longest = max(segments, key=lambda s: s["length_m"])["route_id"]
         plot_trajectory_xy(Path(cfg.paths.figures) / f"odometry_{terrain}.png",
                            read_tum(out_dir / "kiss_icp" / f"{longest}.tum", "odom", "base_link"),
                            read_tum(out_dir / "ground_truth" / f"{longest}.tum", "map", "base_link"),

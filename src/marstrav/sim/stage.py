@@ -14,9 +14,11 @@ bags do not depend on sharding.
 
 from __future__ import annotations
 
+import errno
 import functools
 import json
 import logging
+import os
 import shutil
 from dataclasses import asdict
 from pathlib import Path
@@ -27,6 +29,7 @@ from marstrav.errors import InputError
 from marstrav.io.files import write_json
 
 log = logging.getLogger(__name__)
+_WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES)
 
 
 def plan_for_terrain(cfg: DictConfig, terrain_dir: Path, out_dir: Path):
@@ -79,6 +82,46 @@ def _drive_one(terrain_dir: str, configs: tuple[str, str, str], collect: dict, t
     return {**result.to_dict(), "wall_time_s": result.wall_time_s}
 
 
+def check_sim_configs(cfg: DictConfig) -> None:
+    """Parse the sim, rover and sensors groups before anything is planned or written.
+
+    A bad value (``sensors.lidar.points_per_s=abc``) then fails in one line naming the
+    group, not in a worker process after routes.json exists.
+    """
+    from marstrav.sim.collect import CollectConfig
+    from marstrav.sim.rover import RoverConfig
+    from marstrav.sim.sensors import SensorsConfig
+    from marstrav.sim.world import WorldConfig, from_mapping
+
+    container = OmegaConf.to_container(cfg, resolve=True)
+    container["collect"] = _recording_options(container["collect"])
+    for group, parse in (("sim", WorldConfig.from_cfg), ("rover", RoverConfig.from_cfg),
+                         ("sensors", SensorsConfig.from_cfg),
+                         ("collect", lambda c: from_mapping(CollectConfig, c, "collect"))):
+        try:
+            parse(container[group])
+        except InputError:
+            raise
+        except (ValueError, TypeError, KeyError) as err:
+            cause = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise InputError(f"conf/{group}", cause) from None
+
+
+def _recording_options(collect: dict) -> dict:
+    """conf/collect without how the stage runs (n_jobs, shard): CollectConfig's fields."""
+    return {k: v for k, v in collect.items() if k not in ("n_jobs", "shard")}
+
+
+def remove_partial_bags(out_dir: Path) -> int:
+    """Delete the ``.<segment>.partial-*`` folders a killed run left (io.bag_writer); their count."""
+    partial = sorted(out_dir.glob(".*.partial-*")) if out_dir.is_dir() else []
+    for folder in partial:
+        shutil.rmtree(folder, ignore_errors=True)
+    if partial:
+        log.info("removed %d unfinished bag folders of an interrupted run in %s", len(partial), out_dir)
+    return len(partial)
+
+
 def _pending(routes: list, out_dir: Path) -> list:
     """Routes without a result; a bag without its result (crash between the two) is redone."""
     todo = []
@@ -97,6 +140,8 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
 
     terrain_dir = Path(cfg.paths.terrain) / name
     out_dir = Path(cfg.paths.bags) / name
+    check_sim_configs(cfg)
+    remove_partial_bags(out_dir)
     plan = plan_for_terrain(cfg, terrain_dir, out_dir)
     mine = shard_routes(plan.routes, int(cfg.collect.shard.index), int(cfg.collect.shard.count))
     todo = _pending(mine, out_dir)
@@ -104,18 +149,25 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
              len(todo))
     container = OmegaConf.to_container(cfg, resolve=True)
     configs = tuple(json.dumps(container[k], sort_keys=True) for k in ("sim", "rover", "sensors"))
-    collect = {k: v for k, v in container["collect"].items() if k not in ("n_jobs", "shard")}
+    collect = _recording_options(container["collect"])
     topics = {k: v for k, v in container["topics"].items() if not k.startswith("_")}
     jobs = (delayed(_drive_one)(str(terrain_dir), configs, collect, topics, _route_dict(r), int(cfg.seed),
                                 str(out_dir / r.route_id)) for r in todo)
     wall_s = sim_s = 0.0
-    for result in tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator_unordered")(jobs),
-                       total=len(todo), desc=f"simulate {name}", unit="segment"):
-        wall_s += result.pop("wall_time_s")
-        sim_s += result["sim_time_s"]
-        write_json(out_dir / "results" / f"{result['route_id']}.json", result)
-        if result["status"] != "ok":
-            log.warning("segment %s failed: %s", result["route_id"], result["reason"])
+    try:
+        for result in tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator_unordered")(jobs),
+                           total=len(todo), desc=f"simulate {name}", unit="segment"):
+            wall_s += result.pop("wall_time_s")
+            sim_s += result["sim_time_s"]
+            write_json(out_dir / "results" / f"{result['route_id']}.json", result)
+            if result["status"] != "ok":
+                log.warning("segment %s failed: %s", result["route_id"], result["reason"])
+    except BaseException as err:
+        # joblib has stopped its workers by now: what they left half-written goes too.
+        remove_partial_bags(out_dir)
+        if isinstance(err, OSError) and err.errno in _WRITE_ERRNOS:  # disk full, read-only, ...
+            raise InputError(err.filename or out_dir, f"cannot write the bags: {os.strerror(err.errno)}") from None
+        raise
     manifest = write_manifest_if_complete(plan, out_dir, name)
     return {"segments_planned": len(plan.routes), "segments_driven": len(todo),
             "segments_ok": sum(e["status"] == "ok" for e in manifest["segments"]) if manifest else None,

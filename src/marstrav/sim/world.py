@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import types
 import typing
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -80,7 +81,48 @@ def from_mapping(cls, mapping: Mapping | None, section: str):
             kwargs[name] = tuple(value)
         else:
             kwargs[name] = value
+        _check_type(hints[name], kwargs[name], f"{section}.{name}")
     return cls(**kwargs)
+
+
+_WANTED = {float: "a number", int: "a whole number", bool: "true or false", str: "a string"}
+_WANTED_ALL = {float: "numbers", int: "whole numbers", bool: "true/false values", str: "strings"}
+
+
+def _fits(kind, value) -> bool:
+    if kind is bool:
+        return isinstance(value, bool)
+    if kind is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is str:
+        return isinstance(value, str)
+    return True  # other types: the dataclass's own checks
+
+
+def _check_type(hint, value, key: str) -> None:
+    """A scalar of the annotated kind (float, int, bool, str, optionally None), or a tuple of them.
+
+    "abc" for a rate, or "no" for a flag, is named here with its key instead of failing
+    later as a comparison between str and int (or, for a flag, being taken as true).
+    """
+    kinds = typing.get_args(hint) if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union \
+        else (hint,)
+    if value is None and type(None) in kinds:
+        return
+    scalar = [k for k in kinds if k in _WANTED]
+    if scalar:
+        if not any(_fits(k, value) for k in scalar):
+            raise WorldInputError(None, f"{key} must be {_WANTED[scalar[0]]}, got {value!r}")
+        return
+    for kind in kinds:
+        if typing.get_origin(kind) is tuple and isinstance(value, tuple):
+            items = [a for a in typing.get_args(kind) if a is not Ellipsis]
+            if items and all(a in _WANTED for a in items) and len(set(items)) == 1:
+                bad = [v for v in value if not _fits(items[0], v)]
+                if bad:
+                    raise WorldInputError(None, f"{key} must hold only {_WANTED_ALL[items[0]]}, got {bad[0]!r}")
 
 
 @dataclass(frozen=True)

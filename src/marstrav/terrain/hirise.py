@@ -11,12 +11,14 @@ from __future__ import annotations
 import hashlib
 import logging
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from marstrav.errors import InputError
+from marstrav.terrain.pds3 import read_pds3_label
 
 log = logging.getLogger(__name__)
 
@@ -70,23 +72,43 @@ def sha256_of(path: Path, chunk_bytes: int = 1 << 20) -> str:
     return digest.hexdigest()
 
 
+def _problem(path: Path, validate: Callable[[Path], None] | None) -> str | None:
+    """What `validate` finds wrong with the file (its InputError's cause), or None."""
+    if validate is None:
+        return None
+    try:
+        validate(path)
+    except InputError as err:
+        return err.cause
+    return None
+
+
 def download(url: str, target: Path, sha256: str | None = None, timeout_s: float = 30.0,
-             chunk_bytes: int = 1 << 20) -> Path:
+             chunk_bytes: int = 1 << 20, validate: Callable[[Path], None] | None = None) -> Path:
     """Download `url` to `target` with resume, a progress bar and verification.
 
     Bytes go to ``target.part``; a rerun continues it with an HTTP Range request. The
-    finished size must equal the server's total, and the SHA-256 the given one (if
-    any); only then is the file renamed to `target`. A cached `target` is reused.
+    finished size must equal the server's total, the SHA-256 the given one (if any) and
+    `validate` (raising InputError, e.g. the PDS3 label and its size) must pass; only then
+    is the file renamed to `target`, so an error page or a cut file is never cached. A
+    cached `target` is reused after the same checks; one that fails them is downloaded
+    again.
     """
     import requests
     from tqdm import tqdm
 
     target = Path(target)
     if target.is_file():
-        if sha256 is None or sha256_of(target) == sha256:
+        if sha256 is not None and sha256_of(target) != sha256:
+            raise InputError(target, "cached file does not match the configured sha256; delete it")
+        problem = _problem(target, validate)
+        if problem is None:
             log.info("using cached %s", target)
             return target
-        raise InputError(target, "cached file does not match the configured sha256; delete it")
+        log.warning("%s: cached file is not a valid product (%s); downloading it again", target, problem)
+        target.unlink()
+    if url.startswith("http://"):
+        log.warning("%s: plain HTTP, the download is not protected in transit; prefer https://", url)
     target.parent.mkdir(parents=True, exist_ok=True)
     part = target.with_name(target.name + ".part")
     have = part.stat().st_size if part.exists() else 0
@@ -101,6 +123,9 @@ def download(url: str, target: Path, sha256: str | None = None, timeout_s: float
         if response.status_code == 416 and have:  # nothing left to fetch
             total = have
         elif response.status_code in (200, 206):
+            if "text/html" in response.headers.get("Content-Type", ""):
+                raise InputError(url, "the archive answered with an HTML page, not the product (moved, or an "
+                                      "error page?); nothing was cached")
             if response.status_code == 200:
                 have = 0  # server ignored the range: start over
             length = int(response.headers.get("Content-Length", 0))
@@ -119,6 +144,10 @@ def download(url: str, target: Path, sha256: str | None = None, timeout_s: float
     if sha256 is not None and sha256_of(part) != sha256:
         part.unlink()
         raise InputError(url, "sha256 of the download does not match the configured one")
+    problem = _problem(part, validate)
+    if problem is not None:
+        part.unlink()
+        raise InputError(url, f"the download is not a valid product ({problem}); nothing was cached")
     part.rename(target)
     return target
 
@@ -189,6 +218,7 @@ class HiriseTerrain:
     resolution_m: float = 0.05
     max_hole_m2: float = 25.0
     max_nodata_fraction: float = 0.5
+    elevation_range_m: tuple[float, float] = (-9000.0, 22000.0)  # Mars: -8.2 km to +21.2 km
     texture: object = None
     rocks: object = None
     roughness: object = None  # marstrav.terrain.roughness.UnitRoughness: micro-relief per unit
@@ -253,8 +283,6 @@ class HiriseTerrain:
         import rasterio
         from rasterio.windows import Window
 
-        from marstrav.terrain.pds3 import read_pds3_label
-
         label = read_pds3_label(path) if path.suffix.upper() == ".IMG" else None
         try:
             with rasterio.open(path) as src:
@@ -277,6 +305,13 @@ class HiriseTerrain:
         elif nodata is not None:
             values[values == nodata] = np.nan
         values[np.abs(values) > 1e30] = np.nan  # any other sentinel near float32 max
+        lo, hi = self.elevation_range_m
+        with np.errstate(invalid="ignore"):
+            implausible = (values < lo) | (values > hi)
+        if implausible.any():
+            log.warning("%s: %d elevations outside the plausible %g to %g m (e.g. %.4g m) taken as nodata",
+                        path, int(implausible.sum()), lo, hi, float(values[implausible][0]))
+            values[implausible] = np.nan
         return values, (top, left), res_m, centre_en, crs
 
     def _read_texture(self, texture_path: Path, dtm_path: Path, out_shape: tuple[int, int]) -> np.ndarray:
@@ -318,5 +353,5 @@ class HiriseArchiveTerrain(HiriseTerrain):
     def build(self):
         product = DtmProductId.parse(self.product_id)
         target = Path(self.cache_dir) / f"{product.product_id}.IMG"
-        self.path = str(download(product.url(self.base_url), target, self.sha256))
+        self.path = str(download(product.url(self.base_url), target, self.sha256, validate=read_pds3_label))
         return super().build()
