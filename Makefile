@@ -13,19 +13,21 @@ export MLFLOW_TRACKING_URI ?= sqlite:///mlflow.db
 export OMP_WAIT_POLICY ?= PASSIVE
 DEB_PACKAGES := libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
 
-.PHONY: setup repro test test-slow ui report bench clean-venv params
+.PHONY: setup repro test test-slow ui report bench clean-venv params constraints
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	@missing=$$(for p in $(DEB_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
 	if [ -n "$$missing" ]; then \
 	  echo "installing Debian packages: $$missing"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
 	fi
+	@test -x $(PY) || command -v python3.11 >/dev/null || { echo "error: python3.11 not found: install Python 3.11"\
+	  "and its venv module (Debian/Ubuntu: apt-get install python3.11 python3.11-venv)" >&2; exit 2; }
 	test -x $(PY) || python3.11 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev]'
 	@test -d .git && { test -f .dvc/config || $(VENV)/bin/dvc init -q; } || true
 	touch $(STAMP)
 
@@ -55,3 +57,8 @@ ui: setup
 
 clean-venv:
 	rm -rf $(VENV)
+
+# Rewrite constraints.txt from the current environment (after changing a pin in pyproject.toml).
+constraints: setup
+	{ sed -n '1,3p' constraints.txt; $(PY) -m pip freeze --exclude-editable | grep -v '^marstrav'; } > constraints.txt.new
+	mv constraints.txt.new constraints.txt

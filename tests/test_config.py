@@ -19,6 +19,17 @@ def test_params_yaml_is_the_composition_of_conf(tmp_path):
     assert fresh.read_text() == committed, "params.yaml is stale: run `make params` and commit it"
 
 
+@pytest.mark.parametrize("overrides", [[], ["experiment=smoke", "seed=3"]])
+def test_params_are_written_as_dvc_exp_run_writes_them(tmp_path, overrides):
+    # `dvc exp run -S` rewrites params.yaml with DVC's own composition; ours must give the
+    # same bytes, or every experiment would show a spurious params diff.
+    from dvc.utils.hydra import compose_and_dump
+
+    compose_params(tmp_path / "ours.yaml", overrides)
+    compose_and_dump(tmp_path / "dvc.yaml", str(CONF_DIR), None, "config", str(REPO_ROOT), overrides)
+    assert (tmp_path / "ours.yaml").read_bytes() == (tmp_path / "dvc.yaml").read_bytes()
+
+
 def test_three_experiments_exist():
     assert {"smoke", "default", "paper"} <= set(EXPERIMENTS)
 

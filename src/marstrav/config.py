@@ -97,10 +97,24 @@ def compose(overrides: list[str] | None = None, config_name: str = CONFIG_NAME) 
 
 
 def compose_params(out: Path, overrides: list[str] | None = None) -> None:
-    """Write the composition of `conf/` to `out` exactly as `dvc exp run -S` does."""
-    from dvc.utils.hydra import compose_and_dump
+    """Write the composition of `conf/` to `out` as `dvc exp run -S` does, byte for byte.
 
-    compose_and_dump(out, str(CONF_DIR), None, CONFIG_NAME, str(REPO_ROOT), list(overrides or []))
+    DVC (3.x, `dvc.utils.hydra.compose_and_dump`) composes with Hydra's compose API
+    (version_base None), resolves the interpolations and writes ``OmegaConf.to_yaml``;
+    so does this, with Hydra's public API only. `tests/test_config.py` checks that the
+    committed params.yaml is this composition.
+    """
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from marstrav.io.files import atomic_path
+
+    with initialize_config_dir(str(CONF_DIR), version_base=None):
+        cfg = hydra_compose(config_name=CONFIG_NAME, overrides=list(overrides or []))
+    OmegaConf.resolve(cfg)
+    with atomic_path(out) as tmp:
+        tmp.write_text(OmegaConf.to_yaml(cfg), encoding="utf-8")
 
 
 def _main(argv: list[str] | None = None) -> None:
