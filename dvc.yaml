@@ -74,9 +74,9 @@ stages:
       - topics
     outs:
       - ${paths.odometry}
-    metrics:
-      - ${paths.reports}/odometry.json:
+      - ${paths.reports}/odometry.json:   # per bag: an output, not a metric (dvc metrics show stays short)
           cache: false
+    metrics:
       - ${paths.reports}/metrics/odometry.json:
           cache: false
 
@@ -94,9 +94,9 @@ stages:
       - topics
     outs:
       - ${paths.labels}
-    metrics:
-      - ${paths.reports}/labels.json:
+      - ${paths.reports}/labels.json:     # per bag: an output, not a metric
           cache: false
+    metrics:
       - ${paths.reports}/metrics/labels.json:
           cache: false
 
@@ -148,9 +148,10 @@ stages:
       - odometry.source
       - topics
       - rover.wheels        # the wheel-track features of the oracle
-    metrics:
-      - ${paths.reports}/label_quality.json:
+    outs:
+      - ${paths.reports}/label_quality.json:   # every study per route: an output; the summary is the metric
           cache: false
+    metrics:
       - ${paths.reports}/metrics/label_quality.json:
           cache: false
     plots:
@@ -193,6 +194,8 @@ stages:
       outs:
         - ${paths.data}/models/${item}
         - ${paths.figures}/train_costmaps_${item}.png:
+            cache: false
+        - ${paths.reports}/metrics/curves_${item}.csv:   # drawn by the top-level plots below
             cache: false
       metrics:
         - ${paths.reports}/metrics/train_${item}.json:
@@ -242,3 +245,27 @@ stages:
           cache: false
       - ${paths.figures}/training_curves.png:
           cache: false
+
+# `dvc plots show` / `dvc plots diff`: the variants' training curves, one line each, from
+# the copies of data/models/<variant>/curves.csv that train writes beside its metrics.
+plots:
+  - validation_mae:
+      title: Validation MAE by optimiser step
+      template: linear
+      x: step
+      x_label: optimiser step
+      y_label: validation MAE (normalised TC)
+      y:
+        reports/metrics/curves_full.csv: val_mae
+        reports/metrics/curves_no_color.csv: val_mae
+        reports/metrics/curves_no_image_encoder.csv: val_mae
+  - train_loss:
+      title: Training loss (mean since the previous check) by optimiser step
+      template: linear
+      x: step
+      x_label: optimiser step
+      y_label: Huber + smoothness loss
+      y:
+        reports/metrics/curves_full.csv: train_loss
+        reports/metrics/curves_no_color.csv: train_loss
+        reports/metrics/curves_no_image_encoder.csv: train_loss

@@ -26,8 +26,8 @@ def test_params_are_written_as_dvc_exp_run_writes_them(tmp_path, overrides):
     from dvc.utils.hydra import compose_and_dump
 
     compose_params(tmp_path / "ours.yaml", overrides)
-    compose_and_dump(tmp_path / "dvc.yaml", str(CONF_DIR), None, "config", str(REPO_ROOT), overrides)
-    assert (tmp_path / "ours.yaml").read_bytes() == (tmp_path / "dvc.yaml").read_bytes()
+    compose_and_dump(tmp_path / "theirs.yaml", str(CONF_DIR), None, "config", str(REPO_ROOT), overrides)
+    assert (tmp_path / "ours.yaml").read_bytes() == (tmp_path / "theirs.yaml").read_bytes()
 
 
 def test_three_experiments_exist():

@@ -392,14 +392,16 @@ class RunPaths(NamedTuple):
     checkpoints: Path  # best.ckpt, last.ckpt, run.json
     metrics_file: Path
     figure_file: Path
+    curves_file: Path  # a copy of curves.csv beside the metrics, in git: `dvc plots` draws it
 
 
 def run_paths(cfg: DictConfig, variant: str | None = None) -> RunPaths:
     """The files of `variant` (default: cfg.variant), e.g. for evaluation to find best.ckpt."""
     variant = variant or cfg.variant
     output = Path(cfg.train.models_dir) / variant
-    return RunPaths(output, output / "checkpoints", Path(cfg.train.metrics_dir) / f"train_{variant}.json",
-                    Path(cfg.train.figures_dir) / f"train_costmaps_{variant}.png")
+    metrics_dir = Path(cfg.train.metrics_dir)
+    return RunPaths(output, output / "checkpoints", metrics_dir / f"train_{variant}.json",
+                    Path(cfg.train.figures_dir) / f"train_costmaps_{variant}.png", metrics_dir / f"curves_{variant}.csv")
 
 
 def read_run_state(cfg: DictConfig, variant: str | None = None) -> dict:
@@ -627,6 +629,8 @@ def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: Costma
                          (paths.output / "curves.csv", "curves"), (paths.output / "curves.json", "curves")):
         if path and Path(path).is_file():
             client.log_artifact(run, str(path), folder)
+    with atomic_path(paths.curves_file) as tmp:
+        tmp.write_bytes((paths.output / "curves.csv").read_bytes())
     write_json(paths.metrics_file, metrics)
     return metrics
 

@@ -406,3 +406,12 @@ def test_weight_averaging_decay_must_lie_between_0_and_1(synthetic_dataset, tmp_
     cfg = training_config(tmp_path, synthetic_dataset, "train.weight_averaging={decay: 1.5}")
     with pytest.raises(ValueError, match=r"decay must be in \(0, 1\), got 1.5"):
         train_in(tmp_path, cfg)
+
+
+def test_the_curves_are_copied_beside_the_metrics_for_dvc_plots(reference):
+    root, _, _ = reference
+    copied = root / "reports/metrics/curves_full.csv"
+    assert copied.read_bytes() == (root / "data/models/full/curves.csv").read_bytes()
+    header, *rows = copied.read_text().splitlines()
+    assert header.split(",")[:5] == ["step", "epoch", "train_loss", "val_loss", "val_mae"]
+    assert [int(r.split(",")[0]) for r in rows] == [2, 4]  # the reference run's checks
