@@ -112,9 +112,13 @@ def _recording_options(collect: dict) -> dict:
     return {k: v for k, v in collect.items() if k not in ("n_jobs", "shard")}
 
 
-def remove_partial_bags(out_dir: Path) -> int:
-    """Delete the ``.<segment>.partial-*`` folders a killed run left (io.bag_writer); their count."""
-    partial = sorted(out_dir.glob(".*.partial-*")) if out_dir.is_dir() else []
+def remove_partial_bags(out_dir: Path, routes: list) -> int:
+    """Delete the ``.<segment>.partial-*`` folders (io.bag_writer) of these routes; their count.
+
+    Only this shard's routes: shards launched side by side share `out_dir`, and another
+    shard's partial folder is a bag being written.
+    """
+    partial = sorted(p for r in routes for p in out_dir.glob(f".{r.route_id}.partial-*")) if out_dir.is_dir() else []
     for folder in partial:
         shutil.rmtree(folder, ignore_errors=True)
     if partial:
@@ -141,10 +145,10 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
     terrain_dir = Path(cfg.paths.terrain) / name
     out_dir = Path(cfg.paths.bags) / name
     check_sim_configs(cfg)
-    remove_partial_bags(out_dir)
     plan = plan_for_terrain(cfg, terrain_dir, out_dir)
     mine = shard_routes(plan.routes, int(cfg.collect.shard.index), int(cfg.collect.shard.count))
     todo = _pending(mine, out_dir)
+    remove_partial_bags(out_dir, todo)
     log.info("terrain %s: %d segments planned, %d in this shard, %d to drive", name, len(plan.routes), len(mine),
              len(todo))
     container = OmegaConf.to_container(cfg, resolve=True)
@@ -164,7 +168,7 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
                 log.warning("segment %s failed: %s", result["route_id"], result["reason"])
     except BaseException as err:
         # joblib has stopped its workers by now: what they left half-written goes too.
-        remove_partial_bags(out_dir)
+        remove_partial_bags(out_dir, todo)
         if isinstance(err, OSError) and err.errno in _WRITE_ERRNOS:  # disk full, read-only, ...
             raise InputError(err.filename or out_dir, f"cannot write the bags: {os.strerror(err.errno)}") from None
         raise
