@@ -233,7 +233,7 @@ odometry:
   max_range_m: 40.0
   min_range_m: 0.5
   voxel_size_m: 0.6
-  initial_guess: last_pose
+  initial_guess: gyro
   deskew: false
   max_threads: 1
   gravity_init_s: 0.5

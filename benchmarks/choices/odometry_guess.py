@@ -25,7 +25,7 @@ from marstrav.odometry.kiss import ground_truth_trajectory, kiss_icp_trajectory
 
 from odometry_voxel import training_bags
 
-SETTINGS = (("constant_velocity", True), ("last_pose", True), ("last_pose", False))
+SETTINGS = (("constant_velocity", True), ("last_pose", True), ("last_pose", False), ("gyro", False))
 
 
 def scores(bags, topics, config: OdometryConfig) -> dict:
@@ -44,6 +44,9 @@ def scores(bags, topics, config: OdometryConfig) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-terrain", type=int, default=12)
+    parser.add_argument("--settings", nargs="*", default=None,
+                        help="guess:deskew pairs to run, e.g. last_pose:off gyro:off (default: all)")
+    parser.add_argument("--out", default="odometry_guess.json", help="file name under reports/benchmarks/")
     args = parser.parse_args()
     logging.disable(logging.INFO)
     cfg = compose()
@@ -52,14 +55,16 @@ def main() -> None:
     bags = training_bags(cfg, args.per_terrain)
     by_terrain = {terrain: [b for b in bags if b.parent.name == terrain] for terrain in cfg.terrains}
     result = {"per_terrain": args.per_terrain, "settings": {}}
-    for guess, deskew in SETTINGS:
+    wanted = SETTINGS if not args.settings else [
+        (g, d == "on") for g, d in (item.split(":") for item in args.settings)]
+    for guess, deskew in wanted:
         config = dataclasses.replace(base, initial_guess=guess, deskew=deskew)
         name = f"{guess}, deskew {'on' if deskew else 'off'}"
         result["settings"][name] = {}
         for terrain, terrain_bags in by_terrain.items():
             result["settings"][name][terrain] = scores(terrain_bags, topics, config)
             print(f"{name} {terrain}: {result['settings'][name][terrain]}", flush=True)
-    write_json(Path(cfg.paths.benchmarks) / "odometry_guess.json", result)
+    write_json(Path(cfg.paths.benchmarks) / args.out, result)
 
 
 if __name__ == "__main__":

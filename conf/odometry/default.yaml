@@ -12,7 +12,11 @@ voxel_size_m: 0.6         # KISS-ICP map voxel (its own rule, max_range_m / 100,
 # and deskewing"): KISS-ICP's constant-velocity guess ran plains routes away (ATE median
 # 0.149 m, mean 0.710, 3 of 12 over 0.5 m); starting at the last pose gave 0.110 / 0.134,
 # and without deskew 0.059 / 0.066 (rocky 0.045 / 0.052, against 0.103 / 0.143).
-initial_guess: last_pose  # last_pose | constant_velocity (KISS-ICP's own prediction)
+# The gyro's rotation since the last scan turns that start (a loosely coupled use of the
+# IMU, as LiDAR-inertial odometry does): ATE mean 0.075 -> 0.072 m on plains and 0.069 ->
+# 0.066 on rocky ground, same 12 training segments per terrain, another draw of bags
+# (reports/benchmarks/odometry_guess_gyro.json).
+initial_guess: gyro       # gyro | last_pose | constant_velocity (KISS-ICP's own prediction)
 deskew: false             # KISS-ICP motion compensation with the per-point times; made ATE worse here
 max_threads: 1            # per bag; the stage runs collect.n_jobs bags at once (0: every core)
 gravity_init_s: 0.5       # mean IMU specific force over this long after the first scan sets roll/pitch

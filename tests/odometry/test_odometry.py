@@ -18,7 +18,8 @@ from marstrav.odometry import (
     trajectory_metrics,
 )
 from marstrav.odometry.gravity import level_rotation
-from marstrav.odometry.kiss import LastPoseKissICP, kiss_config, make_kiss_icp, pose_stamp_ns
+from marstrav.io.bags import ImuSeries
+from marstrav.odometry.kiss import GyroRotations, LastPoseKissICP, kiss_config, lidar_odometry, make_kiss_icp, pose_stamp_ns
 from marstrav.odometry.synthetic import MARS_GRAVITY_MPS2, Drive, Mounts, write_synthetic_bag
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "odometry" / "default.yaml"
@@ -125,6 +126,40 @@ def test_last_pose_guess_does_not_carry_a_slip_along_flat_ground():
     assert slipped > 0.5, f"constant-velocity guess kept only {slipped:.3f} m of the 1 m slip"
     last_pose = _registered_twice_after_a_fake_1m_motion("last_pose")
     np.testing.assert_allclose(last_pose[:3, 3], 0.0, atol=0.02)
+
+
+def _constant_rate_imu(rate_radps, duration_s=2.0, hz=200) -> ImuSeries:
+    n = int(duration_s * hz) + 1
+    stamps = 1_000_000_000 + np.arange(n, dtype=np.int64) * (1_000_000_000 // hz)
+    return ImuSeries(stamps, np.zeros((n, 3)), np.tile(np.asarray(rate_radps, float), (n, 1)), "imu_link")
+
+
+def test_gyro_rotation_between_stamps_is_rate_times_time_in_the_lidar_frame():
+    """0.5 rad/s about the IMU's z for 1 s turns it by 0.5 rad; a LiDAR mounted with the
+    IMU's z along its -y (a 90 deg roll, R_lidar_imu = Rx(90)) sees the same 0.5 rad
+    about (0, -1, 0). Outside the IMU's span the orientation is held: no rotation."""
+    imu = _constant_rate_imu([0.0, 0.0, 0.5])
+    same = GyroRotations(imu, np.eye(3)).between(1_200_000_000, 2_200_000_000)
+    np.testing.assert_allclose(Rotation.from_matrix(same).as_rotvec(), [0.0, 0.0, 0.5], atol=1e-9)
+    R_lidar_imu = Rotation.from_euler("x", 90, degrees=True).as_matrix()
+    mounted = GyroRotations(imu, R_lidar_imu)
+    np.testing.assert_allclose(Rotation.from_matrix(mounted.between(1_200_000_000, 2_200_000_000)).as_rotvec(),
+                               [0.0, -0.5, 0.0], atol=1e-9)
+    # a quarter of a sample interval (1.25 ms) is slerped, not rounded: 0.5 x 0.00125 rad
+    np.testing.assert_allclose(Rotation.from_matrix(mounted.between(1_000_000_000, 1_001_250_000)).as_rotvec(),
+                               [0.0, -0.000625, 0.0], atol=1e-12)
+    np.testing.assert_allclose(mounted.between(0, 900_000_000), np.eye(3), atol=1e-12)
+
+
+def test_gyro_guess_tracks_the_synthetic_drive_and_needs_the_imu(drive_bag):
+    """The arc turns 0.15 rad/s: ICP started from the gyro's turn lands on ground truth as
+    the last-pose start does; without the IMU's rotations the setting is refused."""
+    config = default_config(**SCENE_OVERRIDES, initial_guess="gyro")
+    poses = kiss_icp_trajectory(drive_bag, TOPICS, config)
+    m = trajectory_metrics(poses, ground_truth_trajectory(drive_bag), MetricsConfig(segment_length_m=1.0))
+    assert m.n_poses == 49 and m.ate_rmse_m < 0.04, m
+    with pytest.raises(ValueError, match="gyro needs the IMU"):
+        lidar_odometry(drive_bag, TOPICS.lidar, config)
 
 
 def test_initial_guess_must_be_known():

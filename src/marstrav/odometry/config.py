@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
 SOURCES = ("kiss_icp", "ground_truth")
-INITIAL_GUESSES = ("last_pose", "constant_velocity")
+INITIAL_GUESSES = ("last_pose", "constant_velocity", "gyro")
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class OdometryConfig:
     min_range_m: float = 0.5
     voxel_size_m: float | None = 0.6  # None: KISS-ICP's own default, max_range_m / 100 (README)
     deskew: bool = False
-    initial_guess: str = "last_pose"  # last_pose | constant_velocity (KISS-ICP's own; see kiss.py)
+    initial_guess: str = "gyro"  # gyro | last_pose | constant_velocity (KISS-ICP's own); see kiss.py
     max_threads: int = 1  # per bag (the stage runs bags in parallel); 0: KISS-ICP uses every core
     gravity_init_s: float = 0.5
     min_frames: int = 2

@@ -19,8 +19,11 @@ them near the middle of their sweep. Each pose is stamped accordingly: header st
 plus the largest point time offset when deskewed, plus the mid offset otherwise.
 
 ICP start. KISS-ICP starts each registration at the constant-velocity prediction;
-``initial_guess: last_pose`` (the default, `LastPoseKissICP`) starts it at the last
-pose, which keeps a slow rover on near-flat ground from running away.
+``initial_guess: last_pose`` (`LastPoseKissICP`) starts it at the last pose, which
+keeps a slow rover on near-flat ground from running away; ``gyro`` starts it at the
+last pose turned by the rotation the IMU's gyro measured since the last scan
+(`gyro_rotations`), a loosely coupled use of the IMU: on near-flat ground a scan
+constrains yaw weakly, and the gyro knows it to a milliradian.
 
 Nothing here looks at ground truth: KISS-ICP runs with our range, voxel, ICP-start
 and deskew settings and its own defaults for everything else.
@@ -74,7 +77,11 @@ def kiss_icp_trajectory(
     _scan_count(bag, topics.lidar, config.min_frames)  # fail on the LiDAR topic before anything else
     T_base_lidar = read_extrinsic(bag, config.base_frame, config.lidar_frame, topics.tf_static)
     T_base_imu = read_extrinsic(bag, config.base_frame, config.imu_frame, topics.tf_static)
-    stamp_ns, T_lidar0_lidar = lidar_odometry(bag, topics.lidar, config)
+    rotation_guess = None
+    if config.initial_guess == "gyro":
+        R_lidar_imu = T_base_lidar[:3, :3].T @ T_base_imu[:3, :3]
+        rotation_guess = GyroRotations(read_imu(bag, topics.imu), R_lidar_imu)
+    stamp_ns, T_lidar0_lidar = lidar_odometry(bag, topics.lidar, config, rotation_guess)
     base_motion = pose_series(
         stamp_ns,
         T_base_lidar @ T_lidar0_lidar @ invert_transforms(T_base_lidar),
@@ -138,7 +145,8 @@ def kiss_config(config: OdometryConfig):
 
 
 def make_kiss_icp(config: OdometryConfig) -> KissICP:
-    """KISS-ICP with ``config.initial_guess``: its constant-velocity prediction, or the last pose."""
+    """KISS-ICP with ``config.initial_guess``: its constant-velocity prediction, or the last
+    pose (``gyro``: the last pose, turned by ``guess_delta`` set before each scan)."""
     kiss = kiss_config(config)
     return KissICP(kiss) if config.initial_guess == "constant_velocity" else LastPoseKissICP(kiss)
 
@@ -150,14 +158,17 @@ class LastPoseKissICP(KissICP):
     little, and on near-flat ground, where a scan constrains x, y and yaw weakly, it
     feeds every slip of the registration into the next prediction: plains training
     routes ran away to 2-3x their length (README, "Odometry settings"). Deskewing still
-    uses the last registered motion, as KISS-ICP does.
+    uses the last registered motion, as KISS-ICP does. ``guess_delta`` (identity unless
+    the caller sets it, e.g. to the gyro's rotation since the last scan) moves the start.
     """
+
+    guess_delta = np.eye(4)
 
     def register_frame(self, frame, timestamps):
         frame = self.preprocessor.preprocess(frame, timestamps, self.last_delta)
         source, frame_downsample = self.voxelize(frame)
         sigma = self.adaptive_threshold.get_threshold()
-        initial_guess = self.last_pose
+        initial_guess = self.last_pose @ self.guess_delta
         new_pose = self.registration.align_points_to_map(
             points=source,
             voxel_map=self.local_map,
@@ -172,23 +183,72 @@ class LastPoseKissICP(KissICP):
         return frame, source
 
 
-def lidar_odometry(bag, topic: str, config: OdometryConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(stamp_ns (n,), T_lidar0_lidar (n, 4, 4)): KISS-ICP over every scan on topic."""
+def lidar_odometry(bag, topic: str, config: OdometryConfig,
+                   rotation_guess: GyroRotations | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(stamp_ns (n,), T_lidar0_lidar (n, 4, 4)): KISS-ICP over every scan on topic.
+
+    rotation_guess: with ``initial_guess: gyro``, the LiDAR's rotation between two
+    stamps from the gyro; each ICP then starts at the last pose turned by it."""
     total = _scan_count(bag, topic, config.min_frames)
     odometry = make_kiss_icp(config)
+    if config.initial_guess == "gyro" and rotation_guess is None:
+        raise ValueError("odometry.initial_guess gyro needs the IMU's rotations (rotation_guess)")
     stamps, poses = [], []
     for cloud in tqdm(iter_pointclouds(bag, topic), total=total, desc="KISS-ICP", unit="scan"):
         _check_frame(bag, topic, cloud.frame_id, config.lidar_frame, "lidar_frame")
         # KISS-ICP deskews with last_delta; identity (the first scans) leaves the scan as is
         moving = not np.array_equal(odometry.last_delta, np.eye(4))
         deskewed = config.deskew and _has_sweep(cloud) and moving
+        stamp = pose_stamp_ns(cloud, deskewed)
+        if rotation_guess is not None and stamps:
+            odometry.guess_delta = np.eye(4)
+            odometry.guess_delta[:3, :3] = rotation_guess.between(stamps[-1], stamp)
         odometry.register_frame(cloud.xyz.astype(np.float64), point_times_s(cloud))
-        stamps.append(pose_stamp_ns(cloud, deskewed))
+        stamps.append(stamp)
         poses.append(odometry.last_pose.copy())
     stamp_ns = np.array(stamps, dtype=np.int64)
     if (np.diff(stamp_ns) <= 0).any():
         raise BagError(Path(bag), f"scans on {topic} are not in strictly increasing time order")
     return stamp_ns, np.array(poses).reshape(-1, 4, 4)
+
+
+class GyroRotations:
+    """The LiDAR frame's rotation between two stamps, from the gyro integrated over them.
+
+    imu: the bag's IMU series (rates in the IMU frame); R_lidar_imu: the mount rotation
+    of the IMU in the LiDAR frame. Orientation is the product of exp(w dt) over samples
+    (each rate held until the next sample), slerped at the stamps; outside the IMU's span
+    it is held at the ends. The rotation of the IMU frame conjugated by the mount is the
+    LiDAR's: R_lidar(a)^-1 R_lidar(b) = R_li R_imu(a)^-1 R_imu(b) R_li^T.
+    """
+
+    def __init__(self, imu, R_lidar_imu: np.ndarray):
+        from scipy.spatial.transform import Rotation, Slerp
+
+        finite = np.isfinite(imu.gyro).all(axis=1)
+        t_ns = np.asarray(imu.stamp_ns, dtype=np.int64)[finite]
+        if len(t_ns) < 2:
+            raise ValueError("initial_guess gyro needs at least 2 finite IMU samples")
+        self._origin_ns = int(t_ns[0])
+        t = (t_ns - self._origin_ns) / NS_PER_S
+        steps = Rotation.from_rotvec(imu.gyro[finite][:-1] * np.diff(t)[:, None])
+        quats = np.empty((len(t), 4))
+        current = Rotation.identity()
+        quats[0] = current.as_quat()
+        for i, step in enumerate(steps):  # body-frame rates: right-multiply
+            current = current * step
+            quats[i + 1] = current.as_quat()
+        self._slerp = Slerp(t, Rotation.from_quat(quats))
+        self._span = (t[0], t[-1])
+        self._R_li = np.asarray(R_lidar_imu, dtype=np.float64)
+
+    def _at(self, stamp_ns: int):
+        return self._slerp(np.clip((int(stamp_ns) - self._origin_ns) / NS_PER_S, *self._span))
+
+    def between(self, stamp_a_ns: int, stamp_b_ns: int) -> np.ndarray:
+        """(3, 3) rotation of the LiDAR frame at b in the LiDAR frame at a."""
+        R_imu = (self._at(stamp_a_ns).inv() * self._at(stamp_b_ns)).as_matrix()
+        return self._R_li @ R_imu @ self._R_li.T
 
 
 def point_times_s(cloud: PointCloud) -> np.ndarray:
