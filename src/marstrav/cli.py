@@ -2,6 +2,8 @@
 
     marstrav label BAG --out DIR [--imu-topic T] [--lidar-topic T] [--odom-topic T]
                    [--poses kiss_icp|odom] [--normalizer PATH] [--config-override KEY=VALUE ...]
+    marstrav predict BAG --model CKPT --out OUT [--variant NAME] [--every N] [--max-frames N]
+                   [--only-observed] [topic and --poses options as label] [-- KEY=VALUE ...]
 
 Parameters come from the project config (`conf/`, composed by `marstrav.config.compose`),
 so labels made here follow conf/labels exactly as the pipeline does; options and
@@ -19,6 +21,11 @@ each under a temporary name first.
 - ``--poses odom`` takes the odometry topic's child frame as the base frame and its
   frame as the odometry frame of the cell centres; ``--poses kiss_icp`` (the pipeline's
   default) runs `marstrav.odometry.trajectory_for_labels` with conf/odometry.
+
+`predict` (`marstrav.predict`) builds each frame's network input with the dataset stage's
+own code (conf/dataset, conf/bev) and the network from ``models.<variant>`` of the
+composed config, so the config must be the one the checkpoint was trained with: Hydra
+overrides go after ``--`` (or in ``--config-override``), e.g. ``-- experiment=smoke``.
 """
 
 from __future__ import annotations
@@ -69,7 +76,8 @@ def _topics(cfg, args):
     from hydra.utils import instantiate
 
     topics = instantiate(cfg.topics)
-    given = {"imu": args.imu_topic, "lidar": args.lidar_topic, "odometry": args.odom_topic}
+    given = {"imu": args.imu_topic, "lidar": args.lidar_topic, "odometry": args.odom_topic,
+             "camera": getattr(args, "camera_topic", None), "camera_info": getattr(args, "camera_info_topic", None)}
     return dataclasses.replace(topics, **{k: v for k, v in given.items() if v is not None})
 
 
@@ -259,6 +267,123 @@ def _add_label_command(commands) -> None:
     p.set_defaults(run=run_label)
 
 
+# ---- marstrav predict ----------------------------------------------------------------
+
+
+def _bag_folder(bag: Path) -> Path:
+    """The rosbag2 folder of BAG (the folder itself, or the .mcap file inside it)."""
+    if bag.is_file() and bag.suffix == ".mcap" and (bag.parent / "metadata.yaml").is_file():
+        return bag.parent
+    return bag
+
+
+def _predict_outputs(args, prediction, network, variant, checkpoint, poses, topics, options, overrides) -> dict:
+    import shutil
+
+    from marstrav.predict import BAG_NAME
+    from marstrav.predict.figure import save_costmap_strip
+
+    counts, grid, stamps = prediction.counts, network.grid, prediction.stamps_ns
+    encoder = network.image_encoder
+    summary = {
+        "bag": str(args.bag),
+        "model": str(checkpoint),
+        "variant": variant,
+        "image_encoder": None if encoder is None else encoder.describe(),
+        "config_overrides": overrides,
+        "poses": args.poses,
+        "frames": {"odom": poses.frame_id.lstrip("/"), "base": poses.child_frame_id.lstrip("/")},
+        "topics": {**dataclasses.asdict(topics), "costmap": options.costmap_topic},
+        "options": {"every": options.every, "max_frames": options.max_frames, "only_observed": options.only_observed},
+        "bev_grid": dataclasses.asdict(grid),
+        "costmaps": len(stamps),
+        "first_stamp_ns": stamps[0],
+        "last_stamp_ns": stamps[-1],
+        "mean_cost": round(prediction.mean_cost, 3) if prediction.cost_cells else None,  # known cells, 0..100
+        "scans": {"on_topic": prediction.n_scans, "read": counts.scans, "strided_out": counts.strided_out,
+                  "skipped_pose_not_covered": counts.skipped_pose, "skipped_no_camera_frame": counts.skipped_camera},
+    }
+    title = f"{args.bag.name}: {variant} ({checkpoint.name}), {len(stamps)} costmaps"
+    return {
+        f"{BAG_NAME}.mcap": lambda tmp: shutil.move(prediction.bag_dir / f"{BAG_NAME}.mcap", tmp),
+        "metadata.yaml": lambda tmp: shutil.move(prediction.bag_dir / "metadata.yaml", tmp),
+        f"{BAG_NAME}.png": lambda tmp: save_costmap_strip(prediction.strip, grid, tmp, title),
+        "predict_report.json": lambda tmp: tmp.write_text(json.dumps(summary, indent=2, sort_keys=True) + "\n"),
+    }
+
+
+def run_predict(args) -> int:
+    """Costmaps of one bag -> OUT/costmaps.mcap (+ metadata.yaml), OUT/costmaps.png,
+    OUT/predict_report.json."""
+    import tempfile
+
+    from marstrav.predict import (PredictOptions, check_bag_topics, checkpoint_path, checkpoint_variant,
+                                  load_costmap_network, predict_bag)
+
+    options = PredictOptions(every=args.every, max_frames=args.max_frames, only_observed=args.only_observed)
+    checkpoint = checkpoint_path(args.model)
+    overrides = [*args.config_override, *args.overrides]
+    cfg = _compose(overrides)
+    topics = _topics(cfg, args)
+    bag = _bag_folder(args.bag)
+    needs = {"lidar": "--lidar-topic", "camera": "--camera-topic", "camera_info": "--camera-info-topic",
+             "tf_static": "topics.tf_static=T"}
+    if args.poses == "odom":
+        needs["odometry"] = "--odom-topic"
+    n_scans = check_bag_topics(bag, topics, needs)
+    variant = checkpoint_variant(checkpoint, cfg.models, args.variant)
+    network = load_costmap_network(cfg, checkpoint, variant)
+    if network.image_encoder_pretrained is False:
+        print(f"warning: the {variant} network's image encoder is a random init (image_encoder="
+              f"{network.image_encoder.name}): its image features carry no pretrained semantics", file=sys.stderr)
+    poses = _poses(bag, topics, cfg, args.poses)
+    scratch_root = args.out.parent if args.out.parent.is_dir() else None  # same disk as OUT: moves are renames
+    with tempfile.TemporaryDirectory(prefix=f".{args.out.name}.predict-", dir=scratch_root) as scratch:
+        prediction = predict_bag(bag, network, poses, cfg, topics, options, Path(scratch), n_scans)
+        writers = _predict_outputs(args, prediction, network, variant, checkpoint, poses, topics, options, overrides)
+        _write_outputs(args.out, writers)
+    print(f"{args.bag}: {len(prediction.stamps_ns)} costmaps from {prediction.n_scans} scans "
+          f"({variant}, every {options.every}), mean cost {prediction.mean_cost:.1f}")
+    print(f"wrote {', '.join(str(args.out / name) for name in writers)}")
+    return 0
+
+
+def _add_predict_command(commands) -> None:
+    p = commands.add_parser(
+        "predict",
+        help="costmaps of one ROS 2 bag from a trained checkpoint",
+        description="The trained network over each LiDAR frame of a bag (inputs built as the dataset stage "
+        "builds them): OUT/costmaps.mcap (a rosbag2 bag with OUT/metadata.yaml: nav_msgs/OccupancyGrid on "
+        "/costmap, cost = round(100 TC), -1 unknown, in the base frame; /tf odom -> base; the predicted "
+        "LiDAR scans; /tf_static), OUT/costmaps.png and OUT/predict_report.json. Hydra overrides of the "
+        "config go after --: compose the config the checkpoint was trained with, e.g. "
+        "`marstrav predict BAG --model CKPT --out OUT -- experiment=smoke`.",
+    )
+    p.add_argument("bag", type=Path, metavar="BAG", help="rosbag2 directory (or the .mcap file inside it)")
+    p.add_argument("--model", required=True, metavar="CKPT",
+                   help="training checkpoint, e.g. data/models/full/checkpoints/best.ckpt (MLflow model "
+                        "URIs such as runs:/ or models:/ are not supported yet)")
+    p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output directory")
+    p.add_argument("--variant", metavar="NAME",
+                   help="models.<NAME> the checkpoint was trained as (default: the <variant> folder of "
+                        "data/models/<variant>/checkpoints/, else full)")
+    p.add_argument("--lidar-topic", metavar="T", help="PointCloud2 topic (default: conf/topics lidar)")
+    p.add_argument("--camera-topic", metavar="T", help="Image or CompressedImage topic (default: conf/topics camera)")
+    p.add_argument("--camera-info-topic", metavar="T", help="CameraInfo topic (default: conf/topics camera_info)")
+    p.add_argument("--imu-topic", metavar="T", help="sensor_msgs/Imu topic for --poses kiss_icp (default: conf/topics imu)")
+    p.add_argument("--odom-topic", metavar="T", help="nav_msgs/Odometry topic for --poses odom (default: conf/topics odometry)")
+    p.add_argument("--poses", choices=("kiss_icp", "odom"), default="kiss_icp",
+                   help="odometry for deskewing and sweep accumulation, and for /tf: KISS-ICP over the LiDAR "
+                        "(default) or the odometry topic")
+    p.add_argument("--every", type=int, default=1, metavar="N", help="predict every N-th LiDAR scan (default 1)")
+    p.add_argument("--max-frames", type=int, metavar="N", help="stop after N predicted frames")
+    p.add_argument("--only-observed", action="store_true",
+                   help="cells holding no input point are unknown (-1) instead of the network's cost")
+    p.add_argument("--config-override", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="Hydra override of the project config (the same as after --)")
+    p.set_defaults(run=run_predict, overrides=[])
+
+
 # ---- entry point -------------------------------------------------------------------
 
 
@@ -266,12 +391,28 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="marstrav", description="Commands on a user's own rover files.")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_label_command(commands)
+    _add_predict_command(commands)
     return parser
+
+
+def _split_overrides(argv: list[str]) -> tuple[list[str], list[str]]:
+    """(options, Hydra overrides after the first --): argparse cannot take a trailing
+    positional list after options (it has matched it, empty, with BAG already)."""
+    if "--" not in argv:
+        return argv, []
+    cut = argv.index("--")
+    return argv[:cut], argv[cut + 1:]
 
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point (pyproject: marstrav = marstrav.cli:main); returns the exit code."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    options, overrides = _split_overrides(list(sys.argv[1:] if argv is None else argv))
+    args = parser.parse_args(options)
+    if overrides:
+        if not hasattr(args, "overrides"):
+            parser.error(f"{args.command} takes no overrides after --; use --config-override")
+        args.overrides = overrides
     try:
         return args.run(args)
     except InputError as err:
