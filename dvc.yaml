@@ -20,7 +20,8 @@ stages:
         - ${paths.terrain}/${key}
         - ${paths.figures}/terrain_${key}.png:
             cache: false
-      metrics:
+        # a procedural terrain's statistics (slope, rock cover per unit): its figure's
+        # numbers, not a result to compare across experiments
         - ${paths.reports}/metrics/terrain_${key}.json:
             cache: false
 
@@ -31,7 +32,8 @@ stages:
       - ${paths.terrain}
     params:
       - terrains
-    metrics:
+    outs:
+      # the terrains side by side; each terrain's own figures are its stage's metrics
       - ${paths.reports}/terrain.json:
           cache: false
 
@@ -59,7 +61,7 @@ stages:
             cache: false
         - ${paths.figures}/sim_${key}.png:
             cache: false
-      metrics:
+        # its metrics, gathered by the report stage into reports/summary.json
         - ${paths.reports}/metrics/simulate_${key}.json:
             cache: false
 
@@ -76,7 +78,7 @@ stages:
       - ${paths.odometry}
       - ${paths.reports}/odometry.json:   # per bag: an output, not a metric (dvc metrics show stays short)
           cache: false
-    metrics:
+      # its metrics, gathered by the report stage into reports/summary.json
       - ${paths.reports}/metrics/odometry.json:
           cache: false
 
@@ -96,7 +98,7 @@ stages:
       - ${paths.labels}
       - ${paths.reports}/labels.json:     # per bag: an output, not a metric
           cache: false
-    metrics:
+      # its metrics, gathered by the report stage into reports/summary.json
       - ${paths.reports}/metrics/labels.json:
           cache: false
 
@@ -125,7 +127,7 @@ stages:
       - odometry.world_frame
     outs:
       - ${paths.dataset}
-    metrics:
+      # its metrics, gathered by the report stage into reports/summary.json
       - ${paths.reports}/metrics/dataset.json:
           cache: false
 
@@ -151,7 +153,7 @@ stages:
     outs:
       - ${paths.reports}/label_quality.json:   # every study per route: an output; the summary is the metric
           cache: false
-    metrics:
+      # its metrics, gathered by the report stage into reports/summary.json
       - ${paths.reports}/metrics/label_quality.json:
           cache: false
     plots:
@@ -197,7 +199,7 @@ stages:
             cache: false
         - ${paths.reports}/metrics/curves_${item}.csv:   # drawn by the top-level plots below
             cache: false
-      metrics:
+        # its metrics, gathered by the report stage into reports/summary.json
         - ${paths.reports}/metrics/train_${item}.json:
             cache: false
 
@@ -217,7 +219,7 @@ stages:
       - train.batch_size
     outs:
       - ${paths.data}/eval
-    metrics:
+      # per row, group and speed: the report stage's input, too wide for `dvc metrics show`
       - ${paths.reports}/metrics/ablation.json:
           cache: false
       - ${paths.reports}/metrics/evaluate.json:
@@ -228,8 +230,9 @@ stages:
     deps:
       - pipelines/report.py
       - src/marstrav/reporting
-      - ${paths.reports}/metrics/ablation.json
-      - ${paths.reports}/metrics/evaluate.json
+      # every stage's metrics (ablation.json, evaluate.json and the rest) for the
+      # table and reports/summary.json
+      - ${paths.reports}/metrics
       - ${paths.data}/models/full/curves.json
       - ${paths.data}/models/no_color/curves.json
       - ${paths.data}/models/no_image_encoder/curves.json
@@ -239,6 +242,12 @@ stages:
       - ${paths.reports}/ablation.md:
           cache: false
       - ${paths.reports}/ablation.csv:
+          cache: false
+    metrics:
+      # the whole run in one file: every stage's metrics and the table's headline (each
+      # row's MAE, paired Delta MAE and its interval). One file keeps `dvc metrics show`
+      # and `dvc exp show` to one readable row (README, "Comparing experiments")
+      - ${paths.reports}/summary.json:
           cache: false
     plots:
       - ${paths.figures}/error_vs_speed.png:

@@ -178,3 +178,28 @@ def test_the_notes_name_the_encoder_its_weights_and_its_caveat():
     # and it survives ablation.json
     with_encoder = dataclasses.replace(results(), image_encoder=encoder)
     assert AblationResults.from_dict(with_encoder.to_dict()).image_encoder == encoder
+
+
+def test_run_summary_gathers_stage_metrics_and_the_table_headline(tmp_path):
+    """One file for `dvc metrics show`: each stage's metrics under its file's name (only the
+    per-stage summaries, not ablation.json or evaluate.json), and the headline of the
+    table: MAE per row, row minus full with its paired interval, full over constant."""
+    from marstrav.reporting.report import run_summary
+
+    metrics = tmp_path / "metrics"
+    metrics.mkdir()
+    (metrics / "odometry.json").write_text(json.dumps({"plains": {"ate_rmse_m_mean": 0.07}}))
+    (metrics / "train_full.json").write_text(json.dumps({"global_step": 600}))
+    (metrics / "evaluate.json").write_text(json.dumps({"groups": {"wide": 1}}))
+    r = results(levels={"full": 0.06, "constant": 0.15})
+    summary = run_summary(metrics, r)
+    assert sorted(summary) == ["odometry", "table", "train_full"]
+    assert summary["odometry"] == {"plains": {"ate_rmse_m_mean": 0.07}}
+    table = summary["table"]
+    assert table["mae"] == {"full": round(r.rows["full"].mae, 6), "constant": round(r.rows["constant"].mae, 6)}
+    assert table["delta_mae"] == {"constant": round(r.rows["constant"].mae - r.rows["full"].mae, 6)}
+    lo, hi = r.rows["constant"].delta_mae_ci
+    assert (table["delta_mae_lo"]["constant"], table["delta_mae_hi"]["constant"]) == (round(lo, 6), round(hi, 6))
+    assert lo < 0.09 < hi  # the levels differ by 0.09
+    # 0.06 / 0.15 up to the routes' noise (sd 0.01 per route, 8 routes)
+    assert table["full_to_constant_mae"] == pytest.approx(0.4, abs=0.05)

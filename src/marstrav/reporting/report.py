@@ -9,7 +9,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from marstrav.errors import InputError
-from marstrav.io.files import atomic_path
+from marstrav.io.files import atomic_path, write_json
 from marstrav.reporting.findings import FindingsConfig
 from marstrav.reporting.tables import ROW_LABELS, AblationResults, write_ablation_report
 
@@ -64,6 +64,37 @@ def save_training_curves(models_dir: Path, path: Path, variants=("full", "no_col
     return path
 
 
+def headline_metrics(results: AblationResults) -> dict:
+    """The table in a few numbers, for `dvc metrics show` and `dvc exp show`: each row's MAE, its paired Delta MAE to the full model (row minus full) with the interval's
+    ends, and the full model's MAE over the constant's. ablation.json keeps the rest."""
+    rows = results.rows
+    out: dict = {"mae": {k: round(r.mae, 6) for k, r in rows.items()}}
+    others = {k: r for k, r in rows.items() if k != "full"}
+    out["delta_mae"] = {k: round(r.delta_mae, 6) for k, r in others.items()}
+    out["delta_mae_lo"] = {k: round(r.delta_mae_ci[0], 6) for k, r in others.items()}
+    out["delta_mae_hi"] = {k: round(r.delta_mae_ci[1], 6) for k, r in others.items()}
+    if "full" in rows and "constant" in rows and rows["constant"].mae > 0:
+        out["full_to_constant_mae"] = round(rows["full"].mae / rows["constant"].mae, 4)
+    return out
+
+
+# Per-stage metric files (reports/metrics/<name>.json) that the run summary gathers.
+SUMMARY_SOURCES = ("terrain_*", "simulate_*", "odometry", "labels", "dataset", "label_quality", "train_*")
+
+
+def run_summary(metrics_dir: Path, results: AblationResults) -> dict:
+    """reports/summary.json: the run on one line of `dvc metrics show` / `dvc exp
+    show`: every stage's own metrics file under its name, and the table's headline
+    (`headline_metrics`) under `table`. One file, not one per stage: DVC's table has a
+    row per file and a column per key of any file, so fifteen files made 2 MB of dashes."""
+    summary: dict = {}
+    for pattern in SUMMARY_SOURCES:
+        for path in sorted(metrics_dir.glob(f"{pattern}.json")):
+            summary[path.stem] = json.loads(path.read_text())
+    summary["table"] = headline_metrics(results)
+    return summary
+
+
 def write_report(cfg: DictConfig) -> None:
     reports = Path(cfg.paths.reports)
     source = reports / "metrics" / "ablation.json"
@@ -78,6 +109,7 @@ def write_report(cfg: DictConfig) -> None:
         results = dataclasses.replace(results, stage_durations_s=durations)
     write_ablation_report(results, reports / "ablation.md", reports / "ablation.csv",
                           FindingsConfig.from_mapping(cfg.eval.findings))
+    write_json(reports / "summary.json", run_summary(reports / "metrics", results))
     if evaluate_metrics:
         save_error_vs_speed(evaluate_metrics, Path(cfg.paths.figures) / "error_vs_speed.png")
     save_training_curves(Path(cfg.train.models_dir), Path(cfg.paths.figures) / "training_curves.png")
