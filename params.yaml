@@ -447,7 +447,7 @@ train:
     translation_max_m: 0.5
     point_noise_std_m: 0.02
     image_noise_std: 0.02
-    image_noise_prob: 0.5
+    image_noise_prob: 0.0
 trainer:
   _target_: lightning.Trainer
   accelerator: cpu
@@ -468,7 +468,7 @@ datamodule:
     translation_max_m: 0.5
     point_noise_std_m: 0.02
     image_noise_std: 0.02
-    image_noise_prob: 0.5
+    image_noise_prob: 0.0
   pin_memory: false
   embedding_cache_dir: data/cache/embeddings
   val_frame_stride: 3

@@ -35,5 +35,12 @@ train:
   # and 0.128 at 800 (constant 0.157), inside the curves' check-to-check scatter.
   max_steps: 600
   val_every_n_steps: 60       # 10 validation checks
+  # Images are not noised here (the paper experiment keeps 0.5): a noised image must be
+  # re-encoded by the frozen DINOv2 (the cache holds clean embeddings), which cost 4.6 of
+  # the full model's 10.5 training minutes; on the validation strip the full model's best
+  # MAE was 0.1139 without against 0.1134 with (final 0.1139 / 0.1137), same seed and
+  # data (README, "Training")
+  augment:
+    image_noise_prob: 0.0
   optimizer:
     lr: 3.0e-4
