@@ -7,7 +7,10 @@ STAMP := $(VENV)/.installed
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
-export MLFLOW_TRACKING_URI ?= sqlite:///mlflow.db
+# The store `make ui` opens: MLFLOW_TRACKING_URI when set (the stages take it over
+# tracking.uri too), else conf/tracking's embedded default. Not exported: a default here
+# would override a tracking server named in tracking.uri.
+MLFLOW_TRACKING_URI ?= sqlite:///mlflow.db
 # torch's OpenMP threads spin while waiting; on a shared 2-core machine that made a
 # forward ~9x slower (python -m marstrav.evaluation.benchmark). Sleep instead.
 export OMP_WAIT_POLICY ?= PASSIVE

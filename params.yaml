@@ -30,6 +30,7 @@ topics:
   imu: /imu/data
   odometry: /ground_truth/odom
   tf_static: /tf_static
+  tf: /tf
 sim:
   timestep_s: 0.005
   gravity_mps2: 3.72076

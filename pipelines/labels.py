@@ -1,16 +1,22 @@
 """DVC stage `labels`: IMU TC per cell of every bag -> normalised BGK maps, reports/labels.json."""
 
+import json
+
+import mlflow
 from omegaconf import DictConfig
 
 from marstrav.config import stage_main
-from marstrav.labels.stage import run_labels_stage
+from marstrav.labels.stage import labels_metrics_path, run_labels_stage
 from marstrav.tracking import stage_run
 
 
 @stage_main
 def main(cfg: DictConfig) -> None:
     with stage_run(cfg, "labels", params=cfg.labels):
-        run_labels_stage(cfg)
+        report = run_labels_stage(cfg)
+        metrics = json.loads(labels_metrics_path(cfg).read_text())  # duration, bags, cells
+        mlflow.log_metrics({**metrics, "normalizer.lo": report["normalizer"]["lo"],
+                            "normalizer.hi": report["normalizer"]["hi"]})
 
 
 if __name__ == "__main__":

@@ -1,4 +1,6 @@
-"""DVC stage `train@<variant>`: dataset -> costmap network checkpoints, one MLflow run.
+"""DVC stage `train@<variant>`: dataset -> costmap network checkpoints, one MLflow run
+(`train@<variant>`) whose model, best.ckpt's weights, is registered as
+`models:/marstrav-costmap@<variant>`.
 
     python pipelines/train.py variant=no_color                 # one variant
     python pipelines/train.py -m variant=full,no_color         # a Hydra sweep

@@ -6,6 +6,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+# Tests name their own MLflow stores (tracking.uri); a MLFLOW_TRACKING_URI from the shell
+# would win over them (marstrav.tracking.tracking_uri).
+os.environ.pop("MLFLOW_TRACKING_URI", None)
+os.environ.pop("MARSTRAV_REPRO_ID", None)
 
 import shutil  # noqa: E402
 import subprocess  # noqa: E402
@@ -32,6 +36,7 @@ def _project_copy(root: Path, timeout_s: float = 600):
     (root / ".gitignore").write_text("/data/\nmlflow.db*\nmlartifacts/\n")
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
                GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t", GIT_COMMITTER_NAME="t", GIT_COMMITTER_EMAIL="t@t")
+    env.pop("MLFLOW_TRACKING_URI", None)  # the copy's stages use its own store (tracking.uri)
 
     def run(*args):
         result = subprocess.run(list(args), cwd=root, env=env, capture_output=True, text=True, timeout=timeout_s)
@@ -43,6 +48,15 @@ def _project_copy(root: Path, timeout_s: float = 600):
     run("git", "add", "-A")
     run("git", "commit", "-qm", "init")
     return run
+
+
+@pytest.fixture(autouse=True)
+def _no_leaked_tracking_uri():
+    """mlflow.set_tracking_uri writes MLFLOW_TRACKING_URI into os.environ: a stage that a
+    later test starts as a subprocess would take that store for the user's choice."""
+    os.environ.pop("MLFLOW_TRACKING_URI", None)
+    yield
+    os.environ.pop("MLFLOW_TRACKING_URI", None)
 
 
 @pytest.fixture(scope="session")

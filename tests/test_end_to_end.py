@@ -52,3 +52,27 @@ def test_metrics_match_a_recomputation_from_saved_predictions(project):
 def test_second_repro_does_nothing(project):
     _, run = project
     assert "Running stage" not in run("dvc", "repro")
+
+
+def test_each_variant_is_registered_and_its_model_predicts_what_evaluation_did(project, monkeypatch):
+    """models:/marstrav-costmap@<variant> after `dvc repro`: the first test frame's costmap is
+    the evaluate stage's stored prediction of it (float16 there)."""
+    import mlflow
+
+    from marstrav.data.datamodule import FrameSamples, collate_frames
+
+    root, _ = project
+    monkeypatch.chdir(root)  # the logged config's encoder cache, data/encoders, is relative to the checkout
+    mlflow.set_tracking_uri(f"sqlite:///{root}/mlflow.db")
+    batch = collate_frames([FrameSamples(ShardedDataset(root / "data/dataset", split="test"))[0]])
+    for variant in ("full", "no_color", "no_image_encoder"):
+        version = mlflow.MlflowClient().get_model_version_by_alias("marstrav-costmap", variant)
+        assert version.tags["variant"] == variant
+        model = mlflow.pyfunc.load_model(f"models:/marstrav-costmap@{variant}")
+        inputs = {"points": batch.points.numpy(), "point_valid": batch.point_valid.numpy()}
+        if variant != "no_image_encoder":
+            inputs["image"] = batch.image.numpy()
+        costmap = model.predict(inputs)
+        evaluated = np.load(root / "data/eval/predictions" / f"{variant}.npy")[0].astype(np.float32)
+        assert costmap.shape == (1, *evaluated.shape)
+        np.testing.assert_allclose(costmap[0], evaluated, atol=2e-3)

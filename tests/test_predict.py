@@ -345,6 +345,35 @@ def test_renamed_topics_work_with_the_topic_options(world, tmp_path):
     assert TOPICS.lidar not in topics
 
 
+def test_a_registered_mlflow_model_predicts_what_its_checkpoint_does(world, predicted, tmp_path):
+    """--model models:/marstrav-costmap@full: the checkpoint's weights logged as training logs
+    them (marstrav.models.mlflow_model), same options: the same costmaps, from its logged config."""
+    import torch
+    from hydra.utils import instantiate
+
+    from marstrav.models.mlflow_model import log_costmap_model
+    from marstrav.tracking import stage_run
+    from marstrav.training import load_network_weights
+
+    _, cfg, bag, model = world
+    store = [f"tracking.uri=sqlite:///{tmp_path}/mlflow.db", f"tracking.artifact_root={tmp_path}/mlartifacts"]
+    logged = cfg.copy()
+    logged.tracking.uri, logged.tracking.artifact_root = store[0].split("=", 1)[1], store[1].split("=", 1)[1]
+    with stage_run(logged, "train", run_name="train@full"):
+        log_costmap_model(load_network_weights(instantiate(cfg.models.full), model), cfg.models.full,
+                          torch.load(model, weights_only=True), "full")
+    out = tmp_path / "out"
+    # the config names another network width: the model brings its own
+    assert predict(bag, "models:/marstrav-costmap@full", out, "--every", "2", "--max-frames", "3",
+                   overrides=[*OVERRIDES, *store, "models.full.head_channels=8"]) == 0
+    expected, got = predicted[1]["/costmap"], read_mcap(out / "costmaps.mcap")["/costmap"]
+    assert [t for t, _ in got] == [t for t, _ in expected] == PREDICTED_STAMPS
+    for (_, a), (_, b) in zip(got, expected):
+        assert list(a.data) == list(b.data)
+    report = json.loads((out / "predict_report.json").read_text())
+    assert (report["model"], report["variant"]) == ("models:/marstrav-costmap@full", "full")
+
+
 # ---- bad input: one line, exit 2, no OUT --------------------------------------------------
 
 
@@ -359,7 +388,9 @@ def _bad_inputs(root: Path, cfg, bag: Path, model: Path) -> dict:
         "unreadable checkpoint": ([bag, garbage], f"error: {garbage}: cannot read the checkpoint"),
         "incompatible checkpoint": ([bag, other, "--variant", "full"],
                                     f"error: {other}: does not fit the 'full' network"),
-        "mlflow uri": ([bag, "runs:/abc/model"], "error: runs:/abc/model: MLflow model URIs are not supported"),
+        "no mlflow store": ([bag, "models:/marstrav-costmap@full", "--config-override",
+                             f"tracking.uri=sqlite:///{root}/none.db"],
+                            f"error: models:/marstrav-costmap@full: no MLflow store at sqlite:///{root}/none.db"),
         "missing topic": ([bag, model, "--lidar-topic", "/ouster/points"],
                           f"error: {bag}: no messages on /ouster/points (lidar: set --lidar-topic)"),
         "too few frames": ([late, model], f"error: {late}: too few frames: none of {N_SCANS} LiDAR scans"),

@@ -9,3 +9,4 @@ camera_info: /camera/color/camera_info
 imu: /imu/data
 odometry: /ground_truth/odom
 tf_static: /tf_static
+tf: /tf  # moving frames, for viewers: map -> base_link (simulator), odom -> base_link (odometry bags)

@@ -2,7 +2,7 @@
 
     marstrav label BAG --out DIR [--imu-topic T] [--lidar-topic T] [--odom-topic T]
                    [--poses kiss_icp|odom] [--normalizer PATH] [--config-override KEY=VALUE ...]
-    marstrav predict BAG --model CKPT --out OUT [--variant NAME] [--every N] [--max-frames N]
+    marstrav predict BAG --model CKPT|MODEL_URI --out OUT [--variant NAME] [--every N] [--max-frames N]
                    [--only-observed] [topic and --poses options as label] [-- KEY=VALUE ...]
 
 Parameters come from the project config (`conf/`, composed by `marstrav.config.compose`),
@@ -26,6 +26,8 @@ each under a temporary name first.
 own code (conf/dataset, conf/bev) and the network from ``models.<variant>`` of the
 composed config, so the config must be the one the checkpoint was trained with: Hydra
 overrides go after ``--`` (or in ``--config-override``), e.g. ``-- experiment=smoke``.
+An MLflow model (``--model models:/marstrav-costmap@full``) brings its network config
+along; the frames still follow the composed conf/dataset and conf/bev.
 """
 
 from __future__ import annotations
@@ -277,7 +279,7 @@ def _bag_folder(bag: Path) -> Path:
     return bag
 
 
-def _predict_outputs(args, prediction, network, variant, checkpoint, poses, topics, options, overrides) -> dict:
+def _predict_outputs(args, prediction, network, variant, model, poses, topics, options, overrides) -> dict:
     import shutil
 
     from marstrav.predict import BAG_NAME
@@ -287,7 +289,7 @@ def _predict_outputs(args, prediction, network, variant, checkpoint, poses, topi
     encoder = network.image_encoder
     summary = {
         "bag": str(args.bag),
-        "model": str(checkpoint),
+        "model": str(model),
         "variant": variant,
         "image_encoder": None if encoder is None else encoder.describe(),
         "config_overrides": overrides,
@@ -303,7 +305,7 @@ def _predict_outputs(args, prediction, network, variant, checkpoint, poses, topi
         "scans": {"on_topic": prediction.n_scans, "read": counts.scans, "strided_out": counts.strided_out,
                   "skipped_pose_not_covered": counts.skipped_pose, "skipped_no_camera_frame": counts.skipped_camera},
     }
-    title = f"{args.bag.name}: {variant} ({checkpoint.name}), {len(stamps)} costmaps"
+    title = f"{args.bag.name}: {variant} ({model.uri or model.path.name}), {len(stamps)} costmaps"
     return {
         f"{BAG_NAME}.mcap": lambda tmp: shutil.move(prediction.bag_dir / f"{BAG_NAME}.mcap", tmp),
         "metadata.yaml": lambda tmp: shutil.move(prediction.bag_dir / "metadata.yaml", tmp),
@@ -317,11 +319,12 @@ def run_predict(args) -> int:
     OUT/predict_report.json."""
     import tempfile
 
-    from marstrav.predict import (PredictOptions, check_bag_topics, checkpoint_path, checkpoint_variant,
-                                  load_costmap_network, predict_bag)
+    from marstrav.predict import (ModelSource, PredictOptions, check_bag_topics, checkpoint_path,
+                                  checkpoint_variant, is_mlflow_uri, load_costmap_network, mlflow_model,
+                                  predict_bag)
 
     options = PredictOptions(every=args.every, max_frames=args.max_frames, only_observed=args.only_observed)
-    checkpoint = checkpoint_path(args.model)
+    checkpoint = None if is_mlflow_uri(args.model) else checkpoint_path(args.model)
     overrides = [*args.config_override, *args.overrides]
     cfg = _compose(overrides)
     topics = _topics(cfg, args)
@@ -331,8 +334,10 @@ def run_predict(args) -> int:
     if args.poses == "odom":
         needs["odometry"] = "--odom-topic"
     n_scans = check_bag_topics(bag, topics, needs)
-    variant = checkpoint_variant(checkpoint, cfg.models, args.variant)
-    network = load_costmap_network(cfg, checkpoint, variant)
+    with tempfile.TemporaryDirectory(prefix="marstrav-model-") as model_dir:  # a downloaded MLflow model
+        model = mlflow_model(args.model, cfg, model_dir) if checkpoint is None else ModelSource(checkpoint)
+        variant = checkpoint_variant(model.path, cfg.models, args.variant, model.variant)
+        network = load_costmap_network(cfg, model.path, variant, model.network_config)
     if network.image_encoder_pretrained is False:
         print(f"warning: the {variant} network's image encoder is a random init (image_encoder="
               f"{network.image_encoder.name}): its image features carry no pretrained semantics", file=sys.stderr)
@@ -340,7 +345,7 @@ def run_predict(args) -> int:
     scratch_root = args.out.parent if args.out.parent.is_dir() else None  # same disk as OUT: moves are renames
     with tempfile.TemporaryDirectory(prefix=f".{args.out.name}.predict-", dir=scratch_root) as scratch:
         prediction = predict_bag(bag, network, poses, cfg, topics, options, Path(scratch), n_scans)
-        writers = _predict_outputs(args, prediction, network, variant, checkpoint, poses, topics, options, overrides)
+        writers = _predict_outputs(args, prediction, network, variant, model, poses, topics, options, overrides)
         _write_outputs(args.out, writers)
     print(f"{args.bag}: {len(prediction.stamps_ns)} costmaps from {prediction.n_scans} scans "
           f"({variant}, every {options.every}), mean cost {prediction.mean_cost:.1f}")
@@ -361,12 +366,14 @@ def _add_predict_command(commands) -> None:
     )
     p.add_argument("bag", type=Path, metavar="BAG", help="rosbag2 directory (or the .mcap file inside it)")
     p.add_argument("--model", required=True, metavar="CKPT",
-                   help="training checkpoint, e.g. data/models/full/checkpoints/best.ckpt (MLflow model "
-                        "URIs such as runs:/ or models:/ are not supported yet)")
+                   help="a training checkpoint (e.g. data/models/full/checkpoints/best.ckpt) or one of the "
+                        "MLflow model URIs models:/marstrav-costmap@<variant>, runs:/<run id>/model (from the "
+                        "store of MLFLOW_TRACKING_URI, else tracking.uri)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output directory")
     p.add_argument("--variant", metavar="NAME",
-                   help="models.<NAME> the checkpoint was trained as (default: the <variant> folder of "
-                        "data/models/<variant>/checkpoints/, else full)")
+                   help="models.<NAME> the checkpoint was trained as (default: the variant an MLflow model "
+                        "was logged as, else the <variant> folder of data/models/<variant>/checkpoints/, "
+                        "else full)")
     p.add_argument("--lidar-topic", metavar="T", help="PointCloud2 topic (default: conf/topics lidar)")
     p.add_argument("--camera-topic", metavar="T", help="Image or CompressedImage topic (default: conf/topics camera)")
     p.add_argument("--camera-info-topic", metavar="T", help="CameraInfo topic (default: conf/topics camera_info)")

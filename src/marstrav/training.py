@@ -41,7 +41,8 @@ from marstrav.data.shards import read_index
 from marstrav.errors import InputError, unreadable_file_cause
 from marstrav.io.files import atomic_path, write_json
 from marstrav.models.costmap_net import CostmapNet
-from marstrav.tracking import flatten, git_commit
+from marstrav.models.weights import is_weights_file, read_weights
+from marstrav.tracking import artifact_location, flatten, run_tags, stage_run_name, tracking_uri
 
 log = logging.getLogger(__name__)
 
@@ -212,16 +213,24 @@ def restore_frozen_encoder(checkpoint: dict, network: CostmapNet, encoder_key: s
             checkpoint[key].update(encoder_state)
 
 
-def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> CostmapNet:
-    """Loads a training checkpoint's weights into a network built from the same config."""
+def read_checkpoint(checkpoint_path: str | Path) -> dict:
+    """A training checkpoint (or a `models.weights` file) as a dict; one line if unreadable."""
     path = Path(checkpoint_path)
     if not path.is_file():
         raise InputError(path, "checkpoint does not exist")
+    if is_weights_file(path):
+        return read_weights(path)
     try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # truncated, foreign or not tensors: one line, no torch advice
         raise InputError(path, f"cannot read the checkpoint: {unreadable_file_cause(error)}; "
                          "retrain it (dvc repro train@<variant>)") from None
+
+
+def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> CostmapNet:
+    """Loads a training checkpoint's weights (or a weights-only `.safetensors` file of
+    `models.weights`) into a network built from the same config."""
+    checkpoint = read_checkpoint(checkpoint_path)
     key = None if network.image_encoder is None else network.image_encoder.cache_key()
     restore_frozen_encoder(checkpoint, network, key)
     prefix = "network."
@@ -519,18 +528,14 @@ def _resume_point(checkpoint_dir: Path, fingerprint: str) -> tuple[str | None, s
 
 def _logger(cfg: DictConfig, network: CostmapNet, datamodule: CostmapDataModule,
             run_id: str | None) -> MLFlowLogger:
-    sha, dirty = git_commit()
     pretrained = network.image_encoder_pretrained
-    tags = {"marstrav.stage": "train", "variant": cfg.variant, "git_commit": sha, "git_dirty": str(dirty),
-            "mlflow.source.git.commit": sha, "input_data_hash": datamodule.fingerprint(),
-            "experiment_config": str(cfg.get("experiment_name", "unknown")),
+    tags = {**run_tags(cfg, "train"), "variant": cfg.variant, "input_data_hash": datamodule.fingerprint(),
             "image_encoder_pretrained": "none" if pretrained is None else str(pretrained).lower()}
     if network.image_encoder is not None:
         tags["image_encoder"] = network.image_encoder.name
         tags["image_encoder_sha256"] = network.image_encoder.weights_sha256 or "none"
-    artifact_root = Path(cfg.tracking.artifact_root).absolute().as_uri()
-    return MLFlowLogger(experiment_name=cfg.tracking.experiment, run_name=cfg.variant,
-                        tracking_uri=cfg.tracking.uri, tags=tags, artifact_location=artifact_root,
+    return MLFlowLogger(experiment_name=cfg.tracking.experiment, run_name=stage_run_name(cfg, "train", cfg.variant),
+                        tracking_uri=tracking_uri(cfg), tags=tags, artifact_location=artifact_location(cfg),
                         run_id=run_id, log_model=False)
 
 
@@ -625,14 +630,29 @@ def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: Costma
         return metrics
     figure = _costmap_figure(cfg, paths, module, datamodule, best.best_model_path)
     run, client = logger.run_id, logger.experiment
-    for path, folder in ((best.best_model_path, "checkpoints"), (figure, "figures"),
-                         (paths.output / "curves.csv", "curves"), (paths.output / "curves.json", "curves")):
+    for path, folder in ((figure, "figures"), (paths.output / "curves.csv", "curves"),
+                         (paths.output / "curves.json", "curves")):
         if path and Path(path).is_file():
             client.log_artifact(run, str(path), folder)
+    if best.best_model_path:
+        _log_model(cfg, run, module.network, best.best_model_path)
     with atomic_path(paths.curves_file) as tmp:
         tmp.write_bytes((paths.output / "curves.csv").read_bytes())
     write_json(paths.metrics_file, metrics)
     return metrics
+
+
+def _log_model(cfg: DictConfig, run_id: str, network: CostmapNet, best_checkpoint: str) -> None:
+    """best.ckpt's weights (no optimiser state) as the run's MLflow model, registered as
+    `marstrav-costmap` with the alias of the variant (`models.mlflow_model`)."""
+    import mlflow
+
+    from marstrav.models.mlflow_model import log_costmap_model
+
+    mlflow.set_tracking_uri(tracking_uri(cfg))
+    with mlflow.start_run(run_id=run_id):
+        version = log_costmap_model(network, variant_model_config(cfg), read_checkpoint(best_checkpoint), cfg.variant)
+    log.info("registered %s version %s as @%s", version.name, version.version, cfg.variant)
 
 
 @torch.no_grad()

@@ -313,6 +313,25 @@ def test_tf_static_chain_composes_to_the_hand_worked_matrix(tmp_path):
         read_extrinsic(tmp_path / "bag", "base_link", "camera_link")
 
 
+
+def test_tf_is_one_stamped_transform_a_message_with_tf2_ros_qos(tmp_path):
+    with BagWriter(tmp_path / "bag") as w:
+        for i in range(3):
+            w.write_tf(i * S // 50, "map", "base_link", (i, 2.0, 0.5), (0.0, 0.0, 0.0, 1.0))
+        w.write_tf(S, "odom", "base_link", (9.0, 0, 0), (0, 0, 0, 1), topic="/rover/tf")
+    messages = _raw_messages(tmp_path / "bag")
+    assert [(topic, log_ns) for topic, _, log_ns, _ in messages] == [
+        ("/tf", 0), ("/tf", S // 50), ("/tf", 2 * S // 50), ("/rover/tf", S)]
+    (tf,) = messages[1][3].transforms
+    assert (tf.header.frame_id, tf.child_frame_id) == ("map", "base_link")
+    assert tf.header.stamp.nanosec == S // 50
+    assert (tf.transform.translation.x, tf.transform.translation.y) == (1.0, 2.0)
+    assert messages[0][1] == "tf2_msgs/msg/TFMessage"
+    with AnyReader([tmp_path / "bag"], default_typestore=TYPESTORE) as reader:
+        qos = {c.topic: c.ext.offered_qos_profiles[0] for c in reader.connections}
+    # tf2_ros' TransformBroadcaster: keep last 100, reliable, volatile
+    assert qos["/tf"].depth == 100 and qos["/tf"].durability.name == "VOLATILE"
+
 def test_out_of_order_calls_are_written_in_log_time_order(tmp_path):
     with BagWriter(tmp_path / "bag") as w:
         w.write_imu_batch("/imu/data", [3 * S, 4 * S], "imu", np.zeros((2, 3)), np.zeros((2, 3)))

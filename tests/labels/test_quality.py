@@ -118,6 +118,13 @@ def test_heading_follows_the_nearest_stretch_of_path():
     np.testing.assert_allclose(got, [0.0, np.pi / 2], atol=1e-12)
 
 
+def test_points_behind_a_cell_lie_back_along_its_heading():
+    xy = np.array([[1.0, 2.0], [0.0, 0.0]])
+    got = q.along_heading_m(xy, np.array([0.0, np.pi / 2]), 0.4)  # east, then north
+    np.testing.assert_allclose(got, [[0.6, 2.0], [0.0, -0.4]], atol=1e-12)
+    np.testing.assert_allclose(q.along_heading_m(xy[:1], np.array([0.0]), -0.2), [[1.2, 2.0]], atol=1e-12)
+
+
 def test_wheel_features_see_a_stone_the_cell_misses():
     # a 10 cm stone in the 5 cm cell centred at (1.675, 2.025); the rover's base 0.35 m to
     # its right and 0.25 m ahead of it, so heading east its rear-left wheel is on the stone

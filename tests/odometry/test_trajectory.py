@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
 from scipy.spatial.transform import Rotation
 
 from marstrav.errors import InputError
-from marstrav.io.bags import read_odometry
+from marstrav.io.bags import TYPESTORE, bag_topics, read_odometry
 from marstrav.odometry import interpolate_poses, plot_trajectory_xy, read_tum, write_odometry_bag, write_tum
 from marstrav.odometry.trajectory import covered_mask, pose_series
 
@@ -80,12 +81,23 @@ def test_tum_reads_other_writers_stamps_and_refuses_bad_lines(tmp_path):
         read_tum(tmp_path / "missing.txt")
 
 
-def test_odometry_bag_round_trip(tmp_path):
+def test_odometry_bag_round_trip_with_the_same_poses_on_tf(tmp_path):
     poses = random_poses(10)
-    back = read_odometry(write_odometry_bag(tmp_path / "odom_bag", poses, "/odometry/kiss_icp"), "/odometry/kiss_icp")
+    bag = write_odometry_bag(tmp_path / "odom_bag", poses, "/odometry/kiss_icp")
+    back = read_odometry(bag, "/odometry/kiss_icp")
     np.testing.assert_array_equal(back.stamp_ns, poses.stamp_ns)
     np.testing.assert_array_equal(back.position, poses.position)
     assert (back.frame_id, back.child_frame_id) == ("odom", "base_link")
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        (connection,) = [c for c in reader.connections if c.topic == "/tf"]
+        tf = [reader.deserialize(raw, connection.msgtype).transforms[0]
+              for _, _, raw in reader.messages(connections=[connection])]
+    assert [(t.header.frame_id, t.child_frame_id) for t in tf] == [("odom", "base_link")] * 10
+    assert [t.header.stamp.sec * 10**9 + t.header.stamp.nanosec for t in tf] == poses.stamp_ns.tolist()
+    np.testing.assert_array_equal([[t.transform.translation.x, t.transform.translation.y,
+                                    t.transform.translation.z] for t in tf], poses.position)
+    without = write_odometry_bag(tmp_path / "no_tf", poses, tf_topic=None)
+    assert set(bag_topics(without)) == {"/odometry/kiss_icp"}
 
 
 def test_trajectory_plot_is_a_png_written_atomically(tmp_path):

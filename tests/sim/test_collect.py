@@ -93,9 +93,9 @@ def test_a_bag_reads_with_the_mcap_package(collected):
     assert types[topics.camera] == "sensor_msgs/msg/CompressedImage"
     assert types[topics.camera_info] == "sensor_msgs/msg/CameraInfo"
     assert types[topics.odometry] == "nav_msgs/msg/Odometry"
-    assert types[topics.tf_static] == "tf2_msgs/msg/TFMessage"
+    assert types[topics.tf_static] == types[topics.tf] == "tf2_msgs/msg/TFMessage"
     stamps = {t: np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])
-              for t, msgs in by_topic.items() if t != topics.tf_static}
+              for t, msgs in by_topic.items() if t not in (topics.tf_static, topics.tf)}
     for topic, s in stamps.items():
         assert np.all(np.diff(s) > 0), f"{topic} stamps not strictly increasing"
     imu_hz = 1e9 / np.diff(stamps[topics.imu]).mean()
@@ -114,6 +114,21 @@ def test_a_bag_reads_with_the_mcap_package(collected):
     frames = {t.child_frame_id for msg in by_topic[topics.tf_static] for t in msg.transforms}
     assert {cloud.header.frame_id, by_topic[topics.imu][0].header.frame_id,
             by_topic[topics.camera][0].header.frame_id} <= frames
+    # /tf: map -> base_link at every ground-truth stamp, at the ground truth's position
+    tf = [t for msg in by_topic[topics.tf] for t in msg.transforms]
+    assert len(tf) == len(by_topic[topics.tf]) == len(by_topic[topics.odometry])
+    assert {(t.header.frame_id, t.child_frame_id) for t in tf} == {("map", "base_link")}
+    tf_stamps = np.array([t.header.stamp.sec * 10**9 + t.header.stamp.nanosec for t in tf])
+    assert np.array_equal(tf_stamps, stamps[topics.odometry])
+    tf_xyz = np.array([[t.transform.translation.x, t.transform.translation.y, t.transform.translation.z] for t in tf])
+    odom_xyz = np.array([[o.pose.pose.position.x, o.pose.pose.position.y, o.pose.pose.position.z]
+                         for o in by_topic[topics.odometry]])
+    assert np.array_equal(tf_xyz, odom_xyz) and np.ptp(odom_xyz[:, 0]) + np.ptp(odom_xyz[:, 1]) > 1.0
+    # IMU covariances: the configured white noise, squared; no orientation
+    imu = by_topic[topics.imu][0]
+    assert np.allclose(imu.linear_acceleration_covariance, np.diag([cfg.sensors.imu.accel_noise_std_mps2 ** 2] * 3).ravel())
+    assert np.allclose(imu.angular_velocity_covariance, np.diag([cfg.sensors.imu.gyro_noise_std_rps ** 2] * 3).ravel())
+    assert imu.orientation_covariance[0] == -1.0
 
 
 def test_a_route_off_the_map_fails_and_leaves_no_bag(tmp_path, collected):

@@ -47,6 +47,30 @@ def test_odometry_report_scores_every_bag(staged):
     assert (staged / "reports/figures/odometry_rocky.png").is_file()
 
 
+def test_kiss_icp_poses_are_also_an_odometry_bag_with_tf_beside_the_tum_file(staged):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from marstrav.io.bags import read_odometry
+    from marstrav.odometry import read_tum
+
+    folder = staged / "data/odometry/rocky/kiss_icp"
+    routes = sorted(p.stem for p in folder.glob("*.tum"))
+    assert routes and sorted(p.name for p in folder.iterdir() if p.is_dir()) == routes  # nothing partial left
+    tum = read_tum(folder / f"{routes[0]}.tum")
+    odom = read_odometry(folder / routes[0], "/odometry/kiss_icp")
+    assert np.array_equal(odom.stamp_ns, tum.stamp_ns) and np.array_equal(odom.position, tum.position)
+    assert (odom.frame_id, odom.child_frame_id) == ("odom", "base_link")
+    (mcap_file,) = (folder / routes[0]).glob("*.mcap")
+    with open(mcap_file, "rb") as handle:
+        tf = [ros.transforms[0] for _, channel, _, ros in
+              make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+              if channel.topic == "/tf"]
+    assert len(tf) == len(tum.stamp_ns) and {(t.header.frame_id, t.child_frame_id) for t in tf} == {("odom", "base_link")}
+    assert np.array_equal([[t.transform.translation.x, t.transform.translation.y, t.transform.translation.z]
+                           for t in tf], tum.position)
+
+
 def test_labels_are_normalised_on_training_routes_and_interpolated(staged):
     normalizer = TCNormalizer.load(staged / "data/labels/tc_normalizer.json")
     manifest = json.loads((staged / "data/bags/rocky/manifest.json").read_text())

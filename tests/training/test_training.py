@@ -12,6 +12,7 @@ import pytest
 import torch
 from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Callback
+from safetensors.torch import load_file
 
 from marstrav.data.datamodule import CostmapBatch, FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset, make_synthetic_dataset
@@ -201,17 +202,18 @@ def test_fingerprint_ignores_when_to_validate_but_not_the_recipe(reference, synt
         assert _run_fingerprint(training_config(root, synthetic_dataset, change), datamodule) != base, change
 
 
-def test_mlflow_run_holds_params_curves_tags_and_artifacts(reference, synthetic_dataset):
+def test_mlflow_run_holds_params_curves_tags_artifacts_and_the_model(reference, synthetic_dataset, tmp_path):
     root, cfg, metrics = reference
     client = mlflow.tracking.MlflowClient(cfg.tracking.uri)
     run = client.get_run(run_state(root)["mlflow_run_id"])
-    assert run.info.run_name == "full" and run.info.status == "FINISHED"
+    assert run.info.run_name == "train@full" and run.info.status == "FINISHED"
     assert run.data.params["train.optimizer.lr"] == "0.0003"  # the default experiment's peak
     assert run.data.params["models.full.backbone_depth"] == "18"
     tags = run.data.tags
     assert tags["marstrav.stage"] == "train" and tags["variant"] == "full"
     assert tags["git_commit"] == tags["mlflow.source.git.commit"]
     assert re.fullmatch(r"[0-9a-f]{40}|unknown", tags["git_commit"])
+    assert re.fullmatch(r"[0-9a-f]{12}", tags["marstrav.repro_id"]) and tags["git_dirty"] in ("True", "False")
     assert tags["image_encoder_pretrained"] == "false"
     assert (tags["image_encoder"], tags["image_encoder_sha256"]) == ("random", "none")
     assert tags["input_data_hash"] == ShardedDataset(synthetic_dataset).fingerprint()
@@ -220,8 +222,16 @@ def test_mlflow_run_holds_params_curves_tags_and_artifacts(reference, synthetic_
     assert history[-1].value == pytest.approx(metrics["val/mae"])
     artifacts = {a.path for folder in ("", "checkpoints", "figures", "curves")
                  for a in client.list_artifacts(run.info.run_id, folder)}
-    assert {"config.yaml", "checkpoints/best.ckpt", "figures/train_costmaps_full.png",
-            "curves/curves.csv", "curves/curves.json"} <= artifacts
+    assert {"config.yaml", "figures/train_costmaps_full.png", "curves/curves.csv", "curves/curves.json"} <= artifacts
+    assert not [a for a in artifacts if a.endswith(".ckpt")]  # the model holds the weights, not Adam's state
+    # best.ckpt's weights as a registered model version, alias = variant (the alias moves to
+    # the latest full model of this session's store; tests/models/test_mlflow_model.py loads one)
+    assert client.get_model_version_by_alias("marstrav-costmap", "full").tags["variant"] == "full"
+    version = client.search_model_versions(f"name='marstrav-costmap' and run_id='{run.info.run_id}'")[0]
+    model = mlflow.artifacts.download_artifacts(f"models:/marstrav-costmap/{version.version}",
+                                                tracking_uri=cfg.tracking.uri, dst_path=str(tmp_path))
+    best = torch.load(root / "data/models/full/checkpoints/best.ckpt", weights_only=True)
+    assert load_file(f"{model}/artifacts/weights.safetensors").keys() == best["state_dict"].keys()
     curves = json.loads((root / "data/models/full/curves.json").read_text())
     assert [(row["step"], row["epoch"]) for row in curves] == [(2, 0), (4, 1)]
     # lr of the next step: warm-up over 2 steps reaches the peak, cosine ends at 0 at max_steps

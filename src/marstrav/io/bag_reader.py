@@ -33,6 +33,9 @@ class Topics:
     imu: str = "/imu/data"
     odometry: str = "/ground_truth/odom"
     tf_static: str = "/tf_static"
+    # Moving frames: map -> base_link from the simulator's ground truth, odom -> base_link
+    # in the odometry stage's KISS-ICP bags. Written for viewers (Foxglove, RViz); no stage reads it.
+    tf: str = "/tf"
 
 
 TOPICS = Topics()

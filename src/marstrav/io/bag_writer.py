@@ -32,6 +32,7 @@ from . import messages as m
 from .messages import TYPESTORE, BagError
 
 TF_STATIC_TOPIC = "/tf_static"
+TF_TOPIC = "/tf"
 
 
 class BagWriter:
@@ -227,6 +228,20 @@ class BagWriter:
         else:
             self._put(TF_STATIC_TOPIC, m.TF_MESSAGE, stamp_ns, m.tf_message(stamp_ns, transforms))
 
+    def write_tf(
+        self,
+        stamp_ns: int,
+        parent: str,
+        child: str,
+        translation,
+        quaternion_xyzw,
+        topic: str = TF_TOPIC,
+    ) -> None:
+        """One T_parent_child (translation (3,) m, quaternion xyzw) on /tf, stamped and logged
+        at stamp_ns: a moving frame such as map -> base_link (tf2_msgs/TFMessage)."""
+        msg = m.tf_message(stamp_ns, [(parent, child, translation, quaternion_xyzw)])
+        self._put(topic, m.TF_MESSAGE, stamp_ns, msg)
+
     # ---- spool ---------------------------------------------------------------------
 
     def _put(self, topic: str, msgtype: str, stamp_ns: int, msg, seq: int | None = None) -> None:
@@ -257,7 +272,10 @@ class BagWriter:
     def _register(self, topic: str, msgtype: str) -> None:
         known = self._topics.get(topic)
         if known is None:
-            qos = m.TF_STATIC_QOS if topic == TF_STATIC_TOPIC else m.SENSOR_QOS
+            if topic == TF_STATIC_TOPIC:
+                qos = m.TF_STATIC_QOS
+            else:
+                qos = m.TF_QOS if msgtype == m.TF_MESSAGE else m.SENSOR_QOS
             self._topics[topic] = (msgtype, qos)
         elif known[0] != msgtype:
             raise BagError(

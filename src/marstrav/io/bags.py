@@ -25,12 +25,13 @@ from .bag_reader import (
     read_odometry,
     read_tf_static,
 )
-from .bag_writer import TF_STATIC_TOPIC, BagWriter
+from .bag_writer import TF_STATIC_TOPIC, TF_TOPIC, BagWriter
 from .messages import POINT_TIME_FIELD, TIME_FIELD_NAMES, TYPESTORE, BagError, transform_matrix
 
 __all__ = [
     "POINT_TIME_FIELD",
     "TF_STATIC_TOPIC",
+    "TF_TOPIC",
     "TIME_FIELD_NAMES",
     "TOPICS",
     "TYPESTORE",

@@ -62,6 +62,8 @@ TF_STATIC_QOS = Qos(
 )
 # rclcpp's default publisher profile (keep last 10, reliable, volatile) for the rest.
 SENSOR_QOS = TF_STATIC_QOS._replace(depth=10, durability=QosDurability.VOLATILE)
+# tf2_ros' TransformBroadcaster (DynamicBroadcasterQoS): as the default, keep last 100.
+TF_QOS = SENSOR_QOS._replace(depth=100)
 
 
 class BagError(InputError, ValueError):

@@ -226,6 +226,21 @@ def wheel_features(rasters: np.ndarray, elevation_m: np.ndarray, to_rowcol, cell
                             attitude_from_wheels(np.stack(z), wheelbase_m, track_m)])
 
 
+# Base positions (m) along the driven heading, behind (> 0) and ahead (< 0) of the cell,
+# where wheel_features are also taken: a rigid rover rings on after a bump, so a cell's
+# IMU samples carry what the wheels crossed up to ~0.6 m before. On the default run
+# (commit 5d20be7's bags) they took the oracle from 0.862 to 0.849 x the constant on raw
+# cells and 0.758 to 0.739 on BGK labels (ground-truth poses: 0.840 -> 0.812); 0.8 and
+# 1.0 m further back added nothing.
+PATH_OFFSETS_M = (-0.2, 0.2, 0.4, 0.6)
+
+
+def along_heading_m(xy_m: np.ndarray, yaw_rad: np.ndarray, behind_m: float) -> np.ndarray:
+    """Points `behind_m` behind each (x, y) along its heading (ahead when negative)."""
+    yaw = np.asarray(yaw_rad, dtype=np.float64)
+    return np.asarray(xy_m, dtype=np.float64) - behind_m * np.column_stack([np.cos(yaw), np.sin(yaw)])
+
+
 def features_at(rasters: np.ndarray, rowcol: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     """Raster features at fractional (row, col), nearest cell; NaN off the raster."""
     r, c = (np.floor(np.asarray(v)).astype(np.int64) for v in rowcol)

@@ -131,16 +131,19 @@ def terrain_features(cfg: DictConfig) -> dict[str, TerrainFeatures]:
 
 
 def _cell_features(bag: BagCells, features: TerrainFeatures, in_map_frame: bool) -> np.ndarray:
-    """The DTM features at each cell, then those under the wheels at the driven heading."""
+    """The DTM features at each cell, then those under the wheels at the driven heading, with
+    the rover on the cell and at `quality.PATH_OFFSETS_M` along the path."""
     xy, path = bag.xy_m, bag.path_xy_m
     if not in_map_frame:
         start_xy, start_yaw = features.starts[bag.segment["route_id"]]
         xy, path = to_map_frame(xy, start_xy, start_yaw), to_map_frame(path, start_xy, start_yaw)
     to_rowcol = features.product.xy_to_rowcol
     at_cell = q.features_at(features.rasters, to_rowcol(xy[:, 0], xy[:, 1]))
-    under_wheels = q.wheel_features(features.rasters, features.product.elevation_m, to_rowcol, xy,
-                                    q.heading_along_path(xy, path), features.wheelbase_m, features.track_m)
-    return np.column_stack([at_cell, under_wheels])
+    yaw = q.heading_along_path(xy, path)
+    under_wheels = [q.wheel_features(features.rasters, features.product.elevation_m, to_rowcol,
+                                     q.along_heading_m(xy, yaw, behind_m), yaw, features.wheelbase_m, features.track_m)
+                    for behind_m in (0.0, *q.PATH_OFFSETS_M)]
+    return np.column_stack([at_cell, *under_wheels])
 
 
 def smoothed_at_cells(bag: BagCells) -> np.ndarray:

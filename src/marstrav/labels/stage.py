@@ -104,7 +104,11 @@ def run_labels_stage(cfg: DictConfig) -> dict:
               "poses": cfg.odometry.source, "pose_bandwidth_s": float(cfg.labels.pose_smoothing.bandwidth_s),
               "bags": bags}
     write_json(Path(cfg.paths.reports) / "labels.json", report)
-    write_json(Path(cfg.paths.reports) / "metrics" / "labels.json",
-               {"duration_s": round(time.perf_counter() - started, 2), "bags": len(bags),
-                "cells": sum(b["cells"] for b in bags.values())})
+    write_json(labels_metrics_path(cfg), {"duration_s": round(time.perf_counter() - started, 2), "bags": len(bags),
+                                          "cells": sum(b["cells"] for b in bags.values())})
     return report
+
+
+def labels_metrics_path(cfg: DictConfig) -> Path:
+    """reports/metrics/labels.json: the stage's duration, bag and cell counts."""
+    return Path(cfg.paths.reports) / "metrics" / "labels.json"

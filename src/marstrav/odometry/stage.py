@@ -1,6 +1,9 @@
 """The odometry stage: KISS-ICP over every recorded bag, scored against ground truth.
 
     data/odometry/<terrain>/kiss_icp/<route_id>.tum       base_link in the bag's odom frame
+    data/odometry/<terrain>/kiss_icp/<route_id>/          the same poses as a ROS 2 bag:
+                                                          nav_msgs/Odometry on /odometry/kiss_icp
+                                                          and odom -> base_link on /tf
     data/odometry/<terrain>/ground_truth/<route_id>.tum   the simulator's pose (map frame)
     reports/odometry.json                                 ATE, relative error, drift per bag
     reports/figures/odometry_<terrain>.png                the longest bag, estimate vs truth
@@ -25,6 +28,7 @@ from marstrav.io.files import atomic_dir, write_json
 
 log = logging.getLogger(__name__)
 SOURCES = ("kiss_icp", "ground_truth")
+KISS_ICP_TOPIC = "/odometry/kiss_icp"  # nav_msgs/Odometry in the stage's KISS-ICP bags
 
 
 def ok_segments(bags_dir: Path) -> list[dict]:
@@ -39,16 +43,17 @@ def ok_segments(bags_dir: Path) -> list[dict]:
 
 
 def _odometry_one(bag: str, topics: dict, odometry: dict, out: dict) -> dict:
-    """Worker: both trajectories of one bag to TUM, and the metrics."""
+    """Worker: both trajectories of one bag to TUM, KISS-ICP's also as a bag, and the metrics."""
     from marstrav.odometry import (OdometryConfig, ground_truth_trajectory, kiss_icp_trajectory,
-                                   trajectory_metrics, write_tum)
+                                   trajectory_metrics, write_odometry_bag, write_tum)
 
-    config = OdometryConfig.from_mapping(odometry)
+    config, names = OdometryConfig.from_mapping(odometry), Topics(**topics)
     started = time.perf_counter()
-    estimated = kiss_icp_trajectory(Path(bag), Topics(**topics), config)
+    estimated = kiss_icp_trajectory(Path(bag), names, config)
     elapsed = time.perf_counter() - started
-    truth = ground_truth_trajectory(Path(bag), Topics(**topics), config)
+    truth = ground_truth_trajectory(Path(bag), names, config)
     write_tum(out["kiss_icp"], estimated)
+    write_odometry_bag(out["kiss_icp_bag"], estimated, KISS_ICP_TOPIC, names.tf)
     write_tum(out["ground_truth"], truth)
     metrics = trajectory_metrics(estimated, truth, config.metrics).to_dict()
     metrics["ms_per_frame"] = round(1e3 * elapsed / max(len(estimated.stamp_ns), 1), 2)
@@ -78,6 +83,7 @@ def run_odometry_stage(cfg: DictConfig) -> dict:
             jobs = []
             for seg in segments:
                 out = {src: str(staging / terrain / src / f"{seg['route_id']}.tum") for src in SOURCES}
+                out["kiss_icp_bag"] = str(staging / terrain / "kiss_icp" / seg["route_id"])
                 jobs.append(delayed(_odometry_one)(str(bags_dir / seg["bag"]), topics, odometry, out))
             results = list(tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs),
                                 total=len(jobs), desc=f"odometry {terrain}", unit="bag"))

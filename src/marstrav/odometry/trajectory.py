@@ -23,7 +23,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from marstrav.errors import InputError
-from marstrav.io.bags import BagWriter, PoseSeries
+from marstrav.io.bags import TF_TOPIC, BagWriter, PoseSeries
 from marstrav.io.files import atomic_path
 
 NS_PER_S = 1_000_000_000
@@ -200,10 +200,19 @@ def _parse_tum_line(path: Path, number: int, fields: list[str]) -> tuple[int, li
 
 
 def write_odometry_bag(
-    path: str | Path, poses: PoseSeries, topic: str = "/odometry/kiss_icp"
+    path: str | Path,
+    poses: PoseSeries,
+    topic: str = "/odometry/kiss_icp",
+    tf_topic: str | None = TF_TOPIC,
 ) -> Path:
-    """The poses as nav_msgs/Odometry messages in a new bag (BagWriter: atomic)."""
+    """The poses as nav_msgs/Odometry messages in a new bag (BagWriter: atomic), and the
+    same frame_id -> child_frame_id transform on tf_topic at each stamp (None: no /tf).
+
+    Twist and covariances are written as zeros (unknown): the poses carry neither.
+    """
     with BagWriter(path) as bag:
         for stamp, p, q in zip(poses.stamp_ns.tolist(), poses.position, poses.quaternion_xyzw):
             bag.write_odometry(topic, stamp, poses.frame_id, poses.child_frame_id, p, q)
+            if tf_topic is not None:
+                bag.write_tf(stamp, poses.frame_id, poses.child_frame_id, p, q, topic=tf_topic)
     return Path(path)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from marstrav.io.bags import BagWriter, Topics
-from marstrav.sim.sensors import CameraFrame, CameraIntrinsics, ImuSample, LidarScan, PoseSample, SensorsConfig
+from marstrav.sim.sensors import (CameraFrame, CameraIntrinsics, ImuConfig, ImuSample, LidarScan, PoseSample,
+                                  SensorsConfig)
 
 
 def stamp_ns(epoch_s: float, t_s: float) -> int:
@@ -17,8 +18,25 @@ def wxyz_to_xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
     return np.asarray(quat_wxyz, dtype=float)[[1, 2, 3, 0]]
 
 
+def imu_covariances(imu: ImuConfig) -> dict[str, np.ndarray]:
+    """sensor_msgs/Imu covariances (3x3, row-major) of the simulated IMU's white noise.
+
+    Diagonal (noise std)^2, axes independent, as Imu draws them. The turn-on bias is left
+    out: it is one draw per run, the same in every sample, not the independent per-sample
+    error a consumer takes this field for (averaging n samples divides that variance by n;
+    a bias does not average out), and estimators carry a bias as a state of its own.
+    Orientation: none is measured, so imu_msg writes orientation_covariance[0] = -1.
+    """
+    return {"linear_acceleration_covariance": np.eye(3) * imu.accel_noise_std_mps2 ** 2,
+            "angular_velocity_covariance": np.eye(3) * imu.gyro_noise_std_rps ** 2}
+
+
 class BagRecorder:
-    """Writes each sensor's samples to its topic; IMU samples go out in one batch."""
+    """Writes each sensor's samples to its topic; IMU samples go out in one batch.
+
+    Ground-truth poses go out twice: nav_msgs/Odometry on topics.odometry and
+    map -> base_link on topics.tf at the same stamp, so a viewer can place the scans.
+    """
 
     def __init__(self, bag: BagWriter, topics: Topics, sensors: SensorsConfig,
                  intrinsics: CameraIntrinsics, epoch_s: float):
@@ -52,13 +70,17 @@ class BagRecorder:
         self.counts["imu"] += 1
 
     def pose(self, sample: PoseSample) -> None:
-        self.bag.write_odometry(self.topics.odometry, stamp_ns(self.epoch_s, sample.stamp_s),
-                                sample.parent_frame_id, sample.frame_id, sample.position_m,
-                                wxyz_to_xyzw(sample.quat_wxyz), sample.linear_velocity_mps,
-                                sample.angular_velocity_rps)
+        # Covariances stay zero: this is the simulator's exact state, so a variance of 0 is
+        # the truth, not "unknown"; any positive number would be invented.
+        stamp, quat = stamp_ns(self.epoch_s, sample.stamp_s), wxyz_to_xyzw(sample.quat_wxyz)
+        self.bag.write_odometry(self.topics.odometry, stamp, sample.parent_frame_id, sample.frame_id,
+                                sample.position_m, quat, sample.linear_velocity_mps, sample.angular_velocity_rps)
+        self.bag.write_tf(stamp, sample.parent_frame_id, sample.frame_id, sample.position_m, quat,
+                          topic=self.topics.tf)
         self.counts["odometry"] += 1
 
     def flush(self) -> None:
         if self.imu_stamps:
             self.bag.write_imu_batch(self.topics.imu, np.array(self.imu_stamps), self.sensors.imu.frame_id,
-                                     np.array(self.imu_accel), np.array(self.imu_gyro))
+                                     np.array(self.imu_accel), np.array(self.imu_gyro),
+                                     **imu_covariances(self.sensors.imu))
