@@ -56,6 +56,7 @@ report: setup
 	$(PY) pipelines/report.py -cd . -cn params hydra.run.dir=. hydra.output_subdir=null hydra/job_logging=stdout
 
 ui: setup
+	@$(PY) -m marstrav.tracking ui-url --tracking-uri $(MLFLOW_TRACKING_URI) --server-url http://127.0.0.1:5000
 	$(VENV)/bin/mlflow ui --backend-store-uri $(MLFLOW_TRACKING_URI) --host 127.0.0.1 --port 5000
 
 clean-venv:

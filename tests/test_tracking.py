@@ -110,3 +110,18 @@ def test_per_item_runs_are_named_stage_at_item_and_share_the_repro_id(tmp_path, 
     assert [runs[i].info.run_name for i in ("plains", "rocky", None)] == ["terrain@plains", "terrain@rocky", "terrain"]
     assert {r.data.tags["marstrav.repro_id"] for r in runs.values()} == {"r1"}
     assert stage_run_name(_config(tmp_path), "train", "no_color") == "train@no_color"
+
+
+def test_ui_url_opens_the_runs_table_of_the_experiment(tmp_path, capsys):
+    from marstrav.tracking import main, runs_url
+
+    assert runs_url("http://127.0.0.1:5000/", "7") == \
+        "http://127.0.0.1:5000/#/experiments/7/runs?workflowType=machine_learning"
+    uri = f"sqlite:///{tmp_path}/mlflow.db"
+    main(["ui-url", "--tracking-uri", uri, "--experiment", "marstrav"])  # no store yet: none is created
+    assert "no experiment 'marstrav'" in capsys.readouterr().out
+    assert not (tmp_path / "mlflow.db").exists()
+    experiment_id = mlflow.MlflowClient(tracking_uri=uri).create_experiment("marstrav")
+    main(["ui-url", "--tracking-uri", uri, "--experiment", "marstrav", "--server-url", "http://host:5000"])
+    assert capsys.readouterr().out.strip() == (
+        f"runs of 'marstrav': http://host:5000/#/experiments/{experiment_id}/runs?workflowType=machine_learning")

@@ -165,3 +165,50 @@ def stage_run(cfg: DictConfig, stage: str, params: DictConfig | dict | None = No
         except KeyboardInterrupt:
             mlflow.end_run(status="KILLED")
             raise
+
+
+# ---- `make ui`: where the runs are -----------------------------------------------------
+
+# MLflow 3 opens an experiment in its GenAI view ("Send your first trace"); this query
+# opens the classic runs table, where the stages' runs, metrics and models are.
+RUNS_VIEW_QUERY = "workflowType=machine_learning"
+
+
+def runs_url(server_url: str, experiment_id: str | None) -> str:
+    """The UI page of an experiment's runs table (the experiments list without an id)."""
+    base = server_url.rstrip("/")
+    return f"{base}/#/experiments/{experiment_id}/runs?{RUNS_VIEW_QUERY}" if experiment_id else f"{base}/#/experiments"
+
+
+def experiment_id_in(uri: str, experiment: str) -> str | None:
+    """The id of `experiment` in the store at `uri`; None when the store or experiment is
+    missing (a SQLite file that does not exist is not created)."""
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
+        return None
+    import mlflow
+
+    found = mlflow.MlflowClient(tracking_uri=uri).get_experiment_by_name(experiment)
+    return None if found is None else found.experiment_id
+
+
+def main(argv: list[str] | None = None) -> None:
+    """`python -m marstrav.tracking ui-url`: print the runs page `make ui` serves."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m marstrav.tracking")
+    sub = parser.add_subparsers(dest="command", required=True)
+    url = sub.add_parser("ui-url", help="print the URL of the experiment's runs table")
+    url.add_argument("--tracking-uri", default=_ENV_TRACKING_URI or "sqlite:///mlflow.db")
+    url.add_argument("--server-url", default="http://127.0.0.1:5000")
+    url.add_argument("--experiment", default="marstrav")
+    args = parser.parse_args(argv)
+    experiment_id = experiment_id_in(args.tracking_uri, args.experiment)
+    if experiment_id is None:
+        print(f"no experiment '{args.experiment}' in {args.tracking_uri} yet (run `make repro`); "
+              f"experiments: {runs_url(args.server_url, None)}")
+    else:
+        print(f"runs of '{args.experiment}': {runs_url(args.server_url, experiment_id)}")
+
+
+if __name__ == "__main__":
+    main()
