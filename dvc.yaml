@@ -10,8 +10,13 @@ stages:
       cmd: python pipelines/terrain.py ${hydra} only=${key}
       deps:
         - pipelines/terrain.py
+        - src/marstrav/__init__.py
+        - src/marstrav/config.py
+        - src/marstrav/errors.py
+        - src/marstrav/io
+        - src/marstrav/reporting
         - src/marstrav/terrain
-        - src/marstrav/reporting/terrain_figure.py
+        - src/marstrav/tracking.py
       params:
         - seed
         - world
@@ -29,6 +34,12 @@ stages:
     cmd: python pipelines/terrain_report.py ${hydra}
     deps:
       - pipelines/terrain_report.py
+      - src/marstrav/__init__.py
+      - src/marstrav/config.py
+      - src/marstrav/errors.py
+      - src/marstrav/io
+      - src/marstrav/reporting
+      - src/marstrav/terrain
       - ${paths.terrain}
     params:
       - terrains
@@ -43,9 +54,14 @@ stages:
       cmd: python pipelines/simulate.py ${hydra} only=${key}
       deps:
         - pipelines/simulate.py
-        - src/marstrav/sim
+        - src/marstrav/__init__.py
+        - src/marstrav/config.py
+        - src/marstrav/errors.py
         - src/marstrav/io
-        - src/marstrav/reporting/sim_figure.py
+        - src/marstrav/reporting
+        - src/marstrav/sim
+        - src/marstrav/terrain
+        - src/marstrav/tracking.py
         - ${paths.terrain}/${key}
       params:
         - seed
@@ -69,7 +85,12 @@ stages:
     cmd: python pipelines/odometry.py ${hydra}
     deps:
       - pipelines/odometry.py
+      - src/marstrav/__init__.py
+      - src/marstrav/config.py
+      - src/marstrav/errors.py
+      - src/marstrav/io
       - src/marstrav/odometry
+      - src/marstrav/tracking.py
       - ${paths.bags}
     params:
       - odometry
@@ -86,8 +107,13 @@ stages:
     cmd: python pipelines/labels.py ${hydra}
     deps:
       - pipelines/labels.py
+      - src/marstrav/__init__.py
+      - src/marstrav/config.py
+      - src/marstrav/errors.py
+      - src/marstrav/io
       - src/marstrav/labels
-      - src/marstrav/odometry/smoothing.py
+      - src/marstrav/odometry
+      - src/marstrav/tracking.py
       - ${paths.bags}
       - ${paths.odometry}
     params:
@@ -106,13 +132,15 @@ stages:
     cmd: python pipelines/dataset.py ${hydra}
     deps:
       - pipelines/dataset.py
-      - src/marstrav/data/build.py
-      - src/marstrav/data/accumulate.py
-      - src/marstrav/odometry/smoothing.py
-      - src/marstrav/data/colour.py
-      - src/marstrav/data/frames.py
-      - src/marstrav/data/shards.py
-      - src/marstrav/labels/bev.py
+      - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
+      - src/marstrav/config.py
+      - src/marstrav/data
+      - src/marstrav/errors.py
+      - src/marstrav/io
+      - src/marstrav/labels
+      - src/marstrav/odometry
+      - src/marstrav/tracking.py
       - ${paths.bags}
       - ${paths.odometry}
       - ${paths.labels}
@@ -135,9 +163,16 @@ stages:
     cmd: python pipelines/label_quality.py ${hydra}
     deps:
       - pipelines/label_quality.py
+      - src/marstrav/__init__.py
+      - src/marstrav/config.py
+      - src/marstrav/errors.py
+      - src/marstrav/io
       - src/marstrav/labels
-      - src/marstrav/odometry/smoothing.py
-      - src/marstrav/reporting/label_quality_figure.py
+      - src/marstrav/odometry
+      - src/marstrav/reporting
+      - src/marstrav/sim
+      - src/marstrav/terrain
+      - src/marstrav/tracking.py
       - ${paths.terrain}
       - ${paths.bags}
       - ${paths.odometry}
@@ -164,9 +199,13 @@ stages:
     cmd: python pipelines/encoder.py ${hydra}
     deps:
       - pipelines/encoder.py
-      - src/marstrav/models/encoder_stage.py
-      - src/marstrav/models/packaged_dinov2.py
-      - src/marstrav/models/image_encoder.py
+      - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
+      - src/marstrav/config.py
+      - src/marstrav/errors.py
+      - src/marstrav/io
+      - src/marstrav/models
+      - src/marstrav/tracking.py
     params:
       - image_encoder
     outs:
@@ -178,11 +217,19 @@ stages:
       cmd: python pipelines/train.py ${hydra} variant=${item}
       deps:
         - pipelines/train.py
-        - src/marstrav/training.py
+        - src/marstrav/__init__.py
+        - src/marstrav/bev_grid.py
+        - src/marstrav/config.py
+        - src/marstrav/data
+        - src/marstrav/errors.py
+        - src/marstrav/io
+        - src/marstrav/labels
         - src/marstrav/models
-        - src/marstrav/data/datamodule.py
-        - src/marstrav/data/augment.py
-        - src/marstrav/data/embedding_cache.py
+        - src/marstrav/odometry
+        - src/marstrav/predict
+        - src/marstrav/reporting
+        - src/marstrav/tracking.py
+        - src/marstrav/training.py
         - ${paths.dataset}
         - ${paths.encoders}
       params:
@@ -207,7 +254,21 @@ stages:
     cmd: python pipelines/evaluate.py ${hydra}
     deps:
       - pipelines/evaluate.py
+      - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
+      - src/marstrav/config.py
+      - src/marstrav/data
+      - src/marstrav/errors.py
       - src/marstrav/evaluation
+      - src/marstrav/io
+      - src/marstrav/labels
+      - src/marstrav/models
+      - src/marstrav/odometry
+      - src/marstrav/predict
+      - src/marstrav/reporting
+      - src/marstrav/terrain
+      - src/marstrav/tracking.py
+      - src/marstrav/training.py
       - ${paths.dataset}
       - ${paths.encoders}
       - ${paths.data}/models/full
@@ -229,6 +290,13 @@ stages:
     cmd: python pipelines/report.py ${hydra}
     deps:
       - pipelines/report.py
+      - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
+      - src/marstrav/config.py
+      - src/marstrav/errors.py
+      - src/marstrav/evaluation
+      - src/marstrav/io
+      - src/marstrav/labels
       - src/marstrav/reporting
       # every stage's metrics (ablation.json, evaluate.json and the rest) for the
       # table and reports/summary.json
