@@ -453,6 +453,10 @@ def _check_inputs(cfg: DictConfig) -> None:
         value = cfg.train.get(key)
         if not isinstance(value, int) or value < 1:
             raise InputError("config", f"train.{key} must be a positive number of optimiser steps, got {value!r}")
+    warmup = (cfg.train.get("lr_schedule") or {}).get("warmup_steps", 0)
+    if not isinstance(warmup, int) or not 0 <= warmup <= cfg.train.max_steps:
+        raise InputError("config", f"train.lr_schedule.warmup_steps must lie in 0 .. train.max_steps "
+                                   f"({cfg.train.max_steps}), got {warmup!r}")
 
 
 def _fix_threads(num_threads: int | None) -> None:
@@ -634,12 +638,33 @@ def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: Costma
                          (paths.output / "curves.json", "curves")):
         if path and Path(path).is_file():
             client.log_artifact(run, str(path), folder)
+    _log_dataset(cfg, run, datamodule)
     if best.best_model_path:
         _log_model(cfg, run, module.network, best.best_model_path)
     with atomic_path(paths.curves_file) as tmp:
         tmp.write_bytes((paths.output / "curves.csv").read_bytes())
     write_json(paths.metrics_file, metrics)
     return metrics
+
+
+def _log_dataset(cfg: DictConfig, run_id: str, datamodule: CostmapDataModule) -> None:
+    """The dataset as the run's MLflow input (the UI's Dataset column): its folder as the
+    source, the data fingerprint (which also decides resumption) as the digest, cut to
+    the 36 characters MLflow's store keeps."""
+    import warnings
+
+    import mlflow
+    from mlflow.data.dataset_source_registry import resolve_dataset_source
+    from mlflow.data.meta_dataset import MetaDataset
+
+    folder = Path(cfg.datamodule.dataset_dir)
+    with warnings.catch_warnings():  # a local path matches MLflow's local source twice: it warns, then picks it
+        warnings.simplefilter("ignore", UserWarning)
+        source = resolve_dataset_source(str(folder.absolute()))
+    dataset = MetaDataset(source, name=folder.name, digest=datamodule.fingerprint()[:36])
+    mlflow.set_tracking_uri(tracking_uri(cfg))
+    with mlflow.start_run(run_id=run_id):
+        mlflow.log_input(dataset, context="training")
 
 
 def _log_model(cfg: DictConfig, run_id: str, network: CostmapNet, best_checkpoint: str) -> None:

@@ -217,6 +217,9 @@ def test_mlflow_run_holds_params_curves_tags_artifacts_and_the_model(reference, 
     assert tags["image_encoder_pretrained"] == "false"
     assert (tags["image_encoder"], tags["image_encoder_sha256"]) == ("random", "none")
     assert tags["input_data_hash"] == ShardedDataset(synthetic_dataset).fingerprint()
+    (logged,) = run.inputs.dataset_inputs  # the dataset as the run's input, its fingerprint as digest
+    assert (logged.dataset.name, logged.dataset.digest) == ("dataset", tags["input_data_hash"][:36])
+    assert [(t.key, t.value) for t in logged.tags] == [("mlflow.data.context", "training")]
     history = client.get_metric_history(run.info.run_id, "val/mae")
     assert [h.step for h in history] == [2, 4]  # every val_every_n_steps = 2 steps
     assert history[-1].value == pytest.approx(metrics["val/mae"])
@@ -346,6 +349,9 @@ def test_missing_dataset_and_unknown_variant_are_one_line_input_errors(synthetic
     assert "no_dataset" in str(missing.value) and "\n" not in str(missing.value)
     with pytest.raises(InputError, match="variant 'fancy'"):
         train(training_config(tmp_path, synthetic_dataset, "variant=fancy"))
+    # a warm-up longer than the budget: refused before training, not a traceback from inside fit
+    with pytest.raises(InputError, match=r"warmup_steps must lie in 0 \.\. train.max_steps \(4\), got 10"):
+        train(training_config(tmp_path, synthetic_dataset, "train.max_steps=4", "train.lr_schedule.warmup_steps=10"))
 
 
 def test_augmented_images_are_encoded_afresh_clean_ones_come_from_the_cache(synthetic_dataset, training_config,
