@@ -10,7 +10,7 @@ draws and batch order all change; the budget in steps stays), then runs the eval
 stage there against the other variants' checkpoints of this checkout. Writes
 reports/benchmarks/train_seeds_<variant>.json: per seed, the variant's test MAE, its
 ratio to the constant's, the paired intervals of (baseline - variant) and its best
-validation MAE; seed 0 is read from this checkout's own reports. About 15 minutes per
+validation MAE; the checkout's own seed (train.seed) is read from its reports. About 15 minutes per
 seed for the full model on 2 cores. It reads the test routes' results and must not be
 used to choose settings: it measures how far one draw of training moves the table.
 """
@@ -74,7 +74,10 @@ def main() -> None:
     args = parser.parse_args()
     if not (ROOT / "reports" / "metrics" / "ablation.json").is_file():
         sys.exit(f"{ROOT / 'reports/metrics/ablation.json'}: no finished run here; run `make repro` first")
-    results = {"0": summary(ROOT / "reports", args.variant)}
+    import yaml
+
+    own_seed = yaml.safe_load((ROOT / "params.yaml").read_text())["train"]["seed"]
+    results = {str(own_seed): summary(ROOT / "reports", args.variant)}
     for seed in args.seeds:
         home = workspace(seed, args.variant)
         stage(home, "train.py", f"variant={args.variant}", f"train.seed={seed}", f"datamodule.seed={seed}")

@@ -638,22 +638,19 @@ def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: Costma
                          (paths.output / "curves.json", "curves")):
         if path and Path(path).is_file():
             client.log_artifact(run, str(path), folder)
-    _log_dataset(cfg, run, datamodule)
-    if best.best_model_path:
-        _log_model(cfg, run, module.network, best.best_model_path)
+    _log_dataset_and_model(cfg, run, datamodule, module.network, best.best_model_path)
     with atomic_path(paths.curves_file) as tmp:
         tmp.write_bytes((paths.output / "curves.csv").read_bytes())
     write_json(paths.metrics_file, metrics)
     return metrics
 
 
-def _log_dataset(cfg: DictConfig, run_id: str, datamodule: CostmapDataModule) -> None:
-    """The dataset as the run's MLflow input (the UI's Dataset column): its folder as the
-    source, the data fingerprint (which also decides resumption) as the digest, cut to
-    the 36 characters MLflow's store keeps."""
+def _dataset_input(cfg: DictConfig, datamodule: CostmapDataModule):
+    """The dataset as an MLflow input (the UI's Dataset column): its folder as the source,
+    the data fingerprint (which also decides resumption) as the digest, cut to the 36
+    characters MLflow's store keeps."""
     import warnings
 
-    import mlflow
     from mlflow.data.dataset_source_registry import resolve_dataset_source
     from mlflow.data.meta_dataset import MetaDataset
 
@@ -661,14 +658,13 @@ def _log_dataset(cfg: DictConfig, run_id: str, datamodule: CostmapDataModule) ->
     with warnings.catch_warnings():  # a local path matches MLflow's local source twice: it warns, then picks it
         warnings.simplefilter("ignore", UserWarning)
         source = resolve_dataset_source(str(folder.absolute()))
-    dataset = MetaDataset(source, name=folder.name, digest=datamodule.fingerprint()[:36])
-    mlflow.set_tracking_uri(tracking_uri(cfg))
-    with mlflow.start_run(run_id=run_id):
-        mlflow.log_input(dataset, context="training")
+    return MetaDataset(source, name=folder.name, digest=datamodule.fingerprint()[:36])
 
 
-def _log_model(cfg: DictConfig, run_id: str, network: CostmapNet, best_checkpoint: str) -> None:
-    """best.ckpt's weights (no optimiser state) as the run's MLflow model, registered as
+def _log_dataset_and_model(cfg: DictConfig, run_id: str, datamodule: CostmapDataModule, network: CostmapNet,
+                           best_checkpoint: str) -> None:
+    """In the Lightning logger's run, reopened once: the dataset as its training input, and
+    best.ckpt's weights (no optimiser state) as its MLflow model, registered as
     `marstrav-costmap` with the alias of the variant (`models.mlflow_model`)."""
     import mlflow
 
@@ -676,6 +672,9 @@ def _log_model(cfg: DictConfig, run_id: str, network: CostmapNet, best_checkpoin
 
     mlflow.set_tracking_uri(tracking_uri(cfg))
     with mlflow.start_run(run_id=run_id):
+        mlflow.log_input(_dataset_input(cfg, datamodule), context="training")
+        if not best_checkpoint:
+            return
         version = log_costmap_model(network, variant_model_config(cfg), read_checkpoint(best_checkpoint), cfg.variant)
     log.info("registered %s version %s as @%s", version.name, version.version, cfg.variant)
 
