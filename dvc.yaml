@@ -212,9 +212,9 @@ stages:
       - ${paths.encoders}
 
   train:
-    foreach: [full, no_color, no_image_encoder]
+    foreach: ${variants}   # conf/variants: one stage per configured variant
     do:
-      cmd: python pipelines/train.py ${hydra} variant=${item}
+      cmd: python pipelines/train.py ${hydra} variant=${key}
       deps:
         - pipelines/train.py
         - src/marstrav/__init__.py
@@ -235,19 +235,20 @@ stages:
       params:
         - seed
         - bev
-        - models.${item}
+        - model
+        - variants.${key}
         - loss
         - train
         - trainer
         - datamodule
       outs:
-        - ${paths.data}/models/${item}
-        - ${paths.figures}/train_costmaps_${item}.png:
+        - ${paths.data}/models/${key}
+        - ${paths.figures}/train_costmaps_${key}.png:
             cache: false
-        - ${paths.reports}/metrics/curves_${item}.csv:   # drawn by the top-level plots below
+        - ${paths.reports}/metrics/curves_${key}.csv:   # drawn by the top-level plots below
             cache: false
         # its metrics, gathered by the report stage into reports/summary.json
-        - ${paths.reports}/metrics/train_${item}.json:
+        - ${paths.reports}/metrics/train_${key}.json:
             cache: false
 
   evaluate:
@@ -271,12 +272,11 @@ stages:
       - src/marstrav/training.py
       - ${paths.dataset}
       - ${paths.encoders}
-      - ${paths.data}/models/full
-      - ${paths.data}/models/no_color
-      - ${paths.data}/models/no_image_encoder
+      - ${paths.data}/models   # every train@<variant> output
     params:
       - eval
-      - models
+      - model
+      - variants
       - train.batch_size
     outs:
       - ${paths.data}/eval
@@ -301,9 +301,7 @@ stages:
       # every stage's metrics (ablation.json, evaluate.json and the rest) for the
       # table and reports/summary.json
       - ${paths.reports}/metrics
-      - ${paths.data}/models/full/curves.json
-      - ${paths.data}/models/no_color/curves.json
-      - ${paths.data}/models/no_image_encoder/curves.json
+      - ${paths.data}/models   # curves.json and checkpoints/run.json (durations) of every variant
     params:
       - eval.findings
     outs:

@@ -36,12 +36,13 @@ from marstrav.data.datamodule import CostmapDataModule
 from marstrav.data.shards import make_synthetic_dataset
 from marstrav.io.files import write_json
 from marstrav.models.pillars import Pillars
+from marstrav.models.variants import variant_config
 from marstrav.training import CostmapModule
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = {"default": [], "paper": ["models.full.backbone_depth=50", "train.batch_size=8"]}
+CONFIGS = {"default": [], "paper": ["model.backbone_depth=50", "train.batch_size=8"]}
 # Until conf/config.yaml lists the training groups itself.
-TRAINING_GROUPS = ["+train=default", "+trainer=cpu", "+datamodule=default", "+model@models.full=full"]
+TRAINING_GROUPS = ["+train=default", "+trainer=cpu", "+datamodule=default", "+model=default", "+variants=default"]
 POINTS_PER_FRAME = 20_000
 IMAGE_HW = (240, 320)
 
@@ -200,10 +201,10 @@ def main() -> None:
                 make_synthetic_dataset(dataset, n_frames=16, grid=grid, image_hw=IMAGE_HW,
                                        points_per_frame=POINTS_PER_FRAME)
             torch.manual_seed(0)
-            network = instantiate(cfg.models.full)
+            network = instantiate(variant_config(cfg, "full"))
             module = CostmapModule(network, instantiate(cfg.loss), instantiate(cfg.train.optimizer))
             batch = batch_of(dataset, cfg, cfg.train.batch_size)
-            entry = {"backbone_depth": cfg.models.full.backbone_depth,
+            entry = {"backbone_depth": cfg.model.backbone_depth,
                      "parameters_m": sum(p.numel() for p in network.parameters()) / 1e6,
                      "trainable_parameters_m": sum(p.numel() for p in network.parameters() if p.requires_grad) / 1e6,
                      "train": bench_training(module, cfg, batch, args.steps)}

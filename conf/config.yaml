@@ -15,9 +15,8 @@ defaults:
   - label_quality: default
   - dataset: default
   - image_encoder: dinov2_s14_pkg
-  - model@models.full: full
-  - model@models.no_color: no_color
-  - model@models.no_image_encoder: no_image_encoder
+  - model: default
+  - variants: default
   - train: default
   - trainer: cpu
   - datamodule: default

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from marstrav.models.variants import variant_config
 from marstrav.cli import main
 from marstrav.io.bags import BagWriter, Topics
 
@@ -34,8 +35,7 @@ R_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 
 GRID = {"x_min_m": -2.0, "x_max_m": 10.0, "y_min_m": -4.0, "y_max_m": 4.0, "cell_size_m": 0.2}
 NX, NY = 60, 40
-TINY = [f"models.{v}.{k}=16" for v in ("full", "no_image_encoder")
-        for k in ("pillar_channels", "fpn_channels", "film_hidden_channels", "head_channels")]
+TINY = [f"model.{k}=16" for k in ("pillar_channels", "fpn_channels", "film_hidden_channels", "head_channels")]
 TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_encoder.num_hidden_layers=2",
                 "image_encoder.num_attention_heads=2", "image_encoder.intermediate_size=64",
                 "image_encoder.image_size_px=32"]
@@ -130,7 +130,7 @@ def save_checkpoint(cfg, variant: str, path: Path, head_gain: float = 30.0) -> P
     from marstrav.training import strip_frozen_encoder
 
     torch.manual_seed(0)
-    network = instantiate(cfg.models[variant])
+    network = instantiate(variant_config(cfg, variant))
     with torch.no_grad():
         network.head.predict.weight.mul_(head_gain)  # costs spread over [0, 1], not all near 0.5
     checkpoint = {"state_dict": {f"network.{k}": v for k, v in network.state_dict().items()}}
@@ -259,7 +259,7 @@ def test_the_costs_are_the_networks_output_of_the_same_frame(world, predicted):
     points = frame_points(cloud, poses, rig.extrinsic("lidar_link", TOPICS.lidar), image, rig.camera, ctx, "f",
                           BuildCounts())
     rgb = stored_image(image.rgb, ctx.image_hw).astype(np.float32) / 255.0
-    network = load_network_weights(instantiate(cfg.models.full), model).eval()
+    network = load_network_weights(instantiate(variant_config(cfg, "full")), model).eval()
     with torch.no_grad():
         p = network(torch.from_numpy(np.ascontiguousarray(points[None, :, :6])),
                     torch.ones(1, len(points), dtype=torch.bool),
@@ -360,12 +360,12 @@ def test_a_registered_mlflow_model_predicts_what_its_checkpoint_does(world, pred
     logged = cfg.copy()
     logged.tracking.uri, logged.tracking.artifact_root = store[0].split("=", 1)[1], store[1].split("=", 1)[1]
     with stage_run(logged, "train", run_name="train@full"):
-        log_costmap_model(load_network_weights(instantiate(cfg.models.full), model), cfg.models.full,
+        log_costmap_model(load_network_weights(instantiate(variant_config(cfg, "full")), model), variant_config(cfg, "full"),
                           torch.load(model, weights_only=True), "full")
     out = tmp_path / "out"
     # the config names another network width: the model brings its own
     assert predict(bag, "models:/marstrav-costmap@full", out, "--every", "2", "--max-frames", "3",
-                   overrides=[*OVERRIDES, *store, "models.full.head_channels=8"]) == 0
+                   overrides=[*OVERRIDES, *store, "model.head_channels=8"]) == 0
     expected, got = predicted[1]["/costmap"], read_mcap(out / "costmaps.mcap")["/costmap"]
     assert [t for t, _ in got] == [t for t, _ in expected] == PREDICTED_STAMPS
     for (_, a), (_, b) in zip(got, expected):

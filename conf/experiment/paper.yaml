@@ -33,13 +33,6 @@ train:
   patience_checks: 10         # stop after 20k steps without a better val/mae
   checkpoint_every_n_steps: 500
   lr_schedule: {warmup_steps: 2000}
-models:
-  full:
-    backbone_depth: 50
-    fpn_channels: 256
-  no_color:
-    backbone_depth: 50
-    fpn_channels: 256
-  no_image_encoder:
-    backbone_depth: 50
-    fpn_channels: 256
+model:  # every variant (conf/variants): the paper's ResNet-50 and 256-channel FPN
+  backbone_depth: 50
+  fpn_channels: 256

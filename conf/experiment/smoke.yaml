@@ -30,21 +30,10 @@ train:
   checkpoint_every_n_steps: 10
   lr_schedule: {warmup_steps: 5}
   batch_size: 4
-models:
-  full:
-    pillar_channels: 16
-    fpn_channels: 32
-    film_hidden_channels: 32
-    head_channels: 32
-  no_color:
-    pillar_channels: 16
-    fpn_channels: 32
-    film_hidden_channels: 32
-    head_channels: 32
-  no_image_encoder:
-    pillar_channels: 16
-    fpn_channels: 32
-    film_hidden_channels: 32
-    head_channels: 32
+model:  # every variant (conf/variants)
+  pillar_channels: 16
+  fpn_channels: 32
+  film_hidden_channels: 32
+  head_channels: 32
 # a tiny random-init encoder: the smoke run checks the plumbing, not the image branch
 image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}

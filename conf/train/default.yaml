@@ -1,7 +1,7 @@
 # @package _global_
 # Training (paper, "Training and Optimization"): Adam at 1e-4, batch 8 in the paper; here
 # 1e-4 is the peak of a warm-up + cosine schedule over a budget of optimiser steps.
-# `variant` picks the network: models.<variant> (full | no_color | no_image_encoder).
+# `variant` picks the network: `model` with the delta `variants.<variant>` (conf/variants).
 variant: full
 
 train:

@@ -23,7 +23,7 @@ each under a temporary name first.
   default) runs `marstrav.odometry.trajectory_for_labels` with conf/odometry.
 
 `predict` (`marstrav.predict`) builds each frame's network input with the dataset stage's
-own code (conf/dataset, conf/bev) and the network from ``models.<variant>`` of the
+own code (conf/dataset, conf/bev) and the network from `model` with `variants.<variant>` of the
 composed config, so the config must be the one the checkpoint was trained with: Hydra
 overrides go after ``--`` (or in ``--config-override``), e.g. ``-- experiment=smoke``.
 An MLflow model (``--model models:/marstrav-costmap@full``) brings its network config
@@ -322,6 +322,7 @@ def run_predict(args) -> int:
     from marstrav.predict import (ModelSource, PredictOptions, check_bag_topics, checkpoint_path,
                                   checkpoint_variant, is_mlflow_uri, load_costmap_network, mlflow_model,
                                   predict_bag)
+    from marstrav.models.variants import variant_names
 
     options = PredictOptions(every=args.every, max_frames=args.max_frames, only_observed=args.only_observed)
     checkpoint = None if is_mlflow_uri(args.model) else checkpoint_path(args.model)
@@ -336,7 +337,7 @@ def run_predict(args) -> int:
     n_scans = check_bag_topics(bag, topics, needs)
     with tempfile.TemporaryDirectory(prefix="marstrav-model-") as model_dir:  # a downloaded MLflow model
         model = mlflow_model(args.model, cfg, model_dir) if checkpoint is None else ModelSource(checkpoint)
-        variant = checkpoint_variant(model.path, cfg.models, args.variant, model.variant)
+        variant = checkpoint_variant(model.path, variant_names(cfg), args.variant, model.variant)
         network = load_costmap_network(cfg, model.path, variant, model.network_config)
     if network.image_encoder_pretrained is False:
         print(f"warning: the {variant} network's image encoder is a random init (image_encoder="
@@ -371,7 +372,7 @@ def _add_predict_command(commands) -> None:
                         "store of MLFLOW_TRACKING_URI, else tracking.uri)")
     p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output directory")
     p.add_argument("--variant", metavar="NAME",
-                   help="models.<NAME> the checkpoint was trained as (default: the variant an MLflow model "
+                   help="the variant (variants.<NAME>) the checkpoint was trained as (default: the variant an MLflow model "
                         "was logged as, else the <variant> folder of data/models/<variant>/checkpoints/, "
                         "else full)")
     p.add_argument("--lidar-topic", metavar="T", help="PointCloud2 topic (default: conf/topics lidar)")

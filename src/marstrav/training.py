@@ -41,6 +41,7 @@ from marstrav.data.shards import read_index
 from marstrav.errors import InputError, unreadable_file_cause
 from marstrav.io.files import atomic_path, write_json
 from marstrav.models.costmap_net import CostmapNet
+from marstrav.models.variants import variant_config
 from marstrav.models.weights import is_weights_file, read_weights
 from marstrav.tracking import artifact_location, flatten, run_tags, stage_run_name, tracking_uri
 
@@ -437,12 +438,8 @@ def read_run_state(cfg: DictConfig, variant: str | None = None) -> dict:
 
 
 def variant_model_config(cfg: DictConfig) -> DictConfig:
-    """The network config of the variant being trained: `models.<variant>`."""
-    models = cfg.get("models") or {}
-    if cfg.variant not in models:
-        raise InputError("config", f"variant {cfg.variant!r} has no models.{cfg.variant} "
-                                   f"(known: {sorted(models)})")
-    return models[cfg.variant]
+    """The network config of the variant being trained (`models.variants.variant_config`)."""
+    return variant_config(cfg, cfg.variant)
 
 
 def _check_inputs(cfg: DictConfig) -> None:

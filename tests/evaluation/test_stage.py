@@ -11,6 +11,7 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
+from marstrav.models.variants import variant_config
 from marstrav.config import REPO_ROOT, compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import SYNTHETIC_GRID, ShardedDataset, make_synthetic_dataset
@@ -31,7 +32,7 @@ TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_e
 
 def tiny_config(root=None):
     overrides = [f"bev.{k}={v}" for k, v in SYNTHETIC_GRID.items()]
-    overrides += [f"models.{variant}.{k}={v}" for variant in TRAINED_ROWS for k, v in TINY.items()]
+    overrides += [f"model.{k}={v}" for k, v in TINY.items()]
     overrides += TINY_ENCODER
     if root is not None:
         overrides += [f"paths.data={root}/data", f"paths.reports={root}/reports", f"paths.cache={root}/cache",
@@ -44,7 +45,7 @@ def tiny_networks(cfg):
     networks = {}
     for seed, variant in enumerate(TRAINED_ROWS):
         torch.manual_seed(seed)
-        network = instantiate(cfg.models[variant]).eval()
+        network = instantiate(variant_config(cfg, variant)).eval()
         if network.film is not None:
             torch.nn.init.normal_(network.film.mlp[-1].weight, std=0.5)
         networks[variant] = network

@@ -15,6 +15,7 @@ import torch
 from hydra.utils import instantiate
 from safetensors import safe_open
 
+from marstrav.models.variants import variant_config
 from marstrav.config import compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import SYNTHETIC_GRID, ShardedDataset, make_synthetic_dataset
@@ -25,8 +26,7 @@ from marstrav.training import load_network_weights, strip_frozen_encoder
 torch.set_num_threads(2)
 
 VARIANTS = ("full", "no_image_encoder")
-TINY = [f"models.{v}.{k}=16" for v in VARIANTS
-        for k in ("pillar_channels", "fpn_channels", "film_hidden_channels", "head_channels")]
+TINY = [f"model.{k}=16" for k in ("pillar_channels", "fpn_channels", "film_hidden_channels", "head_channels")]
 TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_encoder.num_hidden_layers=2",
                 "image_encoder.num_attention_heads=2", "image_encoder.intermediate_size=64",
                 "image_encoder.image_size_px=32"]
@@ -50,9 +50,9 @@ def registry(tmp_path_factory):
     networks, versions = {}, {}
     for seed, variant in enumerate(VARIANTS):
         torch.manual_seed(seed)
-        network = instantiate(cfg.models[variant]).eval()
+        network = instantiate(variant_config(cfg, variant)).eval()
         with stage_run(cfg, "train", run_name=f"train@{variant}"):
-            versions[variant] = log_costmap_model(network, cfg.models[variant], trained_checkpoint(network), variant)
+            versions[variant] = log_costmap_model(network, variant_config(cfg, variant), trained_checkpoint(network), variant)
         networks[variant] = network
     dataset = make_synthetic_dataset(root / "dataset", n_frames=3, points_per_frame=400, split_fractions=(1, 0, 0))
     return cfg, networks, versions, collate_frames([FrameSamples(ShardedDataset(dataset))[0]])
@@ -105,6 +105,6 @@ def test_the_artifact_is_weights_only_and_loads_as_a_checkpoint(registry, tmp_pa
         keys = list(stored.keys())
         assert stored.metadata()["image_encoder_cache_key"] == networks["full"].image_encoder.cache_key()
     assert keys and all(k.startswith("network.") and not k.startswith("network.image_encoder.") for k in keys)
-    network = load_network_weights(instantiate(cfg.models.full), weights)  # the predict path's loader
+    network = load_network_weights(instantiate(variant_config(cfg, "full")), weights)  # the predict path's loader
     for name, value in networks["full"].state_dict().items():
         assert torch.equal(network.state_dict()[name], value), name

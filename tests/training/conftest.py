@@ -14,7 +14,7 @@ torch.set_num_threads(2)
 VARIANTS = ("full", "no_color", "no_image_encoder")
 # Groups train() needs; added with "+" until conf/config.yaml lists them itself.
 TRAINING_DEFAULTS = {"train": "default", "trainer": "cpu", "datamodule": "default",
-                     **{f"model@models.{v}": v for v in VARIANTS}}
+                     "model": "default", "variants": "default"}
 
 
 def missing_defaults(trainer: str = "cpu") -> list[str]:
@@ -28,7 +28,7 @@ def missing_defaults(trainer: str = "cpu") -> list[str]:
 
 def tiny_model(variant: str) -> list[str]:
     """A 20 x 20 grid network with ResNet-18 and a 2-layer, 32-wide DINOv3."""
-    m = f"models.{variant}"
+    m = "model"  # every variant's architecture
     return [f"{m}.pillar_channels=16", f"{m}.fpn_channels=16", f"{m}.film_hidden_channels=16",
             f"{m}.head_channels=16", f"{m}.max_pillars=400"]
 

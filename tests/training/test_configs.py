@@ -12,11 +12,11 @@ from lightning.pytorch.strategies import DDPStrategy
 from omegaconf import OmegaConf
 
 from marstrav.config import CONF_DIR, compose
+from marstrav.models.variants import variant_config
 from marstrav.training import run_paths, variant_model_config
 
 # The lines proposed for conf/config.yaml's defaults list (before `_self_`).
-CONFIG_YAML_LINES = ["  - model@models.full: full", "  - model@models.no_color: no_color",
-                     "  - model@models.no_image_encoder: no_image_encoder", "  - train: default",
+CONFIG_YAML_LINES = ["  - model: default", "  - variants: default", "  - train: default",
                      "  - trainer: cpu", "  - datamodule: default"]
 
 
@@ -68,8 +68,8 @@ def test_ddp_and_gpu_trainer_configs(added):
 @pytest.mark.parametrize("experiment", ["smoke", "default", "paper"])
 def test_every_experiment_composes_with_the_training_groups(added, experiment):
     cfg = compose([*added, f"experiment={experiment}"])
-    assert set(cfg.models) == {"full", "no_color", "no_image_encoder"}
-    assert cfg.models.full.grid.cell_size_m == cfg.bev.cell_size_m
+    assert list(cfg.variants) == ["full", "no_color", "no_image_encoder"]
+    assert variant_config(cfg, "full").grid.cell_size_m == cfg.bev.cell_size_m
 
 
 def test_proposed_config_yaml_lines_give_the_same_composition(added, tmp_path):
@@ -92,5 +92,6 @@ def test_each_experiment_names_its_image_encoder(added):
     assert paper.image_encoder.weights_path == "data/weights/dinov3-vits16"
     assert (smoke.image_encoder.name, smoke.image_encoder.hidden_size) == ("random", 64)
     for cfg in (default, paper, smoke):  # one encoder, shared; none for No-Image-Encoder
-        assert cfg.models.full.image_encoder == cfg.models.no_color.image_encoder == cfg.image_encoder
-        assert cfg.models.no_image_encoder.image_encoder is None
+        full, no_color, no_image_encoder = (variant_config(cfg, v) for v in cfg.variants)
+        assert full.image_encoder == no_color.image_encoder == cfg.image_encoder
+        assert no_image_encoder.image_encoder is None

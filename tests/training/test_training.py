@@ -14,6 +14,7 @@ from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Callback
 from safetensors.torch import load_file
 
+from marstrav.models.variants import variant_config
 from marstrav.data.datamodule import CostmapBatch, FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset, make_synthetic_dataset
 from marstrav.errors import InputError
@@ -183,7 +184,7 @@ def test_an_unreadable_best_checkpoint_is_a_one_line_input_error(reference, tmp_
     broken = tmp_path / "best.ckpt"
     broken.write_bytes(best[: len(best) // 3] if damage == "truncated" else b"\x80\x04not a checkpoint")
     with pytest.raises(InputError) as error:
-        load_network_weights(instantiate(cfg.models.full), broken)
+        load_network_weights(instantiate(variant_config(cfg, "full")), broken)
     cause = {"truncated": "truncated or corrupt (its zip directory is missing)",
              "foreign": "not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)"}
     assert str(error.value) == f"{broken}: cannot read the checkpoint: {cause[damage]}; retrain it (dvc repro train@<variant>)"
@@ -198,7 +199,7 @@ def test_fingerprint_ignores_when_to_validate_but_not_the_recipe(reference, synt
     assert _run_fingerprint(checked, datamodule) == base
     # max_steps too: the lr schedule decays over it, so a longer budget is another run
     for change in ("train.optimizer.lr=0.01", "train.augment.rotation_max_deg=3", "loss.delta=0.2",
-                   "models.full.head_channels=8", "train.max_steps=5", "train.lr_schedule.warmup_steps=0"):
+                   "model.head_channels=8", "train.max_steps=5", "train.lr_schedule.warmup_steps=0"):
         assert _run_fingerprint(training_config(root, synthetic_dataset, change), datamodule) != base, change
 
 
@@ -208,7 +209,7 @@ def test_mlflow_run_holds_params_curves_tags_artifacts_and_the_model(reference, 
     run = client.get_run(run_state(root)["mlflow_run_id"])
     assert run.info.run_name == "train@full" and run.info.status == "FINISHED"
     assert run.data.params["train.optimizer.lr"] == "0.0003"  # the default experiment's peak
-    assert run.data.params["models.full.backbone_depth"] == "18"
+    assert run.data.params["model.backbone_depth"] == "18"
     tags = run.data.tags
     assert tags["marstrav.stage"] == "train" and tags["variant"] == "full"
     assert tags["git_commit"] == tags["mlflow.source.git.commit"]
@@ -250,9 +251,9 @@ def test_checkpoints_leave_out_the_frozen_encoder_and_reload(reference, syntheti
     assert metrics["best_checkpoint"] == "data/models/full/checkpoints/best.ckpt"
     state = torch.load(best, weights_only=True)
     assert not [k for k in state["state_dict"] if k.startswith("network.image_encoder.")]
-    network = load_network_weights(instantiate(cfg.models.full), best)
+    network = load_network_weights(instantiate(variant_config(cfg, "full")), best)
     assert torch.equal(network.head.reduce.weight, state["state_dict"]["network.head.reduce.weight"])
-    other = instantiate(training_config(root, synthetic_dataset, "image_encoder.seed=1").models.full)
+    other = instantiate(variant_config(training_config(root, synthetic_dataset, "image_encoder.seed=1"), "full"))
     with pytest.raises(ValueError, match="another image encoder"):
         load_network_weights(other, best)
 
@@ -265,7 +266,7 @@ def test_training_lowers_val_mae_well_below_the_constant_predictor(tmp_path, tra
     grid = {"x_min_m": -3.6, "x_max_m": 3.6, "y_min_m": -3.6, "y_max_m": 3.6, "cell_size_m": 0.2}
     dataset = make_synthetic_dataset(tmp_path / "dataset", n_frames=200, grid=grid, seed=1, points_per_frame=8000)
     cfg = training_config(tmp_path, dataset, *[f"bev.{k}={v}" for k, v in grid.items()],
-                          "models.no_image_encoder.max_pillars=1296", "train.max_steps=200",
+                          "model.max_pillars=1296", "train.max_steps=200",
                           "train.val_every_n_steps=30", "train.batch_size=16", "train.optimizer.lr=1e-3",
                           "train.lr_schedule.warmup_steps=10", "datamodule.augment=null",
                           "train.checkpoint_every_n_steps=1000", variant="no_image_encoder")
@@ -288,7 +289,7 @@ def test_lr_warms_up_linearly_then_decays_by_cosine_to_max_steps(synthetic_datas
     cfg = training_config(tmp_path, synthetic_dataset, "train.optimizer.lr=1e-3", "train.max_steps=100",
                           "train.lr_schedule.warmup_steps=10", "train.lr_schedule.final_lr_ratio=0.1",
                           variant="no_image_encoder")
-    module = CostmapModule(instantiate(cfg.models.no_image_encoder), instantiate(cfg.loss),
+    module = CostmapModule(instantiate(variant_config(cfg, "no_image_encoder")), instantiate(cfg.loss),
                            instantiate(cfg.train.optimizer), instantiate(cfg.train.lr_schedule))
     module.trainer = L.Trainer(max_steps=cfg.train.max_steps, logger=False, enable_checkpointing=False,
                                enable_progress_bar=False, enable_model_summary=False)
@@ -322,7 +323,7 @@ def test_val_metrics_pool_cells_not_batch_means():
 
 def test_empty_mask_and_empty_cloud_train_without_nan(synthetic_dataset, training_config, tmp_path):
     cfg = training_config(tmp_path, synthetic_dataset)
-    module = CostmapModule(instantiate(cfg.models.full), instantiate(cfg.loss), instantiate(cfg.train.optimizer))
+    module = CostmapModule(instantiate(variant_config(cfg, "full")), instantiate(cfg.loss), instantiate(cfg.train.optimizer))
     frames = ShardedDataset(synthetic_dataset, "train")
     samples = [FrameSamples(frames)[i] for i in range(3)]
     samples[0].points = samples[0].points[:0]  # an empty point cloud
@@ -357,7 +358,7 @@ def test_missing_dataset_and_unknown_variant_are_one_line_input_errors(synthetic
 def test_augmented_images_are_encoded_afresh_clean_ones_come_from_the_cache(synthetic_dataset, training_config,
                                                                              tmp_path):
     cfg = training_config(tmp_path, synthetic_dataset)
-    module = CostmapModule(instantiate(cfg.models.full), instantiate(cfg.loss), instantiate(cfg.train.optimizer))
+    module = CostmapModule(instantiate(variant_config(cfg, "full")), instantiate(cfg.loss), instantiate(cfg.train.optimizer))
     image = torch.rand(2, 3, 32, 32, generator=torch.Generator().manual_seed(0))
     cached = torch.full((2, 32), 7.0)  # a stand-in cache: any fresh encoding differs from it
     batch = CostmapBatch(points=torch.zeros(2, 1, 6), point_valid=torch.zeros(2, 1, dtype=torch.bool), image=image,

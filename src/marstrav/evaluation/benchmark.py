@@ -38,6 +38,7 @@ from marstrav.evaluation.metrics import observed_masks
 from marstrav.evaluation.stage import (BASELINES, TEST_TIME_ROWS, TRAINED_ROWS, RowAccumulators, bev_features,
                                        decode, predict_rows)
 from marstrav.io.files import write_json
+from marstrav.models.variants import variant_config
 
 POINTS_PER_FRAME = 2300  # reports/metrics/dataset.json, default experiment: mean 2,330
 IMAGE_HW = (240, 320)
@@ -82,7 +83,7 @@ def run(n_frames: int, batch_size: int, rounds: int, threads: int | None) -> dic
         torch.set_num_threads(threads)
     cfg = compose([])
     torch.manual_seed(0)
-    networks = {v: instantiate(cfg.models[v]).eval() for v in TRAINED_ROWS}
+    networks = {v: instantiate(variant_config(cfg, v)).eval() for v in TRAINED_ROWS}
     full = networks["full"]
     with tempfile.TemporaryDirectory() as tmp:
         train, test = synthetic_split(Path(tmp) / "dataset", n_frames, cfg.bev)

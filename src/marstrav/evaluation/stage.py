@@ -42,6 +42,7 @@ from marstrav.evaluation.baselines import ConstantPredictor, GeometricCostmap, p
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorAccumulator, frame_error_sums, observed_masks
 from marstrav.io.files import atomic_path, write_json
+from marstrav.models.variants import variant_config
 from marstrav.reporting.tables import AblationResults, RowResult
 from marstrav.training import load_network_weights, read_run_state
 from marstrav.terrain.roughness import units_differ_in_appearance_only
@@ -55,7 +56,7 @@ BASELINES = ("constant", "geometric")
 
 def load_variant(cfg: DictConfig, variant: str):
     """A trained variant's network from its best checkpoint, in eval mode."""
-    network = instantiate(cfg.models[variant])
+    network = instantiate(variant_config(cfg, variant))
     checkpoint = Path(cfg.train.models_dir) / variant / "checkpoints" / "best.ckpt"
     return load_network_weights(network, checkpoint).eval()
 
@@ -193,7 +194,7 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
         image_encoder_pretrained=bool(networks["full"].image_encoder_pretrained),
         terrain_units_appearance_only=units_differ_in_appearance_only(cfg.get("terrains")),
         bootstrap=bootstrap, corruption=OmegaConf.to_container(cfg.eval.corruptions),
-        notes=(f"{len(test)} test frames; backbone ResNet-{cfg.models.full.backbone_depth}",),
+        notes=(f"{len(test)} test frames; backbone ResNet-{cfg.model.backbone_depth}",),
         observed_rows=_observed_row_results(accumulators.by_unit_observed, rows, bootstrap),
         image_encoder={} if networks["full"].image_encoder is None else networks["full"].image_encoder.describe())
     reports = Path(cfg.paths.reports)

@@ -1,6 +1,6 @@
 """The trained costmap network from a checkpoint, and one frame through it.
 
-The network is built from the composed config (``models.<variant>``, its image encoder
+The network is built from the composed config (`model` with `variants.<variant>`, its image encoder
 from the ``image_encoder`` group), then the checkpoint's weights are loaded with
 `marstrav.training.load_network_weights`, as evaluation does. A checkpoint holds no
 config: compose the one it was trained with (``experiment=smoke``, ``image_encoder=...``).
@@ -31,7 +31,7 @@ class ModelSource:
     network config and variant it was logged with."""
 
     path: Path
-    network_config: object = None  # None: models.<variant> of the composed config
+    network_config: object = None  # None: the variant of the composed config
     variant: str | None = None
     uri: str | None = None
 
@@ -81,7 +81,7 @@ def checkpoint_variant(path: Path, variants, given: str | None, logged: str | No
     variants = list(variants)
     if given is not None:
         if given not in variants:
-            raise InputError("--variant", f"{given!r} is not a configured variant (models: {', '.join(variants)})")
+            raise InputError("--variant", f"{given!r} is not a configured variant (variants: {', '.join(variants)})")
         return given
     if logged is not None:
         return logged
@@ -99,13 +99,14 @@ def load_costmap_network(cfg, checkpoint: Path, variant: str, network_config=Non
     """The variant's CostmapNet with the checkpoint's weights, in eval mode.
 
     The network is `network_config` (a logged model's) when given, else
-    ``models.<variant>`` of the composed config `cfg`.
+    the variant's config in the composed `cfg` (`models.variants.variant_config`).
     """
     from hydra.utils import instantiate
 
+    from marstrav.models.variants import variant_config
     from marstrav.training import load_network_weights
 
-    network = instantiate(cfg.models[variant] if network_config is None else network_config)
+    network = instantiate(variant_config(cfg, variant) if network_config is None else network_config)
     try:
         load_network_weights(network, checkpoint)
     except InputError:
