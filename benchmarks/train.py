@@ -36,7 +36,7 @@ from marstrav.data.datamodule import CostmapDataModule
 from marstrav.data.shards import make_synthetic_dataset
 from marstrav.io.files import write_json
 from marstrav.models.pillars import Pillars
-from marstrav.training import CostmapModule
+from marstrav.training.module import CostmapModule
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = {"default": [], "paper": ["models.full.backbone_depth=50", "train.batch_size=8"]}

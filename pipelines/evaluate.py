@@ -14,7 +14,7 @@ from omegaconf import DictConfig  # noqa: E402
 from marstrav.config import stage_main  # noqa: E402
 from marstrav.evaluation.stage import TRAINED_ROWS, run_evaluate_stage  # noqa: E402
 from marstrav.tracking import stage_run  # noqa: E402
-from marstrav.training import read_run_state  # noqa: E402
+from marstrav.training.stage import read_run_state  # noqa: E402
 
 
 def _model_runs(cfg: DictConfig) -> dict[str, str]:

@@ -19,7 +19,7 @@ from omegaconf import DictConfig
 
 from marstrav.config import stage_main
 from marstrav.io.files import write_json
-from marstrav.training import RUN_STATE, read_run_state, run_paths, train
+from marstrav.training.stage import RUN_STATE, read_run_state, run_paths, train
 
 log = logging.getLogger("marstrav")
 

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from marstrav.data.shards import ShardedDataset
-from marstrav.reporting.tables import PAPER_ABLATION, ROW_LABELS
+from marstrav.evaluation.results import ROW_LABELS
+from marstrav.reporting.tables import PAPER_ABLATION
 
 pytestmark = pytest.mark.slow
 

@@ -127,7 +127,7 @@ def save_checkpoint(cfg, variant: str, path: Path, head_gain: float = 30.0) -> P
     import torch
     from hydra.utils import instantiate
 
-    from marstrav.training import strip_frozen_encoder
+    from marstrav.models.checkpoint import strip_frozen_encoder
 
     torch.manual_seed(0)
     network = instantiate(cfg.models[variant])
@@ -249,7 +249,7 @@ def test_the_costs_are_the_networks_output_of_the_same_frame(world, predicted):
     from marstrav.data.build import BagRig, BuildCounts, Segment, build_context, frame_points
     from marstrav.data.colour import stored_image
     from marstrav.io.bags import iter_images, iter_pointclouds, read_odometry
-    from marstrav.training import load_network_weights
+    from marstrav.models.checkpoint import load_network_weights
 
     _, cfg, bag, model = world
     _, topics = predicted
@@ -353,7 +353,7 @@ def test_a_registered_mlflow_model_predicts_what_its_checkpoint_does(world, pred
 
     from marstrav.models.mlflow_model import log_costmap_model
     from marstrav.tracking import stage_run
-    from marstrav.training import load_network_weights
+    from marstrav.models.checkpoint import load_network_weights
 
     _, cfg, bag, model = world
     store = [f"tracking.uri=sqlite:///{tmp_path}/mlflow.db", f"tracking.artifact_root={tmp_path}/mlartifacts"]

@@ -21,7 +21,9 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from marstrav import training
+from marstrav.training import stage
+from marstrav.models.checkpoint import load_network_weights
+from marstrav.training.module import CostmapModule
 from marstrav.data.shards import ShardedDataset
 from marstrav.io.files import write_json
 
@@ -43,13 +45,13 @@ def label_means(dataset_dir: Path) -> dict:
 @torch.no_grad()
 def errors_by_segment(cfg, checkpoint: Path) -> dict:
     """MAE of the model and of the training mean, and the mean signed error, per group."""
-    training._fix_threads(cfg.train.num_threads)
-    network = training.load_network_weights(training._network(cfg), checkpoint).eval()
-    datamodule = training._datamodule(cfg, network)
+    stage._fix_threads(cfg.train.num_threads)
+    network = load_network_weights(stage._network(cfg), checkpoint).eval()
+    datamodule = stage._datamodule(cfg, network)
     datamodule.prepare_data()
     datamodule.setup("fit")
     constant = float(datamodule.train_label_mean())
-    module = training.CostmapModule(network, torch.nn.Identity(), optimizer=None)
+    module = CostmapModule(network, torch.nn.Identity(), optimizer=None)
     frames = ShardedDataset(cfg.paths.dataset, "val")
     sums: dict[str, np.ndarray] = defaultdict(lambda: np.zeros(4))  # |model err|, |const err|, cells, model err
     for batch in datamodule.val_dataloader():
@@ -75,7 +77,7 @@ def main() -> None:
     args = parser.parse_args()
     cfg = OmegaConf.load(args.config)
     cfg.variant = args.variant
-    checkpoint = args.checkpoint or training.run_paths(cfg).checkpoints / "best.ckpt"
+    checkpoint = args.checkpoint or stage.run_paths(cfg).checkpoints / "best.ckpt"
     result = {"variant": args.variant, "checkpoint": str(checkpoint), **errors_by_segment(cfg, checkpoint),
               "label_means": label_means(Path(cfg.paths.dataset))}
     print(f"validation, {args.variant} ({checkpoint}); constant = training mean {result['constant']:.4f}")

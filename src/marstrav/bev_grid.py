@@ -73,3 +73,18 @@ class BevGrid:
 
     def centres_y_m(self) -> np.ndarray:
         return self.y_min_m + (np.arange(self.num_cells_y) + 0.5) * self.cell_size_m
+
+    def cell_index(self, x_m, y_m):
+        """(i, j) of the cells holding points (x_m, y_m) in base_link: floor((x - x_min_m) /
+        cell_size_m), likewise for y, in the coordinates' own float precision; int64 numpy
+        arrays or torch tensors, as given. Not clipped: points outside the grid get indices
+        outside 0 .. shape - 1, for the caller to mask or clamp."""
+        return _floor_index(x_m, self.x_min_m, self.cell_size_m), _floor_index(y_m, self.y_min_m, self.cell_size_m)
+
+
+def _floor_index(values, origin_m: float, cell_size_m: float):
+    if hasattr(values, "floor"):  # a torch tensor: python-float constants keep its dtype
+        return ((values - origin_m) / cell_size_m).floor().long()
+    values = np.asarray(values)
+    dtype = values.dtype.type if np.issubdtype(values.dtype, np.floating) else np.float64
+    return np.floor((values - dtype(origin_m)) / dtype(cell_size_m)).astype(np.int64)

@@ -13,7 +13,7 @@ from marstrav.evaluation.metrics import (BootstrapConfig, ErrorAccumulator, Erro
                                          bootstrap_interval, error_sums, observed_masks, paired_bootstrap_delta,
                                          pooled_error, resample_counts)
 from marstrav.evaluation.stage import RowAccumulators
-from marstrav.reporting.tables import RowResult
+from marstrav.evaluation.results import RowResult
 
 
 def two_frames():

@@ -104,7 +104,7 @@ def evaluate_script():
     return module
 
 
-# What the train stage leaves in <models_dir>/<variant>/checkpoints/run.json: training.py
+# What the train stage leaves in <models_dir>/<variant>/checkpoints/run.json: training/stage.py
 # writes the recipe fingerprint and the MLflow run id, pipelines/train.py adds the duration.
 RUN_STATES = {"full": {"fingerprint": "f" * 64, "mlflow_run_id": "run-of-full", "duration_s": 12.5},
               "no_color": {"fingerprint": "c" * 64, "mlflow_run_id": "run-of-no-color", "duration_s": 20.25},

@@ -20,7 +20,7 @@ from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import SYNTHETIC_GRID, ShardedDataset, make_synthetic_dataset
 from marstrav.models.mlflow_model import REGISTERED_MODEL, WEIGHTS_FILE, log_costmap_model
 from marstrav.tracking import stage_run
-from marstrav.training import load_network_weights, strip_frozen_encoder
+from marstrav.models.checkpoint import load_network_weights, strip_frozen_encoder
 
 torch.set_num_threads(2)
 

@@ -8,7 +8,7 @@ from omegaconf import OmegaConf
 from marstrav.config import CONF_DIR
 from marstrav.reporting.findings import (RANDOM_ENCODER_SENTENCE, TERRAIN_SENTENCE, FindingsConfig, Outcome,
                                          findings_paragraph, paper_findings)
-from marstrav.reporting.tables import AblationResults, RowResult
+from marstrav.evaluation.results import AblationResults, RowResult
 
 FULL_MAE = 0.0775
 

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums
-from marstrav.reporting.tables import (PAPER_ABLATION, ROW_LABELS, AblationResults, RowResult, csv_table,
-                                       image_encoder_note, markdown_table, paper_delta_mae, write_ablation_report)
+from marstrav.evaluation.results import ROW_LABELS, AblationResults, RowResult
+from marstrav.reporting.report import write_ablation_report
+from marstrav.reporting.tables import PAPER_ABLATION, csv_table, image_encoder_note, markdown_table, paper_delta_mae
 
 PAPER_LABELS = ["Full model (baseline)", "No-Color-PointCloud (train)", "No-Image-Encoder (train)",
                 "Occlude Image (test)", "Sparse Point Cloud (test)", "Add Gaussian Noise (test)"]

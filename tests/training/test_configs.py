@@ -12,7 +12,7 @@ from lightning.pytorch.strategies import DDPStrategy
 from omegaconf import OmegaConf
 
 from marstrav.config import CONF_DIR, compose
-from marstrav.training import run_paths, variant_model_config
+from marstrav.training.stage import run_paths, variant_model_config
 
 # The lines proposed for conf/config.yaml's defaults list (before `_self_`).
 CONFIG_YAML_LINES = ["  - model@models.full: full", "  - model@models.no_color: no_color",

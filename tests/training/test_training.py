@@ -17,8 +17,9 @@ from safetensors.torch import load_file
 from marstrav.data.datamodule import CostmapBatch, FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset, make_synthetic_dataset
 from marstrav.errors import InputError
-from marstrav.training import (CostmapModule, PooledCellError, _resume_point, _run_fingerprint,
-                               load_network_weights, train)
+from marstrav.models.checkpoint import load_network_weights
+from marstrav.training.module import CostmapModule, PooledCellError
+from marstrav.training.stage import _resume_point, _run_fingerprint, train
 
 PEAK_LR = 3e-4  # the default experiment's peak lr (conf/experiment/default.yaml; conf/train: the paper's 1e-4)
 

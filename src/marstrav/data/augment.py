@@ -62,8 +62,7 @@ def move_bev(label: np.ndarray, mask: np.ndarray, grid: BevGrid, yaw_rad: float,
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     dx, dy = cx - translation_m[0], cy - translation_m[1]
     source_x, source_y = c * dx + s * dy, -s * dx + c * dy  # R(-yaw) (c - t)
-    i = np.floor((source_x - grid.x_min_m) / grid.cell_size_m).astype(np.int64)
-    j = np.floor((source_y - grid.y_min_m) / grid.cell_size_m).astype(np.int64)
+    i, j = grid.cell_index(source_x, source_y)
     nx, ny = grid.shape
     inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
     i, j = np.clip(i, 0, nx - 1), np.clip(j, 0, ny - 1)

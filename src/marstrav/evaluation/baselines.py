@@ -84,8 +84,7 @@ class GeometricFeatures:
 def _cell_sums(points_xyz: np.ndarray, grid: BevGrid) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """Per-cell moment sums in coordinates (u, v) relative to each cell's own centre."""
     x, y, z = points_xyz[:, 0], points_xyz[:, 1], points_xyz[:, 2]
-    i = np.floor((x - grid.x_min_m) / grid.cell_size_m).astype(np.int64)
-    j = np.floor((y - grid.y_min_m) / grid.cell_size_m).astype(np.int64)
+    i, j = grid.cell_index(x, y)
     nx, ny = grid.shape
     inside = (i >= 0) & (i < nx) & (j >= 0) & (j < ny) & (z >= grid.z_min_m) & (z <= grid.z_max_m)
     i, j, z = i[inside], j[inside], z[inside]

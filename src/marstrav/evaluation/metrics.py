@@ -152,8 +152,7 @@ def accumulated_route_tc(predicted: np.ndarray, poses_xy_yaw: np.ndarray, driven
     dy = cells[None, :, 1] - pose[:, 1, None]
     cos, sin = np.cos(pose[:, 2, None]), np.sin(pose[:, 2, None])
     x_base, y_base = cos * dx + sin * dy, -sin * dx + cos * dy  # R(-yaw) (cell - position)
-    i = np.floor((x_base - grid.x_min_m) / grid.cell_size_m).astype(np.int64)
-    j = np.floor((y_base - grid.y_min_m) / grid.cell_size_m).astype(np.int64)
+    i, j = grid.cell_index(x_base, y_base)
     nx, ny = grid.shape
     seen = (x_base > 0) & (i >= 0) & (i < nx) & (j >= 0) & (j < ny)
     frame = np.broadcast_to(np.arange(len(pose))[:, None], seen.shape)

@@ -41,9 +41,10 @@ from marstrav.errors import InputError
 from marstrav.evaluation.baselines import ConstantPredictor, GeometricCostmap, predict_batch
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorAccumulator, frame_error_sums, observed_masks
+from marstrav.evaluation.results import AblationResults, RowResult
 from marstrav.io.files import atomic_path, write_json
-from marstrav.reporting.tables import AblationResults, RowResult
-from marstrav.training import load_network_weights, read_run_state
+from marstrav.models.checkpoint import load_network_weights
+from marstrav.training.stage import read_run_state
 from marstrav.terrain.roughness import units_differ_in_appearance_only
 
 log = logging.getLogger(__name__)

@@ -102,14 +102,12 @@ def observed_cells(points, grid: BevGrid) -> np.ndarray:
     points = np.asarray(points)
     if not np.issubdtype(points.dtype, np.floating):
         points = points.astype(np.float64)
-    dtype = points.dtype.type
     x, y = points[:, 0], points[:, 1]
     inside = (x >= grid.x_min_m) & (x < grid.x_max_m) & (y >= grid.y_min_m) & (y < grid.y_max_m)
     if points.shape[1] >= 3:
         inside &= (points[:, 2] >= grid.z_min_m) & (points[:, 2] < grid.z_max_m)
-    cell = dtype(grid.cell_size_m)
-    i = np.floor((x[inside] - dtype(grid.x_min_m)) / cell).astype(np.intp).clip(0, grid.num_cells_x - 1)
-    j = np.floor((y[inside] - dtype(grid.y_min_m)) / cell).astype(np.intp).clip(0, grid.num_cells_y - 1)
+    i, j = grid.cell_index(x[inside], y[inside])
+    i, j = i.clip(0, grid.num_cells_x - 1), j.clip(0, grid.num_cells_y - 1)
     observed = np.zeros(grid.shape, dtype=bool)
     observed[i, j] = True
     return observed

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from marstrav.io.files import atomic_path
+from marstrav.figures import pyplot, save_png
 
 
 def cell_squares_m(x_m, y_m, cell_size_m: float) -> np.ndarray:
@@ -19,12 +19,9 @@ def cell_squares_m(x_m, y_m, cell_size_m: float) -> np.ndarray:
 
 def label_map_figure(x_m, y_m, tc, cell_size_m: float, trajectory_xy_m, title: str = "", tc_label: str = "TC"):
     """Figure of the cells (centres x_m, y_m, values tc) with the trajectory line on top."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.collections import PolyCollection
 
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 6.5), constrained_layout=True)
     squares = PolyCollection(cell_squares_m(x_m, y_m, cell_size_m), array=np.asarray(tc, float), cmap="viridis")
     ax.add_collection(squares)
@@ -48,13 +45,4 @@ def label_map_figure(x_m, y_m, tc, cell_size_m: float, trajectory_xy_m, title: s
 def save_label_map_png(path: str | Path, x_m, y_m, tc, cell_size_m: float, trajectory_xy_m, title: str = "",
                        tc_label: str = "TC") -> Path:
     """Write `label_map_figure` as PNG atomically (temporary name, then rename)."""
-    import matplotlib.pyplot as plt
-
-    fig = label_map_figure(x_m, y_m, tc, cell_size_m, trajectory_xy_m, title, tc_label)
-    try:
-        with atomic_path(path) as tmp:
-            # No Software tag: same inputs, same bytes.
-            fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
-    finally:
-        plt.close(fig)
-    return Path(path)
+    return save_png(label_map_figure(x_m, y_m, tc, cell_size_m, trajectory_xy_m, title, tc_label), path, dpi=110)

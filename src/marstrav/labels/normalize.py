@@ -10,13 +10,13 @@ and test routes and to `marstrav label`, so every route shares one scale.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+
+from marstrav.io.files import atomic_path
 
 
 @dataclass(frozen=True)
@@ -73,17 +73,8 @@ class TCNormalizer:
 
     def save(self, path: str | Path) -> None:
         """Write JSON atomically (temporary file, then rename)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(self.to_dict(), f, indent=2)
-                f.write("\n")
-            os.replace(tmp, path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+        with atomic_path(path) as tmp:
+            tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")  # field order kept, not sorted
 
     @classmethod
     def load(cls, path: str | Path) -> TCNormalizer:

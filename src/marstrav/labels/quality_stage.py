@@ -214,7 +214,7 @@ def speed_study(cfg: DictConfig) -> dict:
 
 
 def run_label_quality_stage(cfg: DictConfig) -> dict:
-    from marstrav.reporting.label_quality_figure import save_label_quality_figure
+    from marstrav.labels.quality_figure import save_label_quality_figure
 
     started = time.perf_counter()
     features = terrain_features(cfg)

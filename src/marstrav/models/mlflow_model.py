@@ -8,7 +8,7 @@ The logged model (pyfunc flavour) holds two artifacts:
 
 Loading rebuilds the network from the config, its frozen image encoder from the
 encoder's own config (local files, as `marstrav predict` and evaluation do: never a
-download), then loads the weights with `predict.network.load_costmap_network`, which
+download), then loads the weights with `models.checkpoint.load_network_weights`, which
 checks that the encoder is the one trained with. Each variant's latest version carries
 the alias of the variant's name:
 
@@ -74,18 +74,19 @@ class CostmapModel(mlflow.pyfunc.PythonModel):
     """pyfunc: the network from the model's artifacts, a batch in, costmaps out."""
 
     def load_context(self, context) -> None:
-        self.network = load_logged_network(context.artifacts[NETWORK_CONFIG], context.artifacts[WEIGHTS],
-                                           (context.model_config or {}).get("variant", "logged"))
+        self.network = load_logged_network(context.artifacts[NETWORK_CONFIG], context.artifacts[WEIGHTS])
 
     def predict(self, context, model_input, params=None) -> np.ndarray:
         return predict_batch(self.network, model_input)
 
 
-def load_logged_network(config_file: str | Path, weights_file: str | Path, variant: str = "logged"):
+def load_logged_network(config_file: str | Path, weights_file: str | Path):
     """The CostmapNet of a logged model's two artifacts, in eval mode."""
-    from marstrav.predict.network import load_costmap_network
+    from hydra.utils import instantiate
 
-    return load_costmap_network(None, Path(weights_file), variant, network_config=OmegaConf.load(config_file))
+    from marstrav.models.checkpoint import load_network_weights
+
+    return load_network_weights(instantiate(OmegaConf.load(config_file)), Path(weights_file)).eval()
 
 
 def _requirements() -> list[str]:

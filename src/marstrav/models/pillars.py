@@ -125,8 +125,8 @@ class PillarFeatureNet(nn.Module):
         # clamp guards float rounding at the upper edge.
         x = torch.where(in_grid, x, g.x_min_m)
         y = torch.where(in_grid, y, g.y_min_m)
-        cell_i = torch.floor((x - g.x_min_m) / g.cell_size_m).long().clamp(0, g.num_cells_x - 1)
-        cell_j = torch.floor((y - g.y_min_m) / g.cell_size_m).long().clamp(0, g.num_cells_y - 1)
+        cell_i, cell_j = g.cell_index(x, y)
+        cell_i, cell_j = cell_i.clamp(0, g.num_cells_x - 1), cell_j.clamp(0, g.num_cells_y - 1)
         return cell_i, cell_j, in_grid
 
     def _select(self, flat_cell: torch.Tensor, batch_size: int):

@@ -3,9 +3,9 @@
 A Lightning checkpoint holds the weights and the optimiser's state (Adam's two moments
 double its size), the lr schedule and the callbacks'. Inference needs the first only:
 `write_weights` keeps the checkpoint's ``state_dict`` (the frozen image encoder already
-left out, `training.strip_frozen_encoder`) and puts the encoder's cache key in the
+left out, `models.checkpoint.strip_frozen_encoder`) and puts the encoder's cache key in the
 file's metadata; `read_weights` gives back the checkpoint's own layout, so
-`training.load_network_weights` loads either file the same way.
+`models.checkpoint.load_network_weights` loads either file the same way.
 """
 
 from __future__ import annotations

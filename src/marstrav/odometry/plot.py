@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from marstrav.io.bags import PoseSeries
-from marstrav.io.files import atomic_path
+from marstrav.figures import save_png
 
 from .metrics import anchored_to_first_pose
 
@@ -37,6 +37,4 @@ def plot_trajectory_xy(
     axes.grid(alpha=0.3)
     axes.legend(loc="best")
     axes.set_title(title or "trajectory, top view")
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, format="png")
-    return Path(path)
+    return save_png(figure, path)

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from marstrav.bev_grid import BevGrid
+from marstrav.figures import pyplot, save_png
 
 MAX_PLOTTED_POINTS = 20_000  # per panel: enough to see the cloud, quick to draw
 
@@ -25,11 +26,7 @@ def save_costmap_strip(rows: Sequence[tuple], grid: BevGrid, path: str | Path, t
     BEV panels are drawn forward-up with the rover's left on the left (`marstrav.bev_grid`),
     over the grid's extent in base_link; unknown cells (-1) stay blank.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     extent = (grid.y_max_m, grid.y_min_m, grid.x_min_m, grid.x_max_m)  # horizontal: +y left to -y right
     fig, axes = plt.subplots(len(rows), 3, figsize=(11, 3.4 * len(rows)), squeeze=False, constrained_layout=True)
     for row, (label, image, points, cost) in enumerate(rows):
@@ -53,6 +50,4 @@ def save_costmap_strip(rows: Sequence[tuple], grid: BevGrid, path: str | Path, t
         fig.colorbar(image_cost, ax=costmap, shrink=0.8, label="cost (100 TC)")
     if title:
         fig.suptitle(title, fontsize=10)
-    fig.savefig(path, dpi=80, format="png")
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path, dpi=80)

@@ -2,7 +2,7 @@
 
 The network is built from the composed config (``models.<variant>``, its image encoder
 from the ``image_encoder`` group), then the checkpoint's weights are loaded with
-`marstrav.training.load_network_weights`, as evaluation does. A checkpoint holds no
+`marstrav.models.checkpoint.load_network_weights`, as evaluation does. A checkpoint holds no
 config: compose the one it was trained with (``experiment=smoke``, ``image_encoder=...``).
 A frame goes through the training loader's own steps (`collate_frames`, `image_as_float`,
 the point columns the network reads), so it meets the network as a dataset frame does.
@@ -103,7 +103,7 @@ def load_costmap_network(cfg, checkpoint: Path, variant: str, network_config=Non
     """
     from hydra.utils import instantiate
 
-    from marstrav.training import load_network_weights
+    from marstrav.models.checkpoint import load_network_weights
 
     network = instantiate(cfg.models[variant] if network_config is None else network_config)
     try:

@@ -17,8 +17,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from enum import Enum
 
-from marstrav.reporting.tables import (AblationResults, RowResult, ROW_LABELS, REFERENCE_ROW, ci_label,
-                                       paper_delta_mae)
+from marstrav.evaluation.results import REFERENCE_ROW, ROW_LABELS, AblationResults, RowResult
+from marstrav.reporting.tables import ci_label, paper_delta_mae
 
 ABLATION_ROWS = ("no_color", "no_image_encoder", "occluded_image", "sparse_pointcloud", "noisy_inputs")
 TERRAIN_SENTENCE = ("In the default terrain the terrain units differ in appearance only: every unit has the same "

@@ -9,23 +9,34 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from marstrav.errors import InputError
+from marstrav.evaluation.results import ROW_LABELS, AblationResults
+from marstrav.figures import pyplot, save_png
 from marstrav.io.files import atomic_path, write_json
-from marstrav.reporting.findings import FindingsConfig
-from marstrav.reporting.tables import ROW_LABELS, AblationResults, write_ablation_report
+from marstrav.reporting.findings import FindingsConfig, findings_paragraph
+from marstrav.reporting.tables import csv_table, markdown_table, report_notes
 
 
-def _figure():
-    import matplotlib
+def markdown_report(results: AblationResults, findings_config=None) -> str:
+    """reports/ablation.md: the table, the findings it supports, how to read it."""
+    paragraph = findings_paragraph(results, findings_config or FindingsConfig())
+    notes = "\n".join(f"- {note}" for note in report_notes(results))
+    return (f"# Ablation results\n\nOur reproduction of the paper's Table \"Ablation results\", with the paper's "
+            f"numbers beside ours.\n\n{markdown_table(results)}\n\n## Findings\n\n{paragraph}\n\n"
+            f"## Notes\n\n{notes}\n")
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    return plt
+def write_ablation_report(results: AblationResults, markdown_path: str | Path, csv_path: str | Path,
+                          findings_config=None) -> tuple[Path, Path]:
+    """reports/ablation.md and reports/ablation.csv, each written atomically."""
+    for path, text in ((markdown_path, markdown_report(results, findings_config)), (csv_path, csv_table(results))):
+        with atomic_path(path) as tmp:
+            tmp.write_text(text)
+    return Path(markdown_path), Path(csv_path)
 
 
 def save_error_vs_speed(evaluate_metrics: dict, path: Path) -> Path:
     """Test MAE per driving speed, one line per row."""
-    plt = _figure()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     for row, groups in evaluate_metrics["groups"].items():
         speeds = sorted(groups["per_speed"], key=float)
@@ -35,16 +46,13 @@ def save_error_vs_speed(evaluate_metrics: dict, path: Path) -> Path:
     ax.set_ylabel("MAE on [0, 1] TC")
     ax.set_title("test error vs speed")
     ax.legend(fontsize=7)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=110)
 
 
 def save_training_curves(models_dir: Path, path: Path, variants=("full", "no_color", "no_image_encoder")) -> Path:
     """Train loss and validation MAE per validation check (each variant's curves.json, one row
     per check), against the optimiser step, one colour each."""
-    plt = _figure()
+    plt = pyplot()
     fig, (ax_loss, ax_mae) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     for variant in variants:
         source = models_dir / variant / "curves.json"
@@ -58,10 +66,7 @@ def save_training_curves(models_dir: Path, path: Path, variants=("full", "no_col
                 title="training")
     ax_mae.set(xlabel="optimiser step", ylabel="validation MAE", title="validation")
     ax_loss.legend()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=110)
 
 
 def headline_metrics(results: AblationResults) -> dict:

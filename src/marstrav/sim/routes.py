@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from marstrav.errors import InputError
+from marstrav.figures import pyplot, save_png
 from marstrav.io.files import write_json
 from marstrav.sim.hazards import (GroundLookup, HazardConfig, HazardMap, RegionConfig, hazard_map,
                                   region_boxes_m, region_ground, unit_cell_counts)
@@ -410,15 +411,12 @@ def save_route_figure(product: TerrainProduct, plan: RoutePlan, path: str | Path
                       hazards: HazardMap | None = None) -> Path:
     """Hillshade with blocked cells in red, the region boxes and every route by split
     (reports/figures/routes_<terrain>.png); hazards rebuilt from the plan's config if None."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Rectangle
 
-    from marstrav.io.files import atomic_path
-    from marstrav.reporting.terrain_figure import hillshade
+    from marstrav.terrain.figure import hillshade
+
+    plt = pyplot()
 
     if hazards is None:
         hazards = hazard_map(product, HazardConfig(**plan.config["hazards"]))
@@ -452,7 +450,4 @@ def save_route_figure(product: TerrainProduct, plan: RoutePlan, path: str | Path
             f"test {plan.unit_coverage['test'][u]:.2f}" for u in TERRAIN_UNITS]
     ax.set_title(f"routes on '{plan.terrain}' (seed {plan.seed}); red: blocked; unit shares, drivable map vs routes:\n"
                  + "\n".join(rows), fontsize=8, family="monospace", loc="left")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path, dpi=110)

@@ -233,7 +233,7 @@ def _draw_a_segment(cfg: DictConfig, name: str) -> None:
     """reports/figures/sim_<terrain>.png from the first recorded bag, once complete."""
     from hydra.utils import instantiate
 
-    from marstrav.reporting.sim_figure import save_sensor_figure
+    from marstrav.sim.figure import save_sensor_figure
 
     manifest_path = Path(cfg.paths.bags) / name / "manifest.json"
     if not manifest_path.is_file():

@@ -12,8 +12,8 @@ from omegaconf import DictConfig
 
 from marstrav.errors import InputError
 from marstrav.io.files import write_json
-from marstrav.reporting.terrain_figure import save_terrain_figure
 from marstrav.terrain.dtm import read_terrain, write_terrain
+from marstrav.terrain.figure import save_terrain_figure
 from marstrav.terrain.stats import terrain_statistics
 
 log = logging.getLogger(__name__)

@@ -1,9 +1,8 @@
-"""Training the costmap network (paper, "Training and Optimization"): Lightning + MLflow.
+"""The train stage (paper, "Training and Optimization"): Lightning + MLflow.
 
-`CostmapModule` holds the training logic only; the network, loss and optimizer come
-from config. `train(cfg)` is the stage: a short list of named steps, below.
-Validation MAE/MSE are pooled over the labelled cells of the whole split
-(sum |e| / n_cells), as the paper's metric, not averaged over batches.
+`train(cfg)` is the stage: a short list of named steps, below; the LightningModule is
+`training.module`, its callbacks `training.callbacks`; checkpoint weights are
+`models.checkpoint`'s.
 
 The budget is a number of optimiser steps (`train.max_steps`), never wall-clock time,
 and validation runs every `train.val_every_n_steps` steps: a run's metrics depend on
@@ -17,354 +16,35 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import math
 import shutil
 import zipfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import NamedTuple
 
 import lightning as L
 import torch
-import torchmetrics
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import Callback, EarlyStopping, LearningRateMonitor, ModelCheckpoint, WeightAveraging
+from lightning.pytorch.callbacks import Callback, EarlyStopping, LearningRateMonitor, ModelCheckpoint
 from lightning.pytorch.loggers import MLFlowLogger
 from lightning.pytorch.utilities import rank_zero_only
 from omegaconf import DictConfig, OmegaConf
-from torch.optim.lr_scheduler import LambdaLR
-from torch.optim.swa_utils import get_ema_multi_avg_fn
 
-from marstrav.data.datamodule import CostmapBatch, CostmapDataModule, collate_frames
+from marstrav.data.datamodule import CostmapDataModule
 from marstrav.data.shards import read_index
-from marstrav.errors import InputError, unreadable_file_cause
+from marstrav.errors import InputError
 from marstrav.io.files import atomic_path, write_json
+from marstrav.models.checkpoint import read_checkpoint
 from marstrav.models.costmap_net import CostmapNet
-from marstrav.models.weights import is_weights_file, read_weights
 from marstrav.tracking import artifact_location, flatten, run_tags, stage_run_name, tracking_uri
+from marstrav.training.callbacks import StepCheckpoint, ValidateLastStep, ValidationCurves, weight_averaging
+from marstrav.training.figure import save_validation_costmaps
+from marstrav.training.module import CostmapModule
 
 log = logging.getLogger(__name__)
 
-_FROZEN_PREFIX = "network.image_encoder."
 RUN_STATE = "run.json"  # beside the checkpoints: what they were trained from, and the MLflow run
-
-
-class PooledCellError(torchmetrics.Metric):
-    """MAE and MSE pooled over labelled cells of every batch seen (summed across ranks)."""
-
-    full_state_update = False
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.add_state("abs_sum", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
-        self.add_state("sq_sum", torch.tensor(0.0, dtype=torch.float64), dist_reduce_fx="sum")
-        self.add_state("n_cells", torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
-
-    def update(self, predicted: torch.Tensor, label: torch.Tensor, mask: torch.Tensor) -> None:
-        error = (predicted.detach() - label)[mask].double()
-        self.abs_sum += error.abs().sum()
-        self.sq_sum += error.square().sum()
-        self.n_cells += error.numel()
-
-    def compute(self) -> tuple[torch.Tensor, torch.Tensor]:
-        n = self.n_cells.double()  # 0 cells: NaN, which EarlyStopping reports as not finite
-        return (self.abs_sum / n).float(), (self.sq_sum / n).float()
-
-
-class WarmupCosine:
-    """lr factor after `step` optimiser steps: linear warm-up, then cosine decay.
-
-    Steps 0 .. warmup_steps - 1 ramp (step + 1) / warmup_steps up to 1 (step 0 already
-    moves the weights); from warmup_steps the factor falls along half a cosine to
-    `final_lr_ratio` at `total_steps`, and stays there. A plain object, not a
-    lambda, so LambdaLR keeps it in its (checkpointed) state.
-    """
-
-    def __init__(self, total_steps: int, warmup_steps: int = 0, final_lr_ratio: float = 0.0) -> None:
-        if total_steps < 1 or not 0 <= warmup_steps <= total_steps:
-            raise ValueError(f"lr schedule needs 0 <= warmup_steps ({warmup_steps}) <= total_steps ({total_steps})")
-        if not 0.0 <= final_lr_ratio <= 1.0:
-            raise ValueError(f"final_lr_ratio must be in [0, 1], got {final_lr_ratio}")
-        self.total_steps, self.warmup_steps, self.final_lr_ratio = total_steps, warmup_steps, final_lr_ratio
-
-    def __call__(self, step: int) -> float:
-        if step < self.warmup_steps:
-            return (step + 1) / self.warmup_steps
-        decay_steps = self.total_steps - self.warmup_steps
-        progress = 1.0 if decay_steps == 0 else min((step - self.warmup_steps) / decay_steps, 1.0)
-        return self.final_lr_ratio + (1.0 - self.final_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress))
-
-
-def warmup_cosine(optimizer: torch.optim.Optimizer, total_steps: int, warmup_steps: int = 0,
-                  final_lr_ratio: float = 0.0) -> LambdaLR:
-    """The config's lr schedule (``_partial_``): peak lr = the optimizer's lr."""
-    return LambdaLR(optimizer, WarmupCosine(total_steps, warmup_steps, final_lr_ratio))
-
-
-class CostmapModule(L.LightningModule):
-    """Trains an injected CostmapNet with an injected loss, optimizer and lr schedule.
-
-    `optimizer` is a partial (``_partial_: true``) called with the trainable
-    parameters; `lr_schedule` (optional) a partial called with the optimizer and
-    ``total_steps`` (the trainer's max_steps), stepped after every optimiser step.
-    The frozen image encoder is left out of checkpoints (it is rebuilt from config);
-    its cache key is stored instead and checked on load.
-    """
-
-    def __init__(self, network: CostmapNet, loss: torch.nn.Module,
-                 optimizer: Callable[..., torch.optim.Optimizer],
-                 lr_schedule: Callable[..., torch.optim.lr_scheduler.LRScheduler] | None = None) -> None:
-        super().__init__()
-        self.network = network
-        self.loss = loss
-        self.optimizer_factory = optimizer
-        self.schedule_factory = lr_schedule
-        self.val_error = PooledCellError()
-        self.val_loss = torchmetrics.MeanMetric()  # weighted by frames, summed across ranks
-        self._encoder_key: str | None = None
-
-    def forward(self, batch: CostmapBatch) -> torch.Tensor:
-        if self.network.image_encoder is None:
-            return self.network(batch.points, batch.point_valid)
-        return self.network(batch.points, batch.point_valid, image_embedding=self.image_embedding(batch))
-
-    def image_embedding(self, batch: CostmapBatch) -> torch.Tensor:
-        """Cached embeddings where the image is clean, the encoder's where it was augmented."""
-        if batch.image_embedding is None:
-            return self.network.encode_image(batch.image)
-        embedding = batch.image_embedding.clone()
-        fresh = ~batch.embedding_valid
-        if fresh.any():
-            embedding[fresh] = self.network.encode_image(batch.image[fresh]).to(embedding.dtype)
-        return embedding
-
-    def training_step(self, batch: CostmapBatch, batch_idx: int) -> torch.Tensor:
-        terms = self.loss(self(batch), batch.label, batch.mask)
-        size = len(batch)
-        self.log("train/loss", terms.total, on_step=True, prog_bar=True, batch_size=size)
-        self.log("train/huber", terms.huber, on_step=True, batch_size=size)
-        self.log("train/smoothness", terms.smoothness, on_step=True, batch_size=size)
-        return terms.total
-
-    def validation_step(self, batch: CostmapBatch, batch_idx: int) -> None:
-        predicted = self(batch)
-        self.val_error.update(predicted, batch.label, batch.mask)
-        self.val_loss.update(self.loss(predicted, batch.label, batch.mask).total.detach(), weight=len(batch))
-
-    def on_validation_epoch_end(self) -> None:
-        mae, mse = self.val_error.compute()  # already summed over ranks
-        values = {"val/mae": mae, "val/mse": mse, "val/loss": self.val_loss.compute()}
-        for key, value in values.items():  # for the callbacks (best.ckpt, early stopping, curves)
-            self.log(key, value, prog_bar=key == "val/mae", logger=False)
-        if self.logger is not None and not self.trainer.sanity_checking:
-            # MLflow at the global step (Lightning's own logging step lags it by one here)
-            self.logger.log_metrics({key: float(value) for key, value in values.items()}, step=self.global_step)
-        self.val_error.reset()
-        self.val_loss.reset()
-
-    def configure_optimizers(self):
-        optimizer = self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
-        if self.schedule_factory is None:
-            return optimizer
-        if self.trainer.max_steps < 1:
-            raise ValueError("an lr schedule needs the step budget: set train.max_steps")
-        scheduler = self.schedule_factory(optimizer, total_steps=self.trainer.max_steps)
-        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step", "frequency": 1}}
-
-    def encoder_key(self) -> str | None:
-        if self.network.image_encoder is None:
-            return None
-        if self._encoder_key is None:  # hashing the weights takes a moment: once
-            self._encoder_key = self.network.image_encoder.cache_key()
-        return self._encoder_key
-
-    def on_save_checkpoint(self, checkpoint: dict) -> None:
-        strip_frozen_encoder(checkpoint, self.encoder_key())
-
-    def on_load_checkpoint(self, checkpoint: dict) -> None:
-        restore_frozen_encoder(checkpoint, self.network, self.encoder_key())
-
-
-# The weights a checkpoint holds: "state_dict", and with weight averaging the trained
-# (not averaged) weights too, which a resumed run continues from.
-_WEIGHT_KEYS = ("state_dict", "current_model_state")
-
-
-def strip_frozen_encoder(checkpoint: dict, encoder_key: str | None) -> None:
-    if encoder_key is None:
-        return
-    for state in (checkpoint[k] for k in _WEIGHT_KEYS if k in checkpoint):
-        for key in [k for k in state if k.startswith(_FROZEN_PREFIX)]:
-            del state[key]
-    checkpoint["image_encoder_cache_key"] = encoder_key
-
-
-def restore_frozen_encoder(checkpoint: dict, network: CostmapNet, encoder_key: str | None) -> None:
-    saved_key = checkpoint.get("image_encoder_cache_key")
-    if saved_key is None:
-        return
-    if saved_key != encoder_key:
-        raise ValueError("checkpoint was trained with another image encoder (weights or preprocessing "
-                         f"differ: cache key {saved_key[:12]} vs {str(encoder_key)[:12]})")
-    encoder_state = {_FROZEN_PREFIX + k: v for k, v in network.image_encoder.state_dict().items()}
-    for key in _WEIGHT_KEYS:
-        if key in checkpoint:
-            checkpoint[key].update(encoder_state)
-
-
-def read_checkpoint(checkpoint_path: str | Path) -> dict:
-    """A training checkpoint (or a `models.weights` file) as a dict; one line if unreadable."""
-    path = Path(checkpoint_path)
-    if not path.is_file():
-        raise InputError(path, "checkpoint does not exist")
-    if is_weights_file(path):
-        return read_weights(path)
-    try:
-        return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # truncated, foreign or not tensors: one line, no torch advice
-        raise InputError(path, f"cannot read the checkpoint: {unreadable_file_cause(error)}; "
-                         "retrain it (dvc repro train@<variant>)") from None
-
-
-def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> CostmapNet:
-    """Loads a training checkpoint's weights (or a weights-only `.safetensors` file of
-    `models.weights`) into a network built from the same config."""
-    checkpoint = read_checkpoint(checkpoint_path)
-    key = None if network.image_encoder is None else network.image_encoder.cache_key()
-    restore_frozen_encoder(checkpoint, network, key)
-    prefix = "network."
-    network.load_state_dict({k[len(prefix):]: v for k, v in checkpoint["state_dict"].items()
-                             if k.startswith(prefix)}, strict=True)
-    return network
-
-
-class EMAWeights(WeightAveraging):
-    """An exponential moving average of the weights, updated after every optimiser step
-    from `start_step` on: w_ema <- decay * w_ema + (1 - decay) * w (the first update
-    copies w). Validation, best.ckpt's "state_dict" and so evaluation use the average;
-    the trained weights travel in the checkpoint too, so a resumed run goes on exactly.
-    BatchNorm statistics are averaged with the weights. Before the first update,
-    validation sees the trained weights (Lightning's callback would swap in its copy of
-    the initial ones).
-    """
-
-    def __init__(self, decay: float, start_step: int = 0) -> None:
-        if not 0.0 < decay < 1.0:
-            raise ValueError(f"train.weight_averaging.decay must be in (0, 1), got {decay}")
-        if start_step < 0:
-            raise ValueError(f"train.weight_averaging.start_step must be >= 0, got {start_step}")
-        super().__init__(use_buffers=True, multi_avg_fn=get_ema_multi_avg_fn(decay))
-        self.decay, self.start_step = decay, start_step
-        self._swapped = False
-
-    def should_update(self, step_idx: int | None = None, epoch_idx: int | None = None) -> bool:
-        return step_idx is not None and step_idx + 1 >= max(self.start_step, 1)
-
-    def _has_average(self) -> bool:
-        return self._average_model is not None and int(self._average_model.n_averaged) > 0
-
-    def on_validation_epoch_start(self, trainer, pl_module) -> None:
-        self._swapped = self._has_average()
-        if self._swapped:
-            self._swap_models(pl_module)
-
-    def on_validation_epoch_end(self, trainer, pl_module) -> None:
-        if self._swapped:
-            self._swap_models(pl_module)
-            self._swapped = False
-
-    def on_train_end(self, trainer, pl_module) -> None:
-        if self._has_average():
-            self._copy_average_to_current(pl_module)
-
-
-def weight_averaging(settings) -> list[Callback]:
-    """train.weight_averaging: null (none) or {decay, start_step}."""
-    if settings is None:
-        return []
-    return [EMAWeights(float(settings.decay), int(settings.get("start_step", 0)))]
-
-
-class ValidationCurves(Callback):
-    """One row per validation check in curves.csv / curves.json (written by rank 0).
-
-    A row: global step, epoch, mean train loss over the steps since the previous
-    check, validation loss / MAE / MSE, and the lr of the next step. No wall-clock
-    fields, so the files repeat exactly. The rows travel in checkpoints, so a resumed
-    run continues the same table, and the final metrics are read from it.
-    """
-
-    def __init__(self, folder: str | Path) -> None:
-        self.folder = Path(folder)
-        self.rows: list[dict] = []
-        self._losses: list[float] = []
-
-    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        self._losses.append(float(outputs["loss"]))
-
-    def on_validation_end(self, trainer, pl_module) -> None:
-        if trainer.sanity_checking:
-            return
-        metrics = trainer.callback_metrics
-
-        def value(key):
-            return float(metrics[key]) if key in metrics else None
-
-        self.rows.append({"step": trainer.global_step, "epoch": trainer.current_epoch,
-                          "train_loss": math.fsum(self._losses) / len(self._losses) if self._losses else None,
-                          "val_loss": value("val/loss"), "val_mae": value("val/mae"), "val_mse": value("val/mse"),
-                          "lr": trainer.optimizers[0].param_groups[0]["lr"] if trainer.optimizers else None})
-        self._losses = []
-        if trainer.is_global_zero:
-            self._write()
-
-    def _write(self) -> None:
-        write_json(self.folder / "curves.json", self.rows)
-        with atomic_path(self.folder / "curves.csv") as tmp:
-            lines = [",".join(self.rows[0])] + [",".join("" if v is None else str(v) for v in r.values())
-                                                for r in self.rows]
-            tmp.write_text("\n".join(lines) + "\n")
-
-    def state_dict(self) -> dict:
-        return {"rows": self.rows, "losses": self._losses}
-
-    def load_state_dict(self, state: dict) -> None:
-        self.rows, self._losses = list(state["rows"]), list(state["losses"])
-
-
-class ValidateLastStep(Callback):
-    """Validates the final step even when the budget is no multiple of the interval.
-
-    Lightning validates on a step where `should_stop` is set; setting it on the last
-    step (max_steps, or the last batch of max_epochs) ends fit there anyway.
-    """
-
-    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        last_epoch = trainer.max_epochs not in (None, -1) and trainer.current_epoch + 1 >= trainer.max_epochs
-        if (0 < trainer.max_steps <= trainer.global_step
-                or (last_epoch and trainer.fit_loop.epoch_loop.batch_progress.is_last_batch)):
-            trainer.should_stop = True
-
-
-class StepCheckpoint(ModelCheckpoint):
-    """last.ckpt every n steps, except on steps that get validated.
-
-    Those are saved after their check instead (by the validation-end writer): a
-    checkpoint from before the check would make a resumed run skip it.
-    """
-
-    def __init__(self, val_every_n_steps: int, **kwargs) -> None:
-        super().__init__(**kwargs)
-        self.val_every_n_steps = val_every_n_steps
-
-    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        if trainer.global_step % self.val_every_n_steps == 0 or trainer.should_stop:
-            return
-        super().on_train_batch_end(trainer, pl_module, outputs, batch, batch_idx)
-
-
-# ---------------------------------------------------------------------------- the stage
 
 
 def train(cfg: DictConfig, extra_callbacks: Sequence[Callback] = ()) -> dict:
@@ -632,7 +312,8 @@ def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: Costma
     metrics = final_metrics(trainer, label_mean)
     if not trainer.is_global_zero:
         return metrics
-    figure = _costmap_figure(cfg, paths, module, datamodule, best.best_model_path)
+    figure = save_validation_costmaps(module, datamodule, best.best_model_path, cfg.train.figure_frames,
+                                      paths.figure_file)
     run, client = logger.run_id, logger.experiment
     for path, folder in ((figure, "figures"), (paths.output / "curves.csv", "curves"),
                          (paths.output / "curves.json", "curves")):
@@ -677,22 +358,3 @@ def _log_dataset_and_model(cfg: DictConfig, run_id: str, datamodule: CostmapData
             return
         version = log_costmap_model(network, variant_model_config(cfg), read_checkpoint(best_checkpoint), cfg.variant)
     log.info("registered %s version %s as @%s", version.name, version.version, cfg.variant)
-
-
-@torch.no_grad()
-def _costmap_figure(cfg: DictConfig, paths: RunPaths, module: CostmapModule, datamodule: CostmapDataModule,
-                    best_checkpoint: str) -> Path:
-    from marstrav.reporting.costmap_figure import save_costmap_figure
-
-    network = module.network.cpu()
-    if best_checkpoint:
-        load_network_weights(network, best_checkpoint)
-    network.eval()
-    samples = datamodule.splits["val"]
-    n = min(cfg.train.figure_frames, len(samples))
-    batch = collate_frames([samples[i] for i in range(n)])
-    predicted = module(batch)
-    grid = samples.frames.grid
-    titles = [samples.frames.frames[i]["frame_id"] for i in range(n)]
-    return save_costmap_figure(predicted.numpy(), batch.label.numpy(), batch.mask.numpy(), titles,
-                               (grid.x_min_m, grid.x_max_m, grid.y_min_m, grid.y_max_m), paths.figure_file)

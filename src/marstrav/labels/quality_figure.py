@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from marstrav.io.files import atomic_path
+from marstrav.figures import pyplot, save_png
 
 _CURVATURE_BINS_PER_M = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0])
 
@@ -14,10 +14,7 @@ _CURVATURE_BINS_PER_M = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0])
 def save_label_quality_figure(report: dict, panels: dict, path: Path) -> Path:
     """Left: the two drives' labels on shared cells (default labels). Middle: mean TC
     per curvature bin, per variant. Right: each variant's errors against the constant."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), constrained_layout=True)
     pairs = panels["default"]["pairs"]
@@ -53,10 +50,7 @@ def save_label_quality_figure(report: dict, panels: dict, path: Path) -> Path:
     axes[2].set_ylim(0, 1.3)
     axes[2].set_title("below 1: better than a constant (dashed: targets)")
     axes[2].legend(fontsize=8)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return path
+    return save_png(fig, path, dpi=100)
 
 
 def _ratio(a, b) -> float:

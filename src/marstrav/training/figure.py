@@ -1,4 +1,4 @@
-"""Figure of predicted vs. label costmaps for a few frames (training's MLflow artifact)."""
+"""Figure of predicted vs. label costmaps for a few validation frames (training's MLflow artifact)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import torch
 
-from marstrav.io.files import atomic_path
+from marstrav.data.datamodule import CostmapDataModule, collate_frames
+from marstrav.figures import pyplot, save_png
+from marstrav.models.checkpoint import load_network_weights
 
 
 def save_costmap_figure(predicted: np.ndarray, label: np.ndarray, mask: np.ndarray,
@@ -19,10 +22,7 @@ def save_costmap_figure(predicted: np.ndarray, label: np.ndarray, mask: np.ndarr
     left); drawn forward-up with the rover's left on the left. `extent_m` is
     (x_min, x_max, y_min, y_max) of the grid in base_link.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     x_min, x_max, y_min, y_max = extent_m
     image_extent = (y_max, y_min, x_min, x_max)  # horizontal: +y left to -y right
@@ -41,7 +41,23 @@ def save_costmap_figure(predicted: np.ndarray, label: np.ndarray, mask: np.ndarr
             ax.set_xlabel("y [m] (left +)")
             ax.set_ylabel("x [m] (forward)")
         fig.colorbar(shown, ax=axes[row, :], shrink=0.8, label="traversability cost")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=90, format="png")
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path, dpi=90)
+
+
+@torch.no_grad()
+def save_validation_costmaps(module, datamodule: CostmapDataModule, best_checkpoint: str, n_frames: int,
+                             path: Path) -> Path:
+    """The first `n_frames` validation frames predicted by `best_checkpoint`'s weights
+    (the module's own where there is none)."""
+    network = module.network.cpu()
+    if best_checkpoint:
+        load_network_weights(network, best_checkpoint)
+    network.eval()
+    samples = datamodule.splits["val"]
+    n = min(n_frames, len(samples))
+    batch = collate_frames([samples[i] for i in range(n)])
+    predicted = module(batch)
+    grid = samples.frames.grid
+    titles = [samples.frames.frames[i]["frame_id"] for i in range(n)]
+    return save_costmap_figure(predicted.numpy(), batch.label.numpy(), batch.mask.numpy(), titles,
+                               (grid.x_min_m, grid.x_max_m, grid.y_min_m, grid.y_max_m), path)

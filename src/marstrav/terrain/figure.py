@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from marstrav.io.files import atomic_path
+from marstrav.figures import pyplot, save_png
 from marstrav.terrain.product import TERRAIN_UNITS, TerrainProduct
 
 
@@ -24,11 +24,9 @@ def hillshade(elevation_m: np.ndarray, resolution_m: float, azimuth_deg: float =
 
 
 def save_terrain_figure(product: TerrainProduct, path: Path, statistics: dict) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Circle
+
+    plt = pyplot()
 
     width, height = product.extent_m
     extent = (-width / 2, width / 2, -height / 2, height / 2)
@@ -49,7 +47,4 @@ def save_terrain_figure(product: TerrainProduct, path: Path, statistics: dict) -
         ax.set_ylabel("y north [m]")
     fig.suptitle(f"terrain '{product.name}' ({product.meta.get('source')}), "
                  f"{width:.0f} x {height:.0f} m at {product.resolution_m} m")
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path, dpi=110)

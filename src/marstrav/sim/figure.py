@@ -7,16 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
+from marstrav.figures import pyplot, save_png
 from marstrav.io.bags import Topics, iter_images, iter_pointclouds
-from marstrav.io.files import atomic_path
 
 
 def save_sensor_figure(bag: Path, topics: Topics, path: Path, title: str) -> Path:
     """Middle camera frame beside the middle LiDAR scan (top view, coloured by height)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     images = list(iter_images(bag, topics.camera))
     clouds = list(iter_pointclouds(bag, topics.lidar))
@@ -35,7 +32,4 @@ def save_sensor_figure(bag: Path, topics: Topics, path: Path, title: str) -> Pat
     axes[1].set_title(f"LiDAR scan: {len(xyz)} points, sweep {np.ptp(cloud.time_offset_s) * 1e3:.0f} ms")
     fig.colorbar(shown, ax=axes[1], label="z [m] in the sensor frame")
     fig.suptitle(title)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return Path(path)
+    return save_png(fig, path, dpi=100)
