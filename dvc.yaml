@@ -13,8 +13,8 @@ stages:
         - src/marstrav/__init__.py
         - src/marstrav/config.py
         - src/marstrav/errors.py
+        - src/marstrav/figures.py
         - src/marstrav/io
-        - src/marstrav/reporting
         - src/marstrav/terrain
         - src/marstrav/tracking.py
       params:
@@ -37,8 +37,8 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/config.py
       - src/marstrav/errors.py
+      - src/marstrav/figures.py
       - src/marstrav/io
-      - src/marstrav/reporting
       - src/marstrav/terrain
       - ${paths.terrain}
     params:
@@ -57,8 +57,8 @@ stages:
         - src/marstrav/__init__.py
         - src/marstrav/config.py
         - src/marstrav/errors.py
+        - src/marstrav/figures.py
         - src/marstrav/io
-        - src/marstrav/reporting
         - src/marstrav/sim
         - src/marstrav/terrain
         - src/marstrav/tracking.py
@@ -88,6 +88,7 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/config.py
       - src/marstrav/errors.py
+      - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/odometry
       - src/marstrav/tracking.py
@@ -110,6 +111,7 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/config.py
       - src/marstrav/errors.py
+      - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/odometry
@@ -137,6 +139,7 @@ stages:
       - src/marstrav/config.py
       - src/marstrav/data
       - src/marstrav/errors.py
+      - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/odometry
@@ -166,10 +169,10 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/config.py
       - src/marstrav/errors.py
+      - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/odometry
-      - src/marstrav/reporting
       - src/marstrav/sim
       - src/marstrav/terrain
       - src/marstrav/tracking.py
@@ -222,14 +225,12 @@ stages:
         - src/marstrav/config.py
         - src/marstrav/data
         - src/marstrav/errors.py
+        - src/marstrav/figures.py
         - src/marstrav/io
         - src/marstrav/labels
         - src/marstrav/models
-        - src/marstrav/odometry
-        - src/marstrav/predict
-        - src/marstrav/reporting
         - src/marstrav/tracking.py
-        - src/marstrav/training.py
+        - src/marstrav/training
         - ${paths.dataset}
         - ${paths.encoders}
       params:
@@ -260,15 +261,13 @@ stages:
       - src/marstrav/data
       - src/marstrav/errors.py
       - src/marstrav/evaluation
+      - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/models
-      - src/marstrav/odometry
-      - src/marstrav/predict
-      - src/marstrav/reporting
       - src/marstrav/terrain
       - src/marstrav/tracking.py
-      - src/marstrav/training.py
+      - src/marstrav/training
       - ${paths.dataset}
       - ${paths.encoders}
       - ${paths.data}/models/full
@@ -295,6 +294,7 @@ stages:
       - src/marstrav/config.py
       - src/marstrav/errors.py
       - src/marstrav/evaluation
+      - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/reporting
