@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/odometry.py [--duration-s 8] [--repeats 3]
 
-Builds a bag with marstrav.odometry.synthetic (a boulder-and-pole field, a 0.5 m/s
+Builds a bag with marstrav.testing.lidar_bag (a boulder-and-pole field, a 0.5 m/s
 arc, a MID-360-like scan of 720 x 32 rays per 0.1 s sweep, 1 cm range noise), then
 times, for each config: KISS-ICP's register_frame alone on scans already in memory
 (ms/frame), and the whole kiss_icp_trajectory (bag reading, KISS-ICP, gravity
@@ -32,7 +32,7 @@ from marstrav.odometry import (
     trajectory_metrics,
 )
 from marstrav.odometry.kiss import kiss_config, point_times_s
-from marstrav.odometry.synthetic import Drive, LidarPattern, write_synthetic_bag
+from marstrav.testing.lidar_bag import Drive, LidarPattern, write_synthetic_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 PATTERN = LidarPattern(n_azimuth=720, n_elevation=32, range_noise_m=0.01)

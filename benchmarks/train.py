@@ -33,9 +33,9 @@ from torch.nn import functional as F
 
 from marstrav.config import compose
 from marstrav.data.datamodule import CostmapDataModule
-from marstrav.data.shards import make_synthetic_dataset
 from marstrav.io.files import write_json
 from marstrav.models.pillars import Pillars
+from marstrav.testing.dataset import make_synthetic_dataset
 from marstrav.training.module import CostmapModule
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,5 @@
-"""The package's import graph: no cycles, and reporting/ on top (only it renders the report).
+"""The package's import graph: no cycles, reporting/ on top (only it renders the report), and
+no stage runs the test fixtures of marstrav.testing.
 
 Edges are every import statement of a module, imports inside functions included
 (`marstrav.pipeline_deps.imports_of`): a lazy import hides a cycle from Python, not
@@ -8,7 +9,7 @@ from this test.
 from pathlib import Path
 
 from marstrav.config import REPO_ROOT
-from marstrav.pipeline_deps import imports_of
+from marstrav.pipeline_deps import imports_of, source_deps, stage_scripts
 
 SRC = REPO_ROOT / "src"
 # Stage packages and the library under them: none may import the report renderer.
@@ -57,6 +58,11 @@ def test_no_stage_package_imports_reporting():
                  for name, deps in _graph().items()
                  if name.split(".")[1:2] and name.split(".")[1] in BELOW_REPORTING}
     assert {k: v for k, v in offenders.items() if v} == {}
+
+
+def test_no_stage_runs_the_test_fixtures():
+    for stage, script in stage_scripts(REPO_ROOT / "dvc.yaml").items():
+        assert "src/marstrav/testing" not in source_deps(REPO_ROOT / script), stage
 
 
 def test_the_cycle_finder_sees_a_lazy_cycle(tmp_path):

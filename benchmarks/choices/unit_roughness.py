@@ -24,7 +24,8 @@ from scipy import ndimage
 from marstrav.labels.tc import TCConfig, cell_costs
 from marstrav.sim.rover import PurePursuit, RoverConfig, build_rover_world
 from marstrav.sim.sensors import Imu, SensorsConfig
-from marstrav.sim.world import WorldConfig, terrain_from_elevation
+from marstrav.sim.world import WorldConfig
+from marstrav.testing.terrain import terrain_from_elevation
 
 RES_M, SECTION_M, LEAD_M, WIDTH_M = 0.05, 6.0, 3.0, 6.0
 

@@ -13,13 +13,14 @@ from hydra.utils import instantiate
 
 from marstrav.config import REPO_ROOT, compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
-from marstrav.data.shards import SYNTHETIC_GRID, ShardedDataset, make_synthetic_dataset
+from marstrav.data.shards import ShardedDataset
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.errors import InputError
 from marstrav.evaluation.stage import (TEST_TIME_ROWS, TRAINED_ROWS, _stage_durations, predict_rows,
                                        run_evaluate_stage)
 from marstrav.io.files import write_json
 from marstrav.labels.bev import observed_cells
+from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
 torch.set_num_threads(2)
 

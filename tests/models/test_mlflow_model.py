@@ -17,8 +17,9 @@ from safetensors import safe_open
 
 from marstrav.config import compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
-from marstrav.data.shards import SYNTHETIC_GRID, ShardedDataset, make_synthetic_dataset
+from marstrav.data.shards import ShardedDataset
 from marstrav.models.mlflow_model import REGISTERED_MODEL, WEIGHTS_FILE, log_costmap_model
+from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 from marstrav.tracking import stage_run
 from marstrav.models.checkpoint import load_network_weights, strip_frozen_encoder
 

@@ -20,7 +20,7 @@ from marstrav.odometry import (
 from marstrav.odometry.gravity import level_rotation
 from marstrav.io.bags import ImuSeries
 from marstrav.odometry.kiss import GyroRotations, LastPoseKissICP, kiss_config, lidar_odometry, make_kiss_icp, pose_stamp_ns
-from marstrav.odometry.synthetic import MARS_GRAVITY_MPS2, Drive, Mounts, write_synthetic_bag
+from marstrav.testing.lidar_bag import MARS_GRAVITY_MPS2, Drive, Mounts, write_synthetic_bag
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "odometry" / "default.yaml"
 # The synthetic scene's obstacles lie within ~18 m: a 20 m range (voxel 0.2 m by

@@ -15,7 +15,8 @@ from marstrav.sim.rover import RoverConfig, build_rover_world
 from marstrav.sim.routes import Route
 from marstrav.sim.sensors import LidarConfig, SensorsConfig
 from marstrav.sim.stage import collect_terrain
-from marstrav.sim.world import WorldConfig, terrain_from_elevation
+from marstrav.sim.world import WorldConfig
+from marstrav.testing.terrain import terrain_from_elevation
 from marstrav.terrain.stage import run_terrain_stage
 
 

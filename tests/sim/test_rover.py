@@ -8,7 +8,8 @@ import pytest
 
 from marstrav.sim.rover import ControllerConfig, PurePursuit, RoverConfig, build_rover_world
 from marstrav.sim.sensors import Imu, SensorsConfig
-from marstrav.sim.world import WorldConfig, WorldInputError, terrain_from_elevation
+from marstrav.sim.world import WorldConfig, WorldInputError
+from marstrav.testing.terrain import terrain_from_elevation
 
 RES_M = 0.05
 G_MARS = 3.72076

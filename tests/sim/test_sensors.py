@@ -9,7 +9,8 @@ import pytest
 from marstrav.sim.rover import RoverConfig, build_rover_world
 from marstrav.sim.sensors import (Extrinsic, Imu, Lidar, LidarConfig, LidarPattern, RgbCamera,
                                   SensorsConfig, SensorSuite, camera_matrix, state_time_s)
-from marstrav.sim.world import GeomGroup, WorldConfig, terrain_from_elevation
+from marstrav.sim.world import GeomGroup, WorldConfig
+from marstrav.testing.terrain import terrain_from_elevation
 
 RES_M = 0.05
 

@@ -4,8 +4,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from marstrav.sim.world import (GeomGroup, WorldConfig, WorldInputError, build_world,
-                                rock_centre_z_m, terrain_from_elevation)
+from marstrav.sim.world import GeomGroup, WorldConfig, WorldInputError, build_world, rock_centre_z_m
+from marstrav.testing.terrain import terrain_from_elevation
 
 RES_M = 0.05
 

@@ -7,7 +7,7 @@ import torch
 from omegaconf import OmegaConf
 
 from marstrav.config import CONF_DIR, compose
-from marstrav.data.shards import SYNTHETIC_GRID, make_synthetic_dataset
+from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
 torch.set_num_threads(2)
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from marstrav.data.augment import AugmentConfig, augment_frame, move_bev, move_points
-from marstrav.data.shards import SYNTHETIC_GRID
 from marstrav.labels.bev import BevGrid
+from marstrav.testing.dataset import SYNTHETIC_GRID
 
 # 20 x 20 cells of 0.2 m centred on base_link: cell (i, j) has its centre at
 # x = -2 + (i + 0.5) 0.2, y = -2 + (j + 0.5) 0.2.

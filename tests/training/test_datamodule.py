@@ -6,9 +6,10 @@ import torch
 
 from marstrav.data.datamodule import CostmapDataModule, EpochSampler, Sample, collate_frames
 from marstrav.data.embedding_cache import write_embedding_cache
-from marstrav.data.shards import SYNTHETIC_GRID, FrameMeta, ShardedDataset, ShardWriter, image_as_float
+from marstrav.data.shards import FrameMeta, ShardedDataset, ShardWriter, image_as_float
 from marstrav.errors import InputError
 from marstrav.models.image_encoder import DinoV3ImageEncoder
+from marstrav.testing.dataset import SYNTHETIC_GRID
 
 AUGMENT = {"rotation_max_deg": 10.0, "translation_max_m": 0.3, "point_noise_std_m": 0.02,
            "image_noise_std": 0.05, "image_noise_prob": 0.5}

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from marstrav.data.shards import (SYNTHETIC_GRID, FrameMeta, ShardedDataset, ShardWriter,
-                                  make_synthetic_dataset)
+from marstrav.data.shards import FrameMeta, ShardedDataset, ShardWriter
 from marstrav.errors import InputError
 from marstrav.labels.bev import BevGrid
+from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
 GRID = BevGrid.from_mapping(SYNTHETIC_GRID)
 IMAGE_HW = (6, 8)

@@ -15,9 +15,10 @@ from lightning.pytorch.callbacks import Callback
 from safetensors.torch import load_file
 
 from marstrav.data.datamodule import CostmapBatch, FrameSamples, collate_frames
-from marstrav.data.shards import ShardedDataset, make_synthetic_dataset
+from marstrav.data.shards import ShardedDataset
 from marstrav.errors import InputError
 from marstrav.models.checkpoint import load_network_weights
+from marstrav.testing.dataset import make_synthetic_dataset
 from marstrav.training.module import CostmapModule, PooledCellError
 from marstrav.training.stage import _resume_point, _run_fingerprint, train
 

@@ -31,13 +31,14 @@ from hydra.utils import instantiate
 
 from marstrav.config import compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
-from marstrav.data.shards import ShardedDataset, make_synthetic_dataset
+from marstrav.data.shards import ShardedDataset
 from marstrav.evaluation.baselines import GeometricCostmap, predict_batch
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.evaluation.metrics import observed_masks
 from marstrav.evaluation.stage import (BASELINES, TEST_TIME_ROWS, TRAINED_ROWS, RowAccumulators, bev_features,
                                        decode, predict_rows)
 from marstrav.io.files import write_json
+from marstrav.testing.dataset import make_synthetic_dataset
 
 POINTS_PER_FRAME = 2300  # reports/metrics/dataset.json, default experiment: mean 2,330
 IMAGE_HW = (240, 320)

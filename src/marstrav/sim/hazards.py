@@ -84,10 +84,6 @@ class HazardMap:
         inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
         return np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1), inside
 
-    def is_free_at(self, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:
-        """Whether each local point lies on a free cell (off the map: not free)."""
-        return self.lookup(self.free, x_m, y_m)
-
 
 def window_cells(window_m: float, resolution_m: float) -> int:
     """Odd number of cells spanning about `window_m` (at least 3, so a plane fits)."""

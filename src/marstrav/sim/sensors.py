@@ -3,13 +3,12 @@ IMU (200 Hz) and ground-truth pose, each driven from simulation time.
 
 Every sensor has a rate and the same face: ``due(t_s)`` says whether it wants a
 sample at state time ``t_s``, ``sample(data)`` takes it. A collection loop steps
-physics and asks each sensor in turn::
+physics and asks each sensor in turn (`sim.collect`)::
 
     mujoco.mj_step(model, data)
     t = state_time_s(model, data)
-    for sensor in suite.all():
-        if sensor.due(t):
-            out = sensor.sample(data)
+    if suite.imu.due(t):
+        sample = suite.imu.sample(data)
 
 Time convention: right after ``mj_step`` MuJoCo's kinematics and ``sensordata``
 describe the state at the *start* of that step, so samples are stamped
@@ -520,9 +519,6 @@ class SensorSuite:
         lidar_rng, imu_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
         return cls(Lidar(world, cfg.lidar, lidar_rng), RgbCamera(world, cfg.camera),
                    Imu(world, cfg.imu, imu_rng), GroundTruth(world, cfg.ground_truth))
-
-    def all(self) -> tuple:
-        return self.lidar, self.camera, self.imu, self.ground_truth
 
     def close(self) -> None:
         self.camera.close()

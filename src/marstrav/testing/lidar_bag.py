@@ -23,7 +23,7 @@ from scipy.spatial.transform import Rotation
 
 from marstrav.io.bags import TOPICS, BagWriter, Topics
 
-from .trajectory import NS_PER_S
+from marstrav.odometry.trajectory import NS_PER_S
 
 MARS_GRAVITY_MPS2 = np.array([0.0, 0.0, -3.721])
 
