@@ -263,10 +263,6 @@ class Lidar:
         # Return strength follows the ground's brightness: a grey level per texture cell.
         self.albedo = (world.texture_rgb.astype(np.float32).mean(axis=2) / 255.0).astype(np.float32)
 
-    @property
-    def rate_hz(self) -> float:
-        return 1.0 / self.scan_period_s
-
     def due(self, t_s: float) -> bool:
         return self.clock.due(t_s)
 
@@ -357,10 +353,6 @@ class Imu:
             raise WorldInputError(None, f"no sensor {name!r}: mount the sensors first")
         return int(model.sensor_adr[sid])
 
-    @property
-    def rate_hz(self) -> float:
-        return self.cfg.rate_hz
-
     def due(self, t_s: float) -> bool:
         return self.clock.due(t_s)
 
@@ -433,10 +425,6 @@ class RgbCamera:
         self.ground = dataclasses.replace(world.visual_ground, near_origin_rc=None)
         self.clock = RateClock(cfg.rate_hz)
 
-    @property
-    def rate_hz(self) -> float:
-        return self.cfg.rate_hz
-
     def due(self, t_s: float) -> bool:
         return self.clock.due(t_s)
 
@@ -489,10 +477,6 @@ class GroundTruth:
         if self.body_id < 0:
             raise WorldInputError(None, f"no body {cfg.frame_id!r} for the ground truth")
         self.clock = RateClock(cfg.rate_hz)
-
-    @property
-    def rate_hz(self) -> float:
-        return self.cfg.rate_hz
 
     def due(self, t_s: float) -> bool:
         return self.clock.due(t_s)
