@@ -33,11 +33,11 @@ from torch.nn import functional as F
 
 from marstrav.config import compose
 from marstrav.data.datamodule import CostmapDataModule
-from marstrav.data.shards import make_synthetic_dataset
 from marstrav.io.files import write_json
 from marstrav.models.pillars import Pillars
 from marstrav.models.variants import variant_config
-from marstrav.training import CostmapModule
+from marstrav.testing.dataset import make_synthetic_dataset
+from marstrav.training.module import CostmapModule
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = {"default": [], "paper": ["model.backbone_depth=50", "train.batch_size=8"]}

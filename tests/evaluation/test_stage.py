@@ -14,13 +14,14 @@ from hydra.utils import instantiate
 from marstrav.models.variants import variant_config
 from marstrav.config import REPO_ROOT, compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
-from marstrav.data.shards import SYNTHETIC_GRID, ShardedDataset, make_synthetic_dataset
+from marstrav.data.shards import ShardedDataset
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.errors import InputError
 from marstrav.evaluation.stage import (TEST_TIME_ROWS, TRAINED_ROWS, _stage_durations, predict_rows,
                                        run_evaluate_stage)
 from marstrav.io.files import write_json
 from marstrav.labels.bev import observed_cells
+from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
 torch.set_num_threads(2)
 
@@ -105,7 +106,7 @@ def evaluate_script():
     return module
 
 
-# What the train stage leaves in <models_dir>/<variant>/checkpoints/run.json: training.py
+# What the train stage leaves in <models_dir>/<variant>/checkpoints/run.json: training/stage.py
 # writes the recipe fingerprint and the MLflow run id, pipelines/train.py adds the duration.
 RUN_STATES = {"full": {"fingerprint": "f" * 64, "mlflow_run_id": "run-of-full", "duration_s": 12.5},
               "no_color": {"fingerprint": "c" * 64, "mlflow_run_id": "run-of-no-color", "duration_s": 20.25},

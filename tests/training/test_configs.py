@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 
 from marstrav.config import CONF_DIR, compose
 from marstrav.models.variants import variant_config
-from marstrav.training import run_paths, variant_model_config
+from marstrav.training.stage import run_paths, variant_model_config
 
 # The lines proposed for conf/config.yaml's defaults list (before `_self_`).
 CONFIG_YAML_LINES = ["  - model: default", "  - variants: default", "  - train: default",

@@ -3,13 +3,12 @@ IMU (200 Hz) and ground-truth pose, each driven from simulation time.
 
 Every sensor has a rate and the same face: ``due(t_s)`` says whether it wants a
 sample at state time ``t_s``, ``sample(data)`` takes it. A collection loop steps
-physics and asks each sensor in turn::
+physics and asks each sensor in turn (`sim.collect`)::
 
     mujoco.mj_step(model, data)
     t = state_time_s(model, data)
-    for sensor in suite.all():
-        if sensor.due(t):
-            out = sensor.sample(data)
+    if suite.imu.due(t):
+        sample = suite.imu.sample(data)
 
 Time convention: right after ``mj_step`` MuJoCo's kinematics and ``sensordata``
 describe the state at the *start* of that step, so samples are stamped
@@ -264,10 +263,6 @@ class Lidar:
         # Return strength follows the ground's brightness: a grey level per texture cell.
         self.albedo = (world.texture_rgb.astype(np.float32).mean(axis=2) / 255.0).astype(np.float32)
 
-    @property
-    def rate_hz(self) -> float:
-        return 1.0 / self.scan_period_s
-
     def due(self, t_s: float) -> bool:
         return self.clock.due(t_s)
 
@@ -358,10 +353,6 @@ class Imu:
             raise WorldInputError(None, f"no sensor {name!r}: mount the sensors first")
         return int(model.sensor_adr[sid])
 
-    @property
-    def rate_hz(self) -> float:
-        return self.cfg.rate_hz
-
     def due(self, t_s: float) -> bool:
         return self.clock.due(t_s)
 
@@ -434,10 +425,6 @@ class RgbCamera:
         self.ground = dataclasses.replace(world.visual_ground, near_origin_rc=None)
         self.clock = RateClock(cfg.rate_hz)
 
-    @property
-    def rate_hz(self) -> float:
-        return self.cfg.rate_hz
-
     def due(self, t_s: float) -> bool:
         return self.clock.due(t_s)
 
@@ -491,10 +478,6 @@ class GroundTruth:
             raise WorldInputError(None, f"no body {cfg.frame_id!r} for the ground truth")
         self.clock = RateClock(cfg.rate_hz)
 
-    @property
-    def rate_hz(self) -> float:
-        return self.cfg.rate_hz
-
     def due(self, t_s: float) -> bool:
         return self.clock.due(t_s)
 
@@ -520,9 +503,6 @@ class SensorSuite:
         lidar_rng, imu_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
         return cls(Lidar(world, cfg.lidar, lidar_rng), RgbCamera(world, cfg.camera),
                    Imu(world, cfg.imu, imu_rng), GroundTruth(world, cfg.ground_truth))
-
-    def all(self) -> tuple:
-        return self.lidar, self.camera, self.imu, self.ground_truth
 
     def close(self) -> None:
         self.camera.close()
