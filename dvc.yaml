@@ -14,7 +14,9 @@ stages:
         - src/marstrav/config.py
         - src/marstrav/errors.py
         - src/marstrav/io
+        - src/marstrav/layout.py
         - src/marstrav/reporting
+        - src/marstrav/selection.py
         - src/marstrav/terrain
         - src/marstrav/tracking.py
       params:
@@ -38,7 +40,9 @@ stages:
       - src/marstrav/config.py
       - src/marstrav/errors.py
       - src/marstrav/io
+      - src/marstrav/layout.py
       - src/marstrav/reporting
+      - src/marstrav/selection.py
       - src/marstrav/terrain
       - ${paths.terrain}
     params:
@@ -58,7 +62,9 @@ stages:
         - src/marstrav/config.py
         - src/marstrav/errors.py
         - src/marstrav/io
+        - src/marstrav/layout.py
         - src/marstrav/reporting
+        - src/marstrav/selection.py
         - src/marstrav/sim
         - src/marstrav/terrain
         - src/marstrav/tracking.py
@@ -89,6 +95,7 @@ stages:
       - src/marstrav/config.py
       - src/marstrav/errors.py
       - src/marstrav/io
+      - src/marstrav/layout.py
       - src/marstrav/odometry
       - src/marstrav/tracking.py
       - ${paths.bags}
@@ -112,6 +119,7 @@ stages:
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
       - src/marstrav/odometry
       - src/marstrav/tracking.py
       - ${paths.bags}
@@ -139,7 +147,9 @@ stages:
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
       - src/marstrav/odometry
+      - src/marstrav/selection.py
       - src/marstrav/tracking.py
       - ${paths.bags}
       - ${paths.odometry}
@@ -168,6 +178,7 @@ stages:
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
       - src/marstrav/odometry
       - src/marstrav/reporting
       - src/marstrav/sim
@@ -204,6 +215,7 @@ stages:
       - src/marstrav/config.py
       - src/marstrav/errors.py
       - src/marstrav/io
+      - src/marstrav/layout.py
       - src/marstrav/models
       - src/marstrav/tracking.py
     params:
@@ -224,10 +236,12 @@ stages:
         - src/marstrav/errors.py
         - src/marstrav/io
         - src/marstrav/labels
+        - src/marstrav/layout.py
         - src/marstrav/models
         - src/marstrav/odometry
         - src/marstrav/predict
         - src/marstrav/reporting
+        - src/marstrav/selection.py
         - src/marstrav/tracking.py
         - src/marstrav/training.py
         - ${paths.dataset}
@@ -262,10 +276,12 @@ stages:
       - src/marstrav/evaluation
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
       - src/marstrav/models
       - src/marstrav/odometry
       - src/marstrav/predict
       - src/marstrav/reporting
+      - src/marstrav/selection.py
       - src/marstrav/terrain
       - src/marstrav/tracking.py
       - src/marstrav/training.py

@@ -21,6 +21,7 @@ import numpy as np
 
 from marstrav.config import compose
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 
 ROOT = Path(__file__).resolve().parents[1]
 TERRAIN = "rocky"
@@ -47,14 +48,14 @@ def simulate(cfg) -> None:
 
 def ground_truth_inputs(cfg) -> None:
     """The odometry stage's ground-truth TUM files, then the labels stage on them."""
+    from marstrav.io.manifest import ok_segments
     from marstrav.labels.stage import run_labels_stage
     from marstrav.odometry import ground_truth_trajectory, write_tum
-    from marstrav.odometry.stage import ok_segments
 
-    bags = Path(cfg.paths.bags) / TERRAIN
-    for segment in ok_segments(bags):
-        tum = Path(cfg.paths.odometry) / TERRAIN / "ground_truth" / f"{segment['route_id']}.tum"
-        write_tum(tum, ground_truth_trajectory(bags / segment["bag"]))
+    layout = Layout.from_cfg(cfg.paths)
+    for segment in ok_segments(layout.manifest(TERRAIN)):
+        tum = layout.odometry_poses(TERRAIN, "ground_truth", segment.route_id)
+        write_tum(tum, ground_truth_trajectory(layout.bag(TERRAIN, segment.bag)))
     run_labels_stage(cfg)
 
 
@@ -79,7 +80,8 @@ def bench_bag_open(cfg) -> dict:
     scans), that dominates on the smoke experiment's few-second bags."""
     from marstrav.io.bags import bag_topics
 
-    bags = sorted(p for p in (Path(cfg.paths.bags) / TERRAIN).iterdir() if (p / "metadata.yaml").is_file())
+    bags_dir = Layout.from_cfg(cfg.paths).bags_dir(TERRAIN)
+    bags = sorted(p for p in bags_dir.iterdir() if (p / "metadata.yaml").is_file())
     started = time.perf_counter()
     for bag in bags:
         bag_topics(bag)
@@ -96,7 +98,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="marstrav-bench-dataset-") as tmp:
         root = args.root or Path(tmp)
         cfg = compose(overrides(root))
-        if not (Path(cfg.paths.bags) / TERRAIN / "manifest.json").is_file():
+        if not Layout.from_cfg(cfg.paths).manifest(TERRAIN).is_file():
             simulate(cfg)
         ground_truth_inputs(cfg)
         result = bench_build(cfg, args.repeats)

@@ -35,6 +35,7 @@ from marstrav.config import compose
 from marstrav.data.datamodule import CostmapDataModule
 from marstrav.data.shards import make_synthetic_dataset
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 from marstrav.models.pillars import Pillars
 from marstrav.training import CostmapModule
 
@@ -214,7 +215,7 @@ def main() -> None:
             print(name, entry, flush=True)
         report["image_encoders"] = bench_encoders(args.runs, tmp / "encoders")
     report["machine"]["load_average_1m_end"] = os.getloadavg()[0]
-    out = ROOT / training_config([]).paths.benchmarks / "train.json"
+    out = ROOT / Layout.from_cfg(training_config([]).paths).benchmark("train.json")
     write_json(out, report)
     print(f"wrote {out}")
 

@@ -6,13 +6,12 @@ import os
 # spinning threads get descheduled mid-barrier: 2 threads ran the rows ~9x slower than 1.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from pathlib import Path  # noqa: E402
-
 import mlflow  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
 from marstrav.config import stage_main  # noqa: E402
 from marstrav.evaluation.stage import TRAINED_ROWS, run_evaluate_stage  # noqa: E402
+from marstrav.layout import Layout  # noqa: E402
 from marstrav.tracking import stage_run  # noqa: E402
 from marstrav.training import read_run_state  # noqa: E402
 
@@ -36,8 +35,8 @@ def main(cfg: DictConfig) -> None:
             mlflow.log_metrics({f"{row}.mae": result.mae, f"{row}.mse": result.mse})
         for row, result in results.observed_rows.items():
             mlflow.log_metrics({f"{row}.mae_observed": result.mae, f"{row}.mse_observed": result.mse})
-        for name in ("ablation.json", "evaluate.json"):
-            mlflow.log_artifact(str(Path(cfg.paths.reports) / "metrics" / name))
+        for name in ("ablation", "evaluate"):
+            mlflow.log_artifact(str(Layout.from_cfg(cfg.paths).metrics(name)))
 
 
 if __name__ == "__main__":

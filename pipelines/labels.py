@@ -6,7 +6,8 @@ import mlflow
 from omegaconf import DictConfig
 
 from marstrav.config import stage_main
-from marstrav.labels.stage import labels_metrics_path, run_labels_stage
+from marstrav.labels.stage import run_labels_stage
+from marstrav.layout import Layout
 from marstrav.tracking import stage_run
 
 
@@ -14,7 +15,7 @@ from marstrav.tracking import stage_run
 def main(cfg: DictConfig) -> None:
     with stage_run(cfg, "labels", params=cfg.labels):
         report = run_labels_stage(cfg)
-        metrics = json.loads(labels_metrics_path(cfg).read_text())  # duration, bags, cells
+        metrics = json.loads(Layout.from_cfg(cfg.paths).metrics("labels").read_text())  # duration, bags, cells
         mlflow.log_metrics({**metrics, "normalizer.lo": report["normalizer"]["lo"],
                             "normalizer.hi": report["normalizer"]["hi"]})
 

@@ -180,7 +180,7 @@ def test_tc_raw_matches_the_hand_worked_cells(tmp_path):
 def test_without_a_stored_normaliser_it_fits_on_the_bag_and_warns(tmp_path, capsys):
     bag = write_route_bag(tmp_path / "user_bag")
     out = tmp_path / "out"
-    assert label(bag, out, "--config-override", f"paths.data={tmp_path / 'no_data'}") == 0
+    assert label(bag, out, "--config-override", f"paths.labels={tmp_path / 'no_data' / 'labels'}") == 0
     assert "warning: no stored TC normaliser" in capsys.readouterr().err
     tc = np.array([float(c["tc"]) for c in read_cells(out)])
     assert tc.min() == 0.0 and tc.max() == 1.0
@@ -194,7 +194,7 @@ def test_the_stored_pipeline_normaliser_is_the_default(tmp_path, capsys):
     bag = write_route_bag(tmp_path / "user_bag")
     write_normalizer(tmp_path / "data" / "labels" / "tc_normalizer.json", lo=0.0, hi=100.0)
     out = tmp_path / "out"
-    assert label(bag, out, "--config-override", f"paths.data={tmp_path / 'data'}") == 0
+    assert label(bag, out, "--config-override", f"paths.labels={tmp_path / 'data' / 'labels'}") == 0
     assert "warning" not in capsys.readouterr().err
     assert [float(c["tc"]) for c in read_cells(out)] == pytest.approx([t / 100 for t in EXPECTED_TC_RAW], rel=1e-9)
 

@@ -13,13 +13,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-from pathlib import Path
 
 import numpy as np
 from hydra.utils import instantiate
 
 from marstrav.config import compose
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 from marstrav.odometry import OdometryConfig, trajectory_metrics
 from marstrav.odometry.kiss import ground_truth_trajectory, kiss_icp_trajectory
 
@@ -64,7 +64,7 @@ def main() -> None:
         for terrain, terrain_bags in by_terrain.items():
             result["settings"][name][terrain] = scores(terrain_bags, topics, config)
             print(f"{name} {terrain}: {result['settings'][name][terrain]}", flush=True)
-    write_json(Path(cfg.paths.benchmarks) / args.out, result)
+    write_json(Layout.from_cfg(cfg.paths).benchmark(args.out), result)
 
 
 if __name__ == "__main__":

@@ -21,17 +21,17 @@ import numpy as np
 from hydra.utils import instantiate
 
 from marstrav.config import compose
+from marstrav.io.manifest import read_manifest
+from marstrav.layout import Layout
 from marstrav.odometry import OdometryConfig, trajectory_metrics
 from marstrav.odometry.kiss import ground_truth_trajectory, kiss_icp_trajectory
 
 
 def training_bags(cfg, per_terrain: int) -> list[Path]:
-    out = []
+    out, layout = [], Layout.from_cfg(cfg.paths)
     for terrain in cfg.terrains:
-        folder = Path(cfg.paths.bags) / terrain
-        manifest = json.loads((folder / "manifest.json").read_text())
-        ok = [s for s in manifest["segments"] if s["status"] == "ok" and s["split"] == "train"]
-        out += [folder / s["bag"] for s in ok[:per_terrain]]
+        ok = [s for s in read_manifest(layout.manifest(terrain)).ok_segments() if s.split == "train"]
+        out += [layout.bag(terrain, s.bag) for s in ok[:per_terrain]]
     return out
 
 
@@ -62,7 +62,7 @@ def main() -> None:
                "final_drift_pct_max": round(float(np.nanmax(drift)), 2)}
         result["voxels"][str(voxel)] = row
         print(f"voxel {voxel} m: {row}")
-    out = Path(cfg.paths.benchmarks) / "odometry_voxel.json"
+    out = Layout.from_cfg(cfg.paths).benchmark("odometry_voxel.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
 

@@ -12,29 +12,28 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 import numpy as np
 
 from marstrav.config import compose
-from marstrav.odometry import read_tum
+from marstrav.io.manifest import read_manifest
+from marstrav.layout import Layout
 from marstrav.odometry.smoothing import positions_at
+from marstrav.odometry.stored import stored_poses
 
 IMU_PERIOD_NS = 5_000_000
 
 
 def training_routes(cfg) -> list[tuple[str, str]]:
-    out = []
+    out, layout = [], Layout.from_cfg(cfg.paths)
     for terrain in cfg.terrains:
-        manifest = json.loads((Path(cfg.paths.bags) / terrain / "manifest.json").read_text())
-        out += [(terrain, s["route_id"]) for s in manifest["segments"] if s["status"] == "ok" and s["split"] == "train"]
+        out += [(terrain, s.route_id) for s in read_manifest(layout.manifest(terrain)).ok_segments() if s.split == "train"]
     return out
 
 
 def step_errors(cfg, terrain: str, route: str, bandwidths) -> dict:
-    folder = Path(cfg.paths.odometry) / terrain
-    estimate = read_tum(folder / "kiss_icp" / f"{route}.tum", cfg.odometry.world_frame, cfg.odometry.base_frame)
-    truth = read_tum(folder / "ground_truth" / f"{route}.tum", "map", cfg.odometry.base_frame)
+    estimate = stored_poses(cfg, terrain, route, "kiss_icp")
+    truth = stored_poses(cfg, terrain, route, "ground_truth")
     at = np.arange(max(estimate.stamp_ns[0], truth.stamp_ns[0]), min(estimate.stamp_ns[-1], truth.stamp_ns[-1]),
                    IMU_PERIOD_NS, dtype=np.int64)
     ds_true = np.linalg.norm(np.diff(positions_at(truth, at), axis=0), axis=1)
@@ -60,7 +59,7 @@ def main() -> None:
                                                 "path_length_ratio": round(ratio, 3)}
         print(f"bandwidth {bandwidth:4.2f} s: |ds error| {1e3 * errors.mean():.3f} mm per sample, "
               f"path / true {ratio:.3f}  ({len(routes)} training routes)")
-    out = Path(cfg.paths.benchmarks) / "pose_smoothing.json"
+    out = Layout.from_cfg(cfg.paths).benchmark("pose_smoothing.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
 

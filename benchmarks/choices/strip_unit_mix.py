@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from marstrav.config import compose
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 from marstrav.sim.hazards import hazard_map, region_boxes_m, region_ground, unit_cell_counts
 from marstrav.sim.routes import as_route_config
 from marstrav.terrain.dtm import read_terrain
@@ -44,7 +44,7 @@ def main() -> None:
     routes = as_route_config(cfg.routes)
     result = {}
     for terrain in cfg.terrains:
-        product = read_terrain(Path(cfg.paths.terrain) / terrain)
+        product = read_terrain(Layout.from_cfg(cfg.paths).terrain_dir(terrain))
         hazards = hazard_map(product, routes.hazards)
         result[terrain] = {}
         for side in SIDES:

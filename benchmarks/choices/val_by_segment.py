@@ -24,6 +24,7 @@ from omegaconf import OmegaConf
 from marstrav import training
 from marstrav.data.shards import ShardedDataset
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 
 
 def label_means(dataset_dir: Path) -> dict:
@@ -75,7 +76,7 @@ def main() -> None:
     args = parser.parse_args()
     cfg = OmegaConf.load(args.config)
     cfg.variant = args.variant
-    checkpoint = args.checkpoint or training.run_paths(cfg).checkpoints / "best.ckpt"
+    checkpoint = args.checkpoint or Layout.from_cfg(cfg.paths).best_checkpoint(args.variant)
     result = {"variant": args.variant, "checkpoint": str(checkpoint), **errors_by_segment(cfg, checkpoint),
               "label_means": label_means(Path(cfg.paths.dataset))}
     print(f"validation, {args.variant} ({checkpoint}); constant = training mean {result['constant']:.4f}")

@@ -14,8 +14,8 @@ each under a temporary name first.
 `label` choices where a user's bag leaves room:
 
 - tc (normalised): with ``--normalizer PATH``; else the training-route normaliser the
-  labels stage stores (``paths.tc_normalizer`` if set, else
-  ``<paths.data>/labels/tc_normalizer.json``, relative to the repository), so a user's
+  labels stage stores (`marstrav.layout.Layout.tc_normalizer`:
+  ``<paths.labels>/tc_normalizer.json``, relative to the repository), so a user's
   cells share the training scale; else, with a warning, one fitted on this bag's own
   cells (then tc only ranks the cells of this bag).
 - ``--poses odom`` takes the odometry topic's child frame as the base frame and its
@@ -41,7 +41,6 @@ from pathlib import Path
 from marstrav.errors import InputError
 
 EXIT_INPUT_ERROR = 2
-NORMALIZER_FILE = "labels/tc_normalizer.json"  # under paths.data, unless paths.tc_normalizer is set
 
 
 # ---- shared steps ------------------------------------------------------------------
@@ -119,8 +118,9 @@ def _poses(bag: Path, topics, cfg, source: str):
 def default_normalizer_path(cfg) -> Path:
     """Where the labels stage stores the training-route normaliser (relative: to the repo)."""
     from marstrav.config import REPO_ROOT
+    from marstrav.layout import Layout
 
-    path = Path(cfg.paths.get("tc_normalizer") or Path(cfg.paths.data) / NORMALIZER_FILE)
+    path = Layout.from_cfg(cfg.paths).tc_normalizer
     return path if path.is_absolute() else REPO_ROOT / path
 
 
@@ -263,7 +263,7 @@ def _add_label_command(commands) -> None:
                    help="trajectory: KISS-ICP over the LiDAR (default) or the odometry topic")
     p.add_argument("--normalizer", type=Path, metavar="PATH",
                    help="TC normaliser JSON of the training routes (default: the labels stage's "
-                        f"<paths.data>/{NORMALIZER_FILE} if it exists, else fitted on this bag with a warning)")
+                        "<paths.labels>/tc_normalizer.json if it exists, else fitted on this bag with a warning)")
     p.add_argument("--config-override", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                    help="Hydra override of the project config, e.g. labels.eps_m=0.001 labels.include_gravity=false")
     p.set_defaults(run=run_label)

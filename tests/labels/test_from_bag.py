@@ -10,8 +10,6 @@ from marstrav.errors import InputError
 from marstrav.io.bags import BagWriter, PoseSeries, Topics
 from marstrav.labels.from_bag import (
     TC_CELLS_COLUMNS,
-    interpolate_orientations,
-    interpolate_positions,
     label_bag,
     label_cells_from_bag,
     tc_cells_csv,
@@ -48,23 +46,7 @@ def _write_bag(path, accel, gyro, imu_frame="imu", tf=None, dt_s=0.1):
     return path
 
 
-# ---- interpolation -------------------------------------------------------------------
-
-
-def test_positions_are_linear_between_poses_and_nan_outside():
-    poses = _poses([0.0, 1.0, 3.0], [[0, 0, 0], [1, 2, 0], [3, 2, 4]])
-    at = T0_NS + np.array([-1, 0, S // 2, 2 * S, 3 * S, 3 * S + 1])
-    got = interpolate_positions(poses, at)
-    # 0.5 s: halfway to (1, 2, 0); 2 s: halfway between (1, 2, 0) and (3, 2, 4).
-    expected = [[np.nan] * 3, [0, 0, 0], [0.5, 1.0, 0], [2.0, 2.0, 2.0], [3, 2, 4], [np.nan] * 3]
-    np.testing.assert_allclose(got, expected, atol=1e-12)
-
-
-def test_orientations_slerp_halfway_is_half_the_rotation():
-    quats = Rotation.from_euler("z", [[0.0], [90.0]], degrees=True).as_quat()
-    poses = _poses([0.0, 2.0], np.zeros((2, 3)), quats)
-    got = Rotation.from_quat(interpolate_orientations(poses, [T0_NS + S]))
-    assert got.as_euler("zyx", degrees=True)[0] == pytest.approx([45.0, 0.0, 0.0], abs=1e-9)
+# ---- poses (interpolation: tests/odometry/test_trajectory.py) ------------------------
 
 
 def test_invalid_poses_are_dropped_and_counted():

@@ -8,7 +8,8 @@ from scipy.spatial.transform import Rotation
 from marstrav.errors import InputError
 from marstrav.io.bags import TYPESTORE, bag_topics, read_odometry
 from marstrav.odometry import interpolate_poses, plot_trajectory_xy, read_tum, write_odometry_bag, write_tum
-from marstrav.odometry.trajectory import covered_mask, pose_series
+from marstrav.odometry.trajectory import (covered_mask, linear_positions_at, orientations_at, pose_series,
+                                          seconds_since)
 
 
 def two_poses():
@@ -54,6 +55,40 @@ def test_interpolation_needs_increasing_stamps():
     poses = two_poses()
     with pytest.raises(ValueError, match="strictly increase"):
         interpolate_poses(poses._replace(stamp_ns=np.array([5, 5])), [5])
+
+
+def test_positions_are_linear_between_poses_and_nan_outside():
+    S = 1_000_000_000
+    t0 = 1_000 * S
+    poses = pose_series(t0 + np.array([0, S, 3 * S]), np.tile(np.eye(4), (3, 1, 1)), "odom", "base")
+    poses.position[:] = [[0, 0, 0], [1, 2, 0], [3, 2, 4]]
+    at = t0 + np.array([-1, 0, S // 2, 2 * S, 3 * S, 3 * S + 1])
+    # 0.5 s: halfway to (1, 2, 0); 2 s: halfway between (1, 2, 0) and (3, 2, 4).
+    expected = [[np.nan] * 3, [0, 0, 0], [0.5, 1.0, 0], [2.0, 2.0, 2.0], [3, 2, 4], [np.nan] * 3]
+    np.testing.assert_allclose(linear_positions_at(poses, at), expected, atol=1e-12)
+
+
+def test_orientations_slerp_halfway_is_half_the_rotation_and_one_pose_repeats():
+    got = Rotation.from_quat(orientations_at(two_poses(), [1_000_000_000, 2_000_000_000]))
+    np.testing.assert_allclose(got.as_euler("ZYX", degrees=True), [[45.0, 0, 0], [90.0, 0, 0]], atol=1e-9)
+    one = two_poses()._replace(stamp_ns=np.array([5]), position=np.zeros((1, 3)),
+                               quaternion_xyzw=np.array([[0.0, 0.0, 0.6, 0.8]]))
+    np.testing.assert_array_equal(orientations_at(one, [5, 5, 5]), [[0.0, 0.0, 0.6, 0.8]] * 3)
+
+
+def test_interpolated_poses_are_the_two_halves_exactly():
+    poses = random_poses()
+    at = np.sort(np.random.default_rng(1).integers(poses.stamp_ns[0], poses.stamp_ns[-1], 200))
+    mid = interpolate_poses(poses, at)
+    np.testing.assert_array_equal(mid.position, linear_positions_at(poses, at))
+    # pose_series keeps w >= 0: the same rotation as orientations_at, up to the quaternion's sign
+    quats = orientations_at(poses, at)
+    np.testing.assert_allclose(np.abs(np.sum(mid.quaternion_xyzw * quats, axis=1)), 1.0, atol=1e-12)
+
+
+def test_seconds_since_subtracts_in_integers():
+    # 1.7e18 ns as float64 is only good to 256 ns; the difference must be exact
+    assert seconds_since([1_700_000_000_000_000_001], 1_700_000_000_000_000_000)[0] == 1e-9
 
 
 def test_tum_round_trip_is_exact_and_atomic(tmp_path):

@@ -2,7 +2,7 @@
 
 Inputs, per OK segment of each terrain's ``manifest.json`` (``paths.bags``): the bag;
 the base_link poses the labels use (``paths.odometry``, ``odometry.source``, read with
-`marstrav.labels.stage.poses_for`); the bag's normalised TC map
+`marstrav.odometry.stored.stored_poses`); the bag's normalised TC map
 (``paths.labels/<terrain>/<route_id>/tc_map.npz``, same frame as those poses).
 
 Per frame (every ``lidar_stride``-th scan): the points in base_link at the scan stamp
@@ -53,7 +53,7 @@ from marstrav.data.frames import (
     subsample_indices,
     to_base,
 )
-from marstrav.data.shards import SPLITS, FrameMeta, ShardWriter
+from marstrav.data.shards import FrameMeta, ShardWriter
 from marstrav.errors import InputError
 from marstrav.io.bags import (
     BagError,
@@ -69,14 +69,15 @@ from marstrav.io.bags import (
     read_tf_static,
 )
 from marstrav.io.files import write_json
+from marstrav.io.manifest import SPLITS, ok_segments
 from marstrav.labels.bev import bev_label, observed_cells
 from marstrav.labels.bgk import TCMap
+from marstrav.layout import Layout
+from marstrav.odometry.stored import stored_poses
 from marstrav.odometry.trajectory import invert_transforms
+from marstrav.selection import selected_terrain_names
 
 log = logging.getLogger(__name__)
-
-TC_MAP_NAME = "tc_map.npz"
-NORMALISER_NAME = "tc_normalizer.json"
 
 
 # ---- configuration ---------------------------------------------------------------
@@ -140,7 +141,7 @@ class BuildContext:
 
 @dataclass(frozen=True)
 class Segment:
-    """One OK segment of a manifest and where its inputs are."""
+    """One OK segment of a manifest (`marstrav.io.manifest.Segment`) and where its inputs are."""
 
     terrain: str
     route_id: str
@@ -155,38 +156,16 @@ class Segment:
 # ---- inputs ----------------------------------------------------------------------
 
 
-def terrain_names(cfg: DictConfig) -> list[str]:
-    """Every configured terrain, or just `only` when it is set."""
-    if cfg.get("only") is not None:
-        if cfg.only not in cfg.terrains:
-            raise InputError(None, f"only={cfg.only}: no such terrain (have {', '.join(cfg.terrains)})")
-        return [str(cfg.only)]
-    return [str(name) for name in cfg.terrains]
-
-
-def manifest_segments(bags_dir: Path, labels_dir: Path, terrain: str) -> list[Segment]:
-    """The OK segments of paths.bags/<terrain>/manifest.json, in manifest order."""
-    from marstrav.odometry.stage import ok_segments
-
-    manifest = bags_dir / terrain / "manifest.json"
-    segments = []
-    for entry in ok_segments(bags_dir / terrain):
-        if entry.get("split") not in SPLITS:
-            raise InputError(manifest, f"segment {entry.get('route_id')}: split {entry.get('split')!r} "
-                                       f"is not one of {SPLITS}")
-        if not entry.get("bag"):
-            raise InputError(manifest, f"segment {entry['route_id']} is ok but names no bag")
-        segments.append(Segment(terrain, entry["route_id"], entry["base_route_id"], entry["split"],
-                                float(entry["speed_mps"]), entry["bag"], bags_dir / terrain / entry["bag"],
-                                labels_dir / terrain / entry["route_id"] / TC_MAP_NAME))
-    return segments
+def manifest_segments(layout: Layout, terrain: str) -> list[Segment]:
+    """The OK segments of the terrain's manifest.json, in manifest order."""
+    return [Segment(terrain, entry.route_id, entry.base_route_id, entry.split, float(entry.speed_mps), entry.bag,
+                    layout.bag(terrain, entry.bag), layout.tc_map(terrain, entry.route_id))
+            for entry in ok_segments(layout.manifest(terrain))]
 
 
 def segment_poses(cfg: DictConfig, segment: Segment) -> PoseSeries:
     """The base_link poses the labels of this segment were made with (same file, same frame)."""
-    from marstrav.labels.stage import poses_for
-
-    return poses_for(cfg, segment.terrain, segment.route_id)
+    return stored_poses(cfg, segment.terrain, segment.route_id)
 
 
 def count_scans(segment: Segment, topics: Topics) -> int:
@@ -538,7 +517,7 @@ def _metadata(cfg: DictConfig, ctx: BuildContext, terrains: list[str]) -> dict:
 
 
 def _normaliser_path(cfg: DictConfig) -> str | None:
-    path = Path(cfg.paths.labels) / NORMALISER_NAME
+    path = Layout.from_cfg(cfg.paths).tc_normalizer
     if path.is_file():
         return str(path)
     log.warning("no %s: the dataset index records no normaliser", path)
@@ -572,8 +551,8 @@ def build_dataset(cfg: DictConfig) -> dict:
     """Builds dataset.out_dir from every OK bag of the selected terrains; returns the summary."""
     from tqdm import tqdm
 
-    terrains = terrain_names(cfg)
-    segments = [s for t in terrains for s in manifest_segments(Path(cfg.paths.bags), Path(cfg.paths.labels), t)]
+    terrains, layout = selected_terrain_names(cfg), Layout.from_cfg(cfg.paths)
+    segments = [s for t in terrains for s in manifest_segments(layout, t)]
     if not segments:
         raise InputError(None, "no terrain selected: the config's terrains is empty")
     topics = _topics(cfg)

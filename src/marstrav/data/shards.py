@@ -35,12 +35,12 @@ from pathlib import Path
 import numpy as np
 
 from marstrav.errors import InputError
+from marstrav.io.manifest import SPLITS
 from marstrav.labels.bev import BevGrid
 
 FORMAT_VERSION = 1
 INDEX_NAME = "index.json"
 SHARDS_DIR = "shards"
-SPLITS = ("train", "val", "test")
 POINT_FIELDS = ("x_m", "y_m", "z_m", "r", "g", "b", "colour_valid")
 SHARD_FILES = ("points.npy", "point_offsets.npy", "images.npy", "label.npy", "mask.npy", "pose.npy")
 

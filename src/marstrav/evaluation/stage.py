@@ -42,6 +42,7 @@ from marstrav.evaluation.baselines import ConstantPredictor, GeometricCostmap, p
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorAccumulator, frame_error_sums, observed_masks
 from marstrav.io.files import atomic_path, write_json
+from marstrav.layout import Layout
 from marstrav.reporting.tables import AblationResults, RowResult
 from marstrav.training import load_network_weights, read_run_state
 from marstrav.terrain.roughness import units_differ_in_appearance_only
@@ -56,7 +57,7 @@ BASELINES = ("constant", "geometric")
 def load_variant(cfg: DictConfig, variant: str):
     """A trained variant's network from its best checkpoint, in eval mode."""
     network = instantiate(cfg.models[variant])
-    checkpoint = Path(cfg.train.models_dir) / variant / "checkpoints" / "best.ckpt"
+    checkpoint = Layout.from_cfg(cfg.paths).best_checkpoint(variant)
     return load_network_weights(network, checkpoint).eval()
 
 
@@ -136,7 +137,7 @@ def _stage_durations(cfg: DictConfig) -> dict[str, float]:
     (`train_<variant>`) come from the variant's checkpoints/run.json, where the train
     stage keeps its run-specific facts."""
     durations = {}
-    for path in (Path(cfg.paths.reports) / "metrics").glob("*.json"):
+    for path in Layout.from_cfg(cfg.paths).metrics_dir.glob("*.json"):
         value = json.loads(path.read_text()).get("duration_s")
         if isinstance(value, (int, float)) and path.stem not in ("ablation", "evaluate"):
             durations[path.stem] = float(value)
@@ -187,7 +188,8 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
         for row in rows:
             predictions[row][index] = out[row]
             accumulators.add(row, out[row], label, mask, observed, metas, bootstrap.resample_by)
-    save_predictions(Path(cfg.paths.data) / "eval" / "predictions", predictions)
+    layout = Layout.from_cfg(cfg.paths)
+    save_predictions(layout.eval_predictions, predictions)
     results = AblationResults(
         rows=_row_results(accumulators.by_unit, rows, bootstrap),
         image_encoder_pretrained=bool(networks["full"].image_encoder_pretrained),
@@ -196,12 +198,11 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
         notes=(f"{len(test)} test frames; backbone ResNet-{cfg.models.full.backbone_depth}",),
         observed_rows=_observed_row_results(accumulators.by_unit_observed, rows, bootstrap),
         image_encoder={} if networks["full"].image_encoder is None else networks["full"].image_encoder.describe())
-    reports = Path(cfg.paths.reports)
-    results.to_json(reports / "metrics" / "ablation.json")
+    results.to_json(layout.metrics("ablation"))
     groups = {row: {"per_speed": _per_key(accumulators.by_speed[row]),
                     "per_terrain": _per_key(accumulators.by_terrain[row])} for row in rows}
     duration_s = time.perf_counter() - started
-    write_json(reports / "metrics" / "evaluate.json",
+    write_json(layout.metrics("evaluate"),
                {"duration_s": round(duration_s, 2), "ms_per_frame": round(1000 * duration_s / len(test), 1),
                 "torch_threads": torch.get_num_threads(), "test_frames": len(test),
                 "stage_durations_s": durations, "groups": groups})

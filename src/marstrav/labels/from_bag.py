@@ -42,6 +42,7 @@ from marstrav.errors import InputError
 from marstrav.io.bags import BagError, PoseSeries, Topics, read_extrinsic, read_imu
 from marstrav.labels.tc import CellCosts, TCConfig, cell_costs, gravity_in_imu_frame
 from marstrav.odometry.smoothing import positions_at
+from marstrav.odometry.trajectory import orientations_at, seconds_since
 
 _NS_PER_S = 1_000_000_000
 log = logging.getLogger(__name__)
@@ -80,31 +81,6 @@ def valid_poses(poses: PoseSeries) -> tuple[PoseSeries, int]:
     idx = idx[t[idx] > earlier_max]
     kept = PoseSeries(t[idx], poses.position[idx], poses.quaternion_xyzw[idx], poses.frame_id, poses.child_frame_id)
     return kept, len(t) - len(idx)
-
-
-def _seconds_since(stamps_ns, origin_ns: int) -> np.ndarray:
-    # Subtract in integers first: absolute ns stamps lose precision as float64.
-    return (np.asarray(stamps_ns, dtype=np.int64) - np.int64(origin_ns)).astype(np.float64) / _NS_PER_S
-
-
-def interpolate_positions(poses: PoseSeries, stamps_ns, bandwidth_s: float = 0.0) -> np.ndarray:
-    """Positions (n, 3) at stamps_ns; NaN outside the pose time span.
-
-    Linear between poses, or a smoothing spline of that bandwidth (seconds; see
-    `marstrav.odometry.smoothing`). poses must be in strictly increasing time (`valid_poses`).
-    """
-    return positions_at(poses, stamps_ns, bandwidth_s)
-
-
-def interpolate_orientations(poses: PoseSeries, stamps_ns) -> np.ndarray:
-    """Quaternions xyzw (n, 4) at stamps_ns by slerp; stamps must lie in the pose time span."""
-    from scipy.spatial.transform import Rotation, Slerp
-
-    tp = _seconds_since(poses.stamp_ns, poses.stamp_ns[0])
-    rotations = Rotation.from_quat(poses.quaternion_xyzw)
-    if len(tp) == 1:
-        return np.repeat(rotations.as_quat()[None, 0], len(stamps_ns), axis=0)
-    return Slerp(tp, rotations)(_seconds_since(stamps_ns, poses.stamp_ns[0])).as_quat()
 
 
 def distance_from_start_m(poses: PoseSeries) -> float:
@@ -155,7 +131,7 @@ def gravity_per_sample(poses: PoseSeries, stamps_ns, rotation_base_imu, gravity_
     """Gravity (n, 3) in the IMU frame: R_world_imu = R_world_base(t) R_base_imu."""
     from scipy.spatial.transform import Rotation
 
-    world_base = Rotation.from_quat(interpolate_orientations(poses, stamps_ns))
+    world_base = Rotation.from_quat(orientations_at(poses, stamps_ns))
     world_imu = world_base * Rotation.from_matrix(rotation_base_imu)
     return gravity_in_imu_frame(world_imu.as_quat(), gravity_world_mps2)
 
@@ -172,7 +148,7 @@ def imu_on_trajectory(bag, topics: Topics, labels_cfg, poses: PoseSeries,
     """Read the IMU of bag and give every sample inside the pose time span its position.
 
     labels_cfg: a `TCConfig` or the labels config group; pose_bandwidth_s smooths the
-    positions (`interpolate_positions`). Raises `BagError` for an
+    positions (`marstrav.odometry.smoothing.positions_at`). Raises `BagError` for an
     unreadable bag or a missing topic and `InputError` for a trajectory that never moves.
     """
     config = _tc_config(labels_cfg)
@@ -213,8 +189,8 @@ def imu_on_trajectory(bag, topics: Topics, labels_cfg, poses: PoseSeries,
         "gravity": gravity_source,
     }
     return ImuOnTrajectory(
-        stamps_s=_seconds_since(stamps_ns, poses.stamp_ns[0]),
-        positions_m=interpolate_positions(poses, stamps_ns, pose_bandwidth_s),
+        stamps_s=seconds_since(stamps_ns, poses.stamp_ns[0]),
+        positions_m=positions_at(poses, stamps_ns, pose_bandwidth_s),
         accel_mps2=imu.accel[inside],
         gyro_radps=imu.gyro[inside],
         gravity_imu_mps2=gravity,

@@ -24,9 +24,12 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.io.files import write_json
+from marstrav.io.manifest import Segment, ok_segments
 from marstrav.labels import quality as q
 from marstrav.labels.bgk import BGKConfig, TCMap, interpolate_tc_grid
+from marstrav.layout import Layout
 from marstrav.odometry.smoothing import positions_at
+from marstrav.odometry.stored import stored_poses
 
 log = logging.getLogger(__name__)
 
@@ -36,17 +39,17 @@ class BagCells:
     """One bag's labelled cells (normalised TC) and the path the labels were placed on."""
 
     terrain: str
-    segment: dict
+    segment: Segment
     xy_m: np.ndarray  # (n, 2) cell centres in the poses' frame
     tc: np.ndarray  # (n,) normalised
     path_xy_m: np.ndarray  # (m, 2) the positions the labels used
     tc_map: TCMap = field(repr=False)  # the BGK label map
 
 
-def _route_starts(bags_dir: Path) -> dict[str, tuple[np.ndarray, float]]:
+def _route_starts(plan_path: Path) -> dict[str, tuple[np.ndarray, float]]:
     from marstrav.sim.routes import RoutePlan
 
-    plan = RoutePlan.from_json(bags_dir / "routes.json")
+    plan = RoutePlan.from_json(plan_path)
     return {r.route_id: (np.asarray(r.waypoints_xy_m[0], dtype=np.float64), float(r.start_yaw_rad)) for r in plan.routes}
 
 
@@ -67,20 +70,17 @@ def _path_of(poses, bandwidth_s: float) -> np.ndarray:
 def stored_labels(cfg: DictConfig) -> list[BagCells]:
     """The labels stage's own output: what the model learns from."""
     from marstrav.labels.from_bag import valid_poses
-    from marstrav.labels.stage import poses_for
-    from marstrav.odometry.stage import ok_segments
 
-    out = []
+    out, layout = [], Layout.from_cfg(cfg.paths)
     bandwidth = float(cfg.labels.pose_smoothing.bandwidth_s)
     for terrain in cfg.terrains:
-        for seg in ok_segments(Path(cfg.paths.bags) / terrain):
-            folder = Path(cfg.paths.labels) / terrain / seg["route_id"]
-            with open(folder / "cells.csv") as handle:
+        for seg in ok_segments(layout.manifest(terrain)):
+            with open(layout.label_cells(terrain, seg.route_id)) as handle:
                 rows = list(csv.DictReader(handle))
             xy = np.array([[float(r["x"]), float(r["y"])] for r in rows]).reshape(-1, 2)
             tc = np.array([float(r["tc"]) for r in rows])
-            poses = valid_poses(poses_for(cfg, terrain, seg["route_id"]))[0]
-            tc_map = TCMap.load_npz(folder / "tc_map.npz")
+            poses = valid_poses(stored_poses(cfg, terrain, seg.route_id))[0]
+            tc_map = TCMap.load_npz(layout.tc_map(terrain, seg.route_id))
             out.append(BagCells(terrain, seg, xy, tc, _path_of(poses, bandwidth), tc_map))
     return out
 
@@ -89,7 +89,7 @@ def relabelled(cfg: DictConfig, source: str, bandwidth_s: float) -> list[BagCell
     """All bags labelled afresh with other poses or smoothing, normalised on their own
     training cells (as the labels stage would)."""
     from marstrav.labels.from_bag import valid_poses
-    from marstrav.labels.stage import fit_normalizer, label_all_bags, poses_for
+    from marstrav.labels.all_bags import fit_normalizer, label_all_bags
 
     labelled = label_all_bags(cfg, source, bandwidth_s)
     normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
@@ -99,7 +99,7 @@ def relabelled(cfg: DictConfig, source: str, bandwidth_s: float) -> list[BagCell
         cells = labels.cells
         tc = normalizer.apply(cells.tc_raw)
         tc_map = interpolate_tc_grid(cells.ix, cells.iy, tc, cells.cell_size_m, bgk)
-        path = _path_of(valid_poses(poses_for(cfg, terrain, route, source))[0], bandwidth_s)
+        path = _path_of(valid_poses(stored_poses(cfg, terrain, route, source))[0], bandwidth_s)
         out.append(BagCells(terrain, seg, np.column_stack([cells.x_m, cells.y_m]), tc, path, tc_map))
     return out
 
@@ -120,12 +120,12 @@ class TerrainFeatures:
 def terrain_features(cfg: DictConfig) -> dict[str, TerrainFeatures]:
     from marstrav.terrain.dtm import read_terrain
 
-    out = {}
+    out, layout = {}, Layout.from_cfg(cfg.paths)
     wheels = cfg.rover.wheels
     for terrain in cfg.terrains:
-        product = read_terrain(Path(cfg.paths.terrain) / terrain)
+        product = read_terrain(layout.terrain_dir(terrain))
         rasters, names = q.dtm_feature_rasters(product.elevation_m, product.resolution_m)
-        out[terrain] = TerrainFeatures(rasters, names, product, _route_starts(Path(cfg.paths.bags) / terrain),
+        out[terrain] = TerrainFeatures(rasters, names, product, _route_starts(layout.routes_plan(terrain)),
                                        float(wheels.wheelbase_m), float(wheels.track_m))
     return out
 
@@ -135,7 +135,7 @@ def _cell_features(bag: BagCells, features: TerrainFeatures, in_map_frame: bool)
     the rover on the cell and at `quality.PATH_OFFSETS_M` along the path."""
     xy, path = bag.xy_m, bag.path_xy_m
     if not in_map_frame:
-        start_xy, start_yaw = features.starts[bag.segment["route_id"]]
+        start_xy, start_yaw = features.starts[bag.segment.route_id]
         xy, path = to_map_frame(xy, start_xy, start_yaw), to_map_frame(path, start_xy, start_yaw)
     to_rowcol = features.product.xy_to_rowcol
     at_cell = q.features_at(features.rasters, to_rowcol(xy[:, 0], xy[:, 1]))
@@ -154,12 +154,12 @@ def smoothed_at_cells(bag: BagCells) -> np.ndarray:
 def variant_quality(bags: list[BagCells], features: dict[str, TerrainFeatures], in_map_frame: bool,
                     cell_size_m: float, seed: int) -> tuple[dict, dict]:
     """The JSON figures of one variant, and the arrays its figure panel draws."""
-    train = [b for b in bags if b.segment["split"] == "train"]
-    test = [b for b in bags if b.segment["split"] == "test"]
+    train = [b for b in bags if b.segment.split == "train"]
+    test = [b for b in bags if b.segment.split == "test"]
     constant = float(np.mean(np.concatenate([b.tc for b in train])))
     routes: dict[str, list[TCMap]] = {}
     for b in test:
-        routes.setdefault(f"{b.terrain}/{b.segment['base_route_id']}", []).append(b.tc_map)
+        routes.setdefault(f"{b.terrain}/{b.segment.base_route_id}", []).append(b.tc_map)
     pairs = q.pooled_pairs(list(routes.values()), cell_size_m)
     curvature = np.concatenate([q.curvature_at(b.xy_m, *q.path_curvature_per_m(b.path_xy_m)) for b in bags])
     tc_all = np.concatenate([b.tc for b in bags])
@@ -189,22 +189,20 @@ def observed_fraction(cfg: DictConfig) -> float | None:
 def speed_study(cfg: DictConfig) -> dict:
     """The paper's speed-invariance claim on the test routes, with the labels' own poses."""
     from marstrav.labels.speed_invariance import Drive, speed_invariance
-    from marstrav.labels.stage import _topics, poses_for
-    from marstrav.odometry.stage import ok_segments
+    from marstrav.labels.all_bags import bag_topics_of
 
-    topics, studies = _topics(cfg), {}
+    topics, studies, layout = bag_topics_of(cfg), {}, Layout.from_cfg(cfg.paths)
     bandwidth = float(cfg.labels.pose_smoothing.bandwidth_s)
     for terrain in cfg.terrains:
-        bags_dir = Path(cfg.paths.bags) / terrain
-        by_route: dict[str, list] = {}
-        for seg in ok_segments(bags_dir):
-            if seg["split"] == "test":
-                by_route.setdefault(seg["base_route_id"], []).append(seg)
+        by_route: dict[str, list[Segment]] = {}
+        for seg in ok_segments(layout.manifest(terrain)):
+            if seg.split == "test":
+                by_route.setdefault(seg.base_route_id, []).append(seg)
         for base, segs in sorted(by_route.items()):
-            if len({s["speed_mps"] for s in segs}) < 2:
+            if len({s.speed_mps for s in segs}) < 2:
                 continue
-            drives = [Drive(s["speed_mps"], bags_dir / s["bag"], poses_for(cfg, terrain, s["route_id"]))
-                      for s in sorted(segs, key=lambda s: s["speed_mps"])]
+            drives = [Drive(s.speed_mps, layout.bag(terrain, s.bag), stored_poses(cfg, terrain, s.route_id))
+                      for s in sorted(segs, key=lambda s: s.speed_mps)]
             studies[f"{terrain}/{base}"] = speed_invariance(drives, topics, cfg.labels, bandwidth)
     summary = {}
     for domain in ("spatial", "time"):
@@ -234,9 +232,10 @@ def run_label_quality_stage(cfg: DictConfig) -> dict:
         report[name].update(poses=variant.source, pose_bandwidth_s=float(variant.bandwidth_s))
     report["speed_invariance"] = speed_study(cfg)
     report["targets"] = dict(OmegaConf.to_container(cfg.label_quality.targets))
-    write_json(Path(cfg.paths.reports) / "label_quality.json", report)
-    save_label_quality_figure(report, panels, Path(cfg.paths.figures) / "label_quality.png")
-    write_json(Path(cfg.paths.reports) / "metrics" / "label_quality.json",
+    layout = Layout.from_cfg(cfg.paths)
+    write_json(layout.report("label_quality"), report)
+    save_label_quality_figure(report, panels, layout.figure("label_quality"))
+    write_json(layout.metrics("label_quality"),
                {"duration_s": round(time.perf_counter() - started, 2),
                 **{k: report["default"][k] for k in ("cross_drive_mae", "constant_mae", "curvature_spearman",
                                                      "oracle_mae", "oracle_constant_mae", "oracle_smoothed_mae",

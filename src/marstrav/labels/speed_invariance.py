@@ -84,7 +84,7 @@ def speed_invariance(drives: Sequence[Drive], topics: Topics, labels_cfg, pose_b
 
     drives: the same route at two or more distinct speeds, with their base poses;
     labels_cfg: `TCConfig` or the labels config group (its ``domain`` is overridden);
-    pose_bandwidth_s: the labels' pose smoothing (`from_bag.interpolate_positions`).
+    pose_bandwidth_s: the labels' pose smoothing (`marstrav.odometry.smoothing.positions_at`).
     """
     config = labels_cfg if isinstance(labels_cfg, TCConfig) else TCConfig.from_mapping(labels_cfg)
     speeds = [float(d.speed_mps) for d in drives]

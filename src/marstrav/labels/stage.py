@@ -20,70 +20,26 @@ import time
 from pathlib import Path
 
 import numpy as np
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from marstrav.io.bags import Topics
 from marstrav.io.files import atomic_path, write_json
+from marstrav.labels.all_bags import fit_normalizer, label_all_bags
 from marstrav.labels.bgk import BGKConfig, interpolate_tc_grid
-from marstrav.labels.from_bag import label_bag, tc_cells_csv
+from marstrav.labels.from_bag import tc_cells_csv
 from marstrav.labels.normalize import TCNormalizer
-from marstrav.odometry import read_tum
-from marstrav.odometry.stage import ok_segments
+from marstrav.layout import Layout
 
 log = logging.getLogger(__name__)
 
 
-def _topics(cfg: DictConfig) -> Topics:
-    return instantiate(cfg.topics)  # conf/topics names its own _target_
-
-
-def poses_for(cfg: DictConfig, terrain: str, route_id: str, source: str | None = None):
-    """The poses the labels use (odometry.source), as written by the odometry stage."""
-    source = source or cfg.odometry.source
-    frame = cfg.odometry.world_frame if source == "kiss_icp" else "map"
-    return read_tum(Path(cfg.paths.odometry) / terrain / source / f"{route_id}.tum", frame,
-                    cfg.odometry.base_frame)
-
-
-def label_all_bags(cfg: DictConfig, source: str | None = None,
-                   bandwidth_s: float | None = None) -> dict[tuple[str, str], tuple[dict, object]]:
-    """(terrain, route_id) -> (segment, BagLabels) for every OK bag, with the poses of
-    `source` (default odometry.source) smoothed at `bandwidth_s` (default
-    labels.pose_smoothing.bandwidth_s)."""
-    from joblib import Parallel, delayed
-    from tqdm import tqdm
-
-    if bandwidth_s is None:
-        bandwidth_s = float(cfg.labels.pose_smoothing.bandwidth_s)
-    topics, out = _topics(cfg), {}
-    for terrain in cfg.terrains:
-        bags_dir = Path(cfg.paths.bags) / terrain
-        segments = ok_segments(bags_dir)
-        # collect.n_jobs bags at once, as the odometry stage; results come back in order
-        jobs = (delayed(label_bag)(bags_dir / seg["bag"], topics, cfg.labels,
-                                   poses_for(cfg, terrain, seg["route_id"], source), bandwidth_s) for seg in segments)
-        labelled = Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs)
-        for seg, labels in zip(segments, tqdm(labelled, total=len(segments), desc=f"labels {terrain}", unit="bag")):
-            out[(terrain, seg["route_id"])] = (seg, labels)
-    return out
-
-
-def fit_normalizer(labelled: dict, percentiles) -> TCNormalizer:
-    """Min-max between percentiles of the training routes' cells only."""
-    train = [labels.cells.tc_raw for seg, labels in labelled.values() if seg["split"] == "train"]
-    return TCNormalizer.fit(np.concatenate(train), tuple(percentiles))
-
-
-def write_bag_labels(folder: Path, labels, normalizer: TCNormalizer, bgk: BGKConfig) -> dict:
+def write_bag_labels(cells_path: Path, tc_map_path: Path, labels, normalizer: TCNormalizer, bgk: BGKConfig) -> dict:
     """cells.csv and tc_map.npz of one bag; returns its labelled-area summary."""
     cells = labels.cells
     tc = normalizer.apply(cells.tc_raw)
     tc_map = interpolate_tc_grid(cells.ix, cells.iy, tc, cells.cell_size_m, bgk)
-    folder.mkdir(parents=True, exist_ok=True)
-    with atomic_path(folder / "cells.csv") as tmp:
+    with atomic_path(cells_path) as tmp:
         tmp.write_text(tc_cells_csv(cells, tc))
-    with atomic_path(folder / "tc_map.npz") as tmp:
+    with atomic_path(tc_map_path) as tmp:
         with open(tmp, "wb") as handle:
             tc_map.save_npz(handle)
     return {"cells": int(len(cells)), "tc_mean": float(np.mean(tc)),
@@ -94,21 +50,17 @@ def run_labels_stage(cfg: DictConfig) -> dict:
     started = time.perf_counter()
     labelled = label_all_bags(cfg)
     normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
-    labels_dir = Path(cfg.paths.labels)
-    normalizer.save(labels_dir / "tc_normalizer.json")
+    layout = Layout.from_cfg(cfg.paths)
+    normalizer.save(layout.tc_normalizer)
     bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
-    bags = {f"{terrain}/{route}": write_bag_labels(labels_dir / terrain / route, labels, normalizer, bgk)
+    bags = {f"{terrain}/{route}": write_bag_labels(layout.label_cells(terrain, route), layout.tc_map(terrain, route),
+                                                   labels, normalizer, bgk)
             for (terrain, route), (_seg, labels) in labelled.items()}
     report = {"normalizer": {"lo": normalizer.lo, "hi": normalizer.hi,
                              "percentiles": list(normalizer.percentiles)},
               "poses": cfg.odometry.source, "pose_bandwidth_s": float(cfg.labels.pose_smoothing.bandwidth_s),
               "bags": bags}
-    write_json(Path(cfg.paths.reports) / "labels.json", report)
-    write_json(labels_metrics_path(cfg), {"duration_s": round(time.perf_counter() - started, 2), "bags": len(bags),
+    write_json(layout.report("labels"), report)
+    write_json(layout.metrics("labels"), {"duration_s": round(time.perf_counter() - started, 2), "bags": len(bags),
                                           "cells": sum(b["cells"] for b in bags.values())})
     return report
-
-
-def labels_metrics_path(cfg: DictConfig) -> Path:
-    """reports/metrics/labels.json: the stage's duration, bag and cell counts."""
-    return Path(cfg.paths.reports) / "metrics" / "labels.json"

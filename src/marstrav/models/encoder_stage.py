@@ -9,23 +9,23 @@ writes ``<paths.encoders>/encoder.json``, what the training runs will load.
 from __future__ import annotations
 
 import logging
-from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 from marstrav.models.costmap_net import build_image_encoder
 
 log = logging.getLogger(__name__)
-DESCRIPTION_NAME = "encoder.json"
 
 
 def run_encoder_stage(cfg: DictConfig) -> dict:
-    Path(cfg.paths.encoders).mkdir(parents=True, exist_ok=True)
+    layout = Layout.from_cfg(cfg.paths)
+    layout.encoders.mkdir(parents=True, exist_ok=True)
     encoder = build_image_encoder(OmegaConf.to_container(cfg.image_encoder, resolve=True))
     description = {**encoder.describe(), "embedding_dim": int(encoder.embedding_dim),
                    "parameters": sum(p.numel() for p in encoder.parameters()), "cache_key": encoder.cache_key()}
-    write_json(Path(cfg.paths.encoders) / DESCRIPTION_NAME, description)
+    write_json(layout.encoder_description, description)
     log.info("image encoder %s (pretrained %s): %d parameters, cache key %s", description["name"],
              description["pretrained"], description["parameters"], description["cache_key"][:16])
     return description

@@ -16,8 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from marstrav.io.bags import PoseSeries
-
-_NS_PER_S = 1_000_000_000
+from marstrav.odometry.trajectory import linear_positions_at, seconds_since
 
 
 def spline_penalty(bandwidth_s: float, rate_hz: float) -> float:
@@ -25,28 +24,23 @@ def spline_penalty(bandwidth_s: float, rate_hz: float) -> float:
     return float(rate_hz * bandwidth_s**4)
 
 
-def _seconds(stamps_ns, origin_ns: int) -> np.ndarray:
-    # Subtract in integers: absolute ns stamps lose precision as float64.
-    return (np.asarray(stamps_ns, dtype=np.int64) - np.int64(origin_ns)).astype(np.float64) / _NS_PER_S
-
-
 def positions_at(poses: PoseSeries, stamps_ns, bandwidth_s: float = 0.0) -> np.ndarray:
     """Base positions (n, 3) at stamps_ns; NaN outside the pose time span.
 
-    bandwidth_s 0: linear between poses. Otherwise the smoothing spline of each axis
-    over the pose stamps. Poses must be in strictly increasing time.
+    bandwidth_s 0: linear between poses (`trajectory.linear_positions_at`). Otherwise the
+    smoothing spline of each axis over the pose stamps. Poses must be in strictly
+    increasing time.
     """
     if not (np.isfinite(bandwidth_s) and bandwidth_s >= 0):
         raise ValueError(f"labels.pose_smoothing.bandwidth_s={bandwidth_s!r} must be >= 0")
-    t = _seconds(stamps_ns, poses.stamp_ns[0])
-    tp = _seconds(poses.stamp_ns, poses.stamp_ns[0])
-    if bandwidth_s > 0 and len(tp) >= 5:  # make_smoothing_spline needs >= 5 points
-        from scipy.interpolate import make_smoothing_spline
+    t = seconds_since(stamps_ns, poses.stamp_ns[0])
+    tp = seconds_since(poses.stamp_ns, poses.stamp_ns[0])
+    if not (bandwidth_s > 0 and len(tp) >= 5):  # make_smoothing_spline needs >= 5 points
+        return linear_positions_at(poses, stamps_ns)
+    from scipy.interpolate import make_smoothing_spline
 
-        rate_hz = (len(tp) - 1) / max(tp[-1] - tp[0], 1e-9)
-        lam = spline_penalty(bandwidth_s, rate_hz)
-        out = np.column_stack([make_smoothing_spline(tp, poses.position[:, k], lam=lam)(t) for k in range(3)])
-    else:
-        out = np.column_stack([np.interp(t, tp, poses.position[:, k]) for k in range(3)])
+    rate_hz = (len(tp) - 1) / max(tp[-1] - tp[0], 1e-9)
+    lam = spline_penalty(bandwidth_s, rate_hz)
+    out = np.column_stack([make_smoothing_spline(tp, poses.position[:, k], lam=lam)(t) for k in range(3)])
     out[(t < tp[0]) | (t > tp[-1])] = np.nan
     return out

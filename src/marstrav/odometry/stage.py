@@ -14,7 +14,7 @@ training routes; the reported drift (all routes) is what the labels inherit.
 
 from __future__ import annotations
 
-import json
+import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -22,24 +22,14 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from marstrav.errors import InputError
 from marstrav.io.bags import Topics
 from marstrav.io.files import atomic_dir, write_json
+from marstrav.io.manifest import ok_segments
+from marstrav.layout import Layout
+from marstrav.odometry.config import SOURCES
 
 log = logging.getLogger(__name__)
-SOURCES = ("kiss_icp", "ground_truth")
 KISS_ICP_TOPIC = "/odometry/kiss_icp"  # nav_msgs/Odometry in the stage's KISS-ICP bags
-
-
-def ok_segments(bags_dir: Path) -> list[dict]:
-    """The manifest's segments that have a bag."""
-    manifest_path = bags_dir / "manifest.json"
-    if not manifest_path.is_file():
-        raise InputError(manifest_path, "missing: run the simulate stage first")
-    segments = [s for s in json.loads(manifest_path.read_text())["segments"] if s["status"] == "ok"]
-    if not segments:
-        raise InputError(manifest_path, "no segment was recorded successfully")
-    return segments
 
 
 def _odometry_one(bag: str, topics: dict, odometry: dict, out: dict) -> dict:
@@ -75,29 +65,29 @@ def run_odometry_stage(cfg: DictConfig) -> dict:
     odometry = OmegaConf.to_container(cfg.odometry, resolve=True)
     report: dict = {"source_for_labels": cfg.odometry.source, "terrains": {}}
     started = time.perf_counter()
-    segments_of = {terrain: ok_segments(Path(cfg.paths.bags) / terrain) for terrain in cfg.terrains}
+    layout = Layout.from_cfg(cfg.paths)
+    segments_of = {terrain: ok_segments(layout.manifest(terrain)) for terrain in cfg.terrains}
     longest_of = {}
-    with atomic_dir(cfg.paths.odometry) as staging:
+    with atomic_dir(layout.odometry) as staging:
+        staged = dataclasses.replace(layout, odometry=Path(staging))
         for terrain, segments in segments_of.items():
-            bags_dir = Path(cfg.paths.bags) / terrain
             jobs = []
             for seg in segments:
-                out = {src: str(staging / terrain / src / f"{seg['route_id']}.tum") for src in SOURCES}
-                out["kiss_icp_bag"] = str(staging / terrain / "kiss_icp" / seg["route_id"])
-                jobs.append(delayed(_odometry_one)(str(bags_dir / seg["bag"]), topics, odometry, out))
+                out = {src: str(staged.odometry_poses(terrain, src, seg.route_id)) for src in SOURCES}
+                out["kiss_icp_bag"] = str(staged.kiss_icp_bag(terrain, seg.route_id))
+                jobs.append(delayed(_odometry_one)(str(layout.bag(terrain, seg.bag)), topics, odometry, out))
             results = list(tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs),
                                 total=len(jobs), desc=f"odometry {terrain}", unit="bag"))
-            per_bag = {seg["route_id"]: res for seg, res in zip(segments, results)}
+            per_bag = {seg.route_id: res for seg, res in zip(segments, results)}
             report["terrains"][terrain] = {"bags": per_bag, "summary": _summary(per_bag)}
-            longest_of[terrain] = max(segments, key=lambda s: s["length_m"])["route_id"]
+            longest_of[terrain] = max(segments, key=lambda s: s.length_m).route_id
     for terrain, longest in longest_of.items():
-        out_dir = Path(cfg.paths.odometry) / terrain
-        plot_trajectory_xy(Path(cfg.paths.figures) / f"odometry_{terrain}.png",
-                           read_tum(out_dir / "kiss_icp" / f"{longest}.tum", "odom", "base_link"),
-                           read_tum(out_dir / "ground_truth" / f"{longest}.tum", "map", "base_link"),
+        plot_trajectory_xy(layout.figure(f"odometry_{terrain}"),
+                           read_tum(layout.odometry_poses(terrain, "kiss_icp", longest), "odom", "base_link"),
+                           read_tum(layout.odometry_poses(terrain, "ground_truth", longest), "map", "base_link"),
                            f"{terrain} {longest}: KISS-ICP vs ground truth")
-    write_json(Path(cfg.paths.reports) / "odometry.json", report)
-    write_json(Path(cfg.paths.reports) / "metrics" / "odometry.json",
+    write_json(layout.report("odometry"), report)
+    write_json(layout.metrics("odometry"),
                {"duration_s": round(time.perf_counter() - started, 2),
                 **{t: v["summary"] for t, v in report["terrains"].items()}})
     return report

@@ -7,7 +7,10 @@ frame into ``frame_id``. Here it becomes (n, 4, 4) matrices and back.
 Interpolation policy: stamps outside [first, last] of the series are an error (no
 extrapolation, no clamping); use ``covered_mask`` to select the stamps a series
 covers. Positions are interpolated linearly, rotations by spherical linear
-interpolation (scipy ``Slerp``), both on the same time fraction.
+interpolation (scipy ``Slerp``), both on the same time fraction. `linear_positions_at`
+and `orientations_at` are the two halves, for callers that need one (the labels: a
+position per IMU sample, NaN outside the span; gravity from the orientation);
+`marstrav.odometry.smoothing.positions_at` is the smoothed alternative to the first.
 
 TUM format: one pose per line, ``timestamp tx ty tz qx qy qz qw`` (seconds, metres,
 unit quaternion), ``#`` comments allowed. Stamps are written as ``sec.nanosec`` and
@@ -77,6 +80,34 @@ def path_length_m(positions: np.ndarray) -> np.ndarray:
 # ---- interpolation -------------------------------------------------------------------
 
 
+def seconds_since(stamps_ns, origin_ns: int) -> np.ndarray:
+    """Seconds from origin_ns: subtracted in integers first (absolute ns lose precision as float64)."""
+    return (np.asarray(stamps_ns, dtype=np.int64) - np.int64(origin_ns)).astype(np.float64) / NS_PER_S
+
+
+def linear_positions_at(poses: PoseSeries, stamps_ns) -> np.ndarray:
+    """Positions (n, 3) at stamps_ns, linear between poses; NaN outside the series' span.
+    Poses must be in strictly increasing time."""
+    t = seconds_since(stamps_ns, poses.stamp_ns[0])
+    knots = seconds_since(poses.stamp_ns, poses.stamp_ns[0])
+    out = np.column_stack([np.interp(t, knots, poses.position[:, k]) for k in range(3)])
+    out[(t < knots[0]) | (t > knots[-1])] = np.nan
+    return out
+
+
+def _rotations_at(poses: PoseSeries, stamps_ns) -> Rotation:
+    knots = seconds_since(poses.stamp_ns, poses.stamp_ns[0])
+    rotations = Rotation.from_quat(poses.quaternion_xyzw)
+    if len(knots) == 1:
+        return rotations[np.zeros(len(np.atleast_1d(stamps_ns)), dtype=int)]
+    return Slerp(knots, rotations)(seconds_since(stamps_ns, poses.stamp_ns[0]))
+
+
+def orientations_at(poses: PoseSeries, stamps_ns) -> np.ndarray:
+    """Quaternions xyzw (n, 4) at stamps_ns by Slerp; the stamps must lie in the series' span."""
+    return _rotations_at(poses, stamps_ns).as_quat()
+
+
 def covered_mask(poses: PoseSeries, stamp_ns: np.ndarray) -> np.ndarray:
     """True where a stamp lies inside [first, last] of the series (interpolable)."""
     stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
@@ -107,15 +138,12 @@ def interpolate_poses(poses: PoseSeries, stamp_ns: np.ndarray) -> PoseSeries:
             position=poses.position[repeat],
             quaternion_xyzw=poses.quaternion_xyzw[repeat],
         )
-    # seconds after the first pose: exact ns differences, small floats for Slerp
-    knots_s = (poses.stamp_ns - poses.stamp_ns[0]) / NS_PER_S
-    query_s = (stamp_ns - poses.stamp_ns[0]) / NS_PER_S
-    rotations = Slerp(knots_s, Rotation.from_quat(poses.quaternion_xyzw))(query_s)
-    position = np.stack(
-        [np.interp(query_s, knots_s, poses.position[:, k]) for k in range(3)], axis=1
-    )
+    rotations = _rotations_at(poses, stamp_ns)
     return pose_series(
-        stamp_ns, _compose(rotations.as_matrix(), position), poses.frame_id, poses.child_frame_id
+        stamp_ns,
+        _compose(rotations.as_matrix(), linear_positions_at(poses, stamp_ns)),
+        poses.frame_id,
+        poses.child_frame_id,
     )
 
 

@@ -24,11 +24,10 @@ import numpy as np
 
 from marstrav.errors import InputError
 from marstrav.io.files import write_json
+from marstrav.io.manifest import SPLITS
 from marstrav.sim.hazards import (GroundLookup, HazardConfig, HazardMap, RegionConfig, hazard_map,
                                   region_boxes_m, region_ground, unit_cell_counts)
 from marstrav.terrain.product import TERRAIN_UNITS, TerrainProduct
-
-SPLITS = ("train", "val", "test")
 
 
 @dataclass

@@ -27,21 +27,25 @@ from omegaconf import DictConfig, OmegaConf
 
 from marstrav.errors import InputError
 from marstrav.io.files import write_json
+from marstrav.io.manifest import Manifest, manifest_from_dict, read_manifest, write_manifest
+from marstrav.layout import Layout
+from marstrav.selection import selected_terrain_names
 
 log = logging.getLogger(__name__)
 _WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES)
 
 
-def plan_for_terrain(cfg: DictConfig, terrain_dir: Path, out_dir: Path):
+def plan_for_terrain(cfg: DictConfig, name: str):
     """The route plan of one terrain, written to routes.json (same bytes each time)."""
     from marstrav.sim.routes import RoutePlan, plan_routes, save_route_figure
     from marstrav.terrain.dtm import read_terrain
 
-    product = read_terrain(terrain_dir)
+    layout = Layout.from_cfg(cfg.paths)
+    product = read_terrain(layout.terrain_dir(name))
     plan = plan_routes(product, cfg.routes, seed=int(cfg.seed))
-    plan.to_json(out_dir / "routes.json")
-    save_route_figure(product, plan, Path(cfg.paths.figures) / f"routes_{product.name}.png")
-    return RoutePlan.from_json(out_dir / "routes.json")
+    plan.to_json(layout.routes_plan(name))
+    save_route_figure(product, plan, layout.figure(f"routes_{product.name}"))
+    return RoutePlan.from_json(layout.routes_plan(name))
 
 
 def shard_routes(routes: list, index: int, count: int) -> list:
@@ -126,13 +130,13 @@ def remove_partial_bags(out_dir: Path, routes: list) -> int:
     return len(partial)
 
 
-def _pending(routes: list, out_dir: Path) -> list:
+def _pending(routes: list, layout: Layout, terrain: str) -> list:
     """Routes without a result; a bag without its result (crash between the two) is redone."""
     todo = []
     for route in routes:
-        if (out_dir / "results" / f"{route.route_id}.json").is_file():
+        if layout.segment_result(terrain, route.route_id).is_file():
             continue
-        shutil.rmtree(out_dir / route.route_id, ignore_errors=True)
+        shutil.rmtree(layout.bag(terrain, route.route_id), ignore_errors=True)
         todo.append(route)
     return todo
 
@@ -142,12 +146,12 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    terrain_dir = Path(cfg.paths.terrain) / name
-    out_dir = Path(cfg.paths.bags) / name
+    layout = Layout.from_cfg(cfg.paths)
+    terrain_dir, out_dir = layout.terrain_dir(name), layout.bags_dir(name)
     check_sim_configs(cfg)
-    plan = plan_for_terrain(cfg, terrain_dir, out_dir)
+    plan = plan_for_terrain(cfg, name)
     mine = shard_routes(plan.routes, int(cfg.collect.shard.index), int(cfg.collect.shard.count))
-    todo = _pending(mine, out_dir)
+    todo = _pending(mine, layout, name)
     remove_partial_bags(out_dir, todo)
     log.info("terrain %s: %d segments planned, %d in this shard, %d to drive", name, len(plan.routes), len(mine),
              len(todo))
@@ -156,14 +160,14 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
     collect = _recording_options(container["collect"])
     topics = {k: v for k, v in container["topics"].items() if not k.startswith("_")}
     jobs = (delayed(_drive_one)(str(terrain_dir), configs, collect, topics, _route_dict(r), int(cfg.seed),
-                                str(out_dir / r.route_id)) for r in todo)
+                                str(layout.bag(name, r.route_id))) for r in todo)
     wall_s = sim_s = 0.0
     try:
         for result in tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator_unordered")(jobs),
                            total=len(todo), desc=f"simulate {name}", unit="segment"):
             wall_s += result.pop("wall_time_s")
             sim_s += result["sim_time_s"]
-            write_json(out_dir / "results" / f"{result['route_id']}.json", result)
+            write_json(layout.segment_result(name, result["route_id"]), result)
             if result["status"] != "ok":
                 log.warning("segment %s failed: %s", result["route_id"], result["reason"])
     except BaseException as err:
@@ -172,10 +176,10 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
         if isinstance(err, OSError) and err.errno in _WRITE_ERRNOS:  # disk full, read-only, ...
             raise InputError(err.filename or out_dir, f"cannot write the bags: {os.strerror(err.errno)}") from None
         raise
-    manifest = write_manifest_if_complete(plan, out_dir, name)
+    manifest = write_manifest_if_complete(plan, layout, name)
     return {"segments_planned": len(plan.routes), "segments_driven": len(todo),
-            "segments_ok": sum(e["status"] == "ok" for e in manifest["segments"]) if manifest else None,
-            "segments_failed": sum(e["status"] != "ok" for e in manifest["segments"]) if manifest else None,
+            "segments_ok": len(manifest.ok_segments()) if manifest else None,
+            "segments_failed": len(manifest.segments) - len(manifest.ok_segments()) if manifest else None,
             "sim_time_driven_s": round(sim_s, 2), "wall_time_s_per_process": round(wall_s, 2),
             "real_time_factor_per_process": round(sim_s / wall_s, 2) if wall_s else None}
 
@@ -186,11 +190,11 @@ def _route_dict(route) -> dict:
     return out
 
 
-def write_manifest_if_complete(plan, out_dir: Path, terrain: str) -> dict | None:
+def write_manifest_if_complete(plan, layout: Layout, terrain: str) -> Manifest | None:
     """manifest.json once every planned segment has a result (the last shard writes it)."""
     entries = []
     for route in sorted(plan.routes, key=lambda r: r.route_id):
-        result_path = out_dir / "results" / f"{route.route_id}.json"
+        result_path = layout.segment_result(terrain, route.route_id)
         if not result_path.is_file():
             log.info("manifest for %s waits for the other shards (%s missing)", terrain, route.route_id)
             return None
@@ -200,18 +204,11 @@ def write_manifest_if_complete(plan, out_dir: Path, terrain: str) -> dict | None
                         "unit_coverage": route.unit_coverage,
                         "bag": route.route_id if result["status"] == "ok" else None, **result})
     summary = plan.to_dict()
-    manifest = {"terrain": terrain, "unit_coverage": summary["unit_coverage"],
-                "unit_share_drivable": summary["unit_share_drivable"], "segments": entries}
-    write_json(out_dir / "manifest.json", manifest)
+    path = layout.manifest(terrain)
+    manifest = manifest_from_dict({"terrain": terrain, "unit_coverage": summary["unit_coverage"],
+                                   "unit_share_drivable": summary["unit_share_drivable"], "segments": entries}, path)
+    write_manifest(path, manifest)
     return manifest
-
-
-def selected_terrain_names(cfg: DictConfig) -> list[str]:
-    if cfg.get("only") is not None:
-        if cfg.only not in cfg.terrains:
-            raise InputError(None, f"only={cfg.only}: no such terrain (have {', '.join(cfg.terrains)})")
-        return [cfg.only]
-    return list(cfg.terrains)
 
 
 def run_simulate_stage(cfg: DictConfig) -> dict[str, dict]:
@@ -224,7 +221,7 @@ def run_simulate_stage(cfg: DictConfig) -> dict[str, dict]:
         metrics = collect_terrain(cfg, name)
         _draw_a_segment(cfg, name)
         metrics["duration_s"] = round(time.perf_counter() - started, 2)
-        write_json(Path(cfg.paths.reports) / "metrics" / f"simulate_{name}.json", metrics)
+        write_json(Layout.from_cfg(cfg.paths).metrics(f"simulate_{name}"), metrics)
         results[name] = metrics
     return results
 
@@ -235,10 +232,10 @@ def _draw_a_segment(cfg: DictConfig, name: str) -> None:
 
     from marstrav.reporting.sim_figure import save_sensor_figure
 
-    manifest_path = Path(cfg.paths.bags) / name / "manifest.json"
-    if not manifest_path.is_file():
+    layout = Layout.from_cfg(cfg.paths)
+    if not layout.manifest(name).is_file():
         return
-    ok = [e for e in json.loads(manifest_path.read_text())["segments"] if e["status"] == "ok"]
+    ok = read_manifest(layout.manifest(name)).ok_segments()
     if ok:
-        save_sensor_figure(Path(cfg.paths.bags) / name / ok[0]["bag"], instantiate(cfg.topics),
-                           Path(cfg.paths.figures) / f"sim_{name}.png", f"{name}: segment {ok[0]['route_id']}")
+        save_sensor_figure(layout.bag(name, ok[0].bag), instantiate(cfg.topics),
+                           layout.figure(f"sim_{name}"), f"{name}: segment {ok[0].route_id}")
