@@ -35,6 +35,7 @@ def test_the_default_roots_give_the_paths_the_stages_have_always_written(default
         layout.encoder_description: "data/encoders/encoder.json",
         layout.best_checkpoint("no_color"): "data/models/no_color/checkpoints/best.ckpt",
         layout.run_state("full"): "data/models/full/checkpoints/run.json",
+        layout.last_checkpoint("full"): "data/models/full/checkpoints/last.ckpt",
         layout.curves("full"): "data/models/full/curves.json",
         layout.curves("full", "csv"): "data/models/full/curves.csv",
         layout.curves_plot("full"): "reports/metrics/curves_full.csv",

@@ -25,9 +25,13 @@ import subprocess
 import sys
 from pathlib import Path
 
+import yaml
+
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 
 ROOT = Path(__file__).resolve().parents[2]
+LAYOUT = Layout.from_cfg(yaml.safe_load((ROOT / "params.yaml").read_text())["paths"])  # relative to a checkout
 HYDRA = ["-cd", ".", "-cn", "params", "hydra.run.dir=.", "hydra.output_subdir=null", "hydra/job_logging=stdout"]
 LINKED = ("terrain", "bags", "odometry", "labels", "dataset", "cache", "encoders")
 VARIANTS = ("full", "no_color", "no_image_encoder")
@@ -35,18 +39,18 @@ VARIANTS = ("full", "no_color", "no_image_encoder")
 
 def workspace(seed: int, variant: str) -> Path:
     """data/seed_sweep/seed<N>: params.yaml, linked data, the other variants' models."""
-    home = ROOT / "data" / "seed_sweep" / f"seed{seed}"
+    home = ROOT / LAYOUT.data / "seed_sweep" / f"seed{seed}"
     if home.exists():
         shutil.rmtree(home)
-    (home / "data" / "models").mkdir(parents=True)
-    (home / "reports" / "figures").mkdir(parents=True)
+    (home / LAYOUT.models).mkdir(parents=True)
+    (home / LAYOUT.figures).mkdir(parents=True)
     shutil.copy(ROOT / "params.yaml", home / "params.yaml")
     for name in LINKED:
-        (home / "data" / name).symlink_to(ROOT / "data" / name)
+        (home / getattr(LAYOUT, name)).symlink_to(ROOT / getattr(LAYOUT, name))
     for other in VARIANTS:
         if other != variant:
-            (home / "data" / "models" / other).symlink_to(ROOT / "data" / "models" / other)
-    shutil.copytree(ROOT / "reports" / "metrics", home / "reports" / "metrics")
+            (home / LAYOUT.model_dir(other)).symlink_to(ROOT / LAYOUT.model_dir(other))
+    shutil.copytree(ROOT / LAYOUT.metrics_dir, home / LAYOUT.metrics_dir)
     return home
 
 
@@ -56,9 +60,9 @@ def stage(home: Path, script: str, *overrides: str) -> None:
                    check=True)
 
 
-def summary(reports: Path, variant: str) -> dict:
-    rows = json.loads((reports / "metrics" / "ablation.json").read_text())["rows"]
-    train = json.loads((reports / "metrics" / f"train_{variant}.json").read_text())
+def summary(home: Path, variant: str) -> dict:
+    rows = json.loads((home / LAYOUT.metrics("ablation")).read_text())["rows"]
+    train = json.loads((home / LAYOUT.metrics(f"train_{variant}")).read_text())
     mae = rows[variant]["mae"]
     return {"mae": mae, "to_constant": mae / rows["constant"]["mae"],
             "best_val_mae": train["best_val_mae"], "best_step": train["best_step"],
@@ -72,19 +76,17 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", required=True)
     parser.add_argument("--variant", default="full", choices=VARIANTS)
     args = parser.parse_args()
-    if not (ROOT / "reports" / "metrics" / "ablation.json").is_file():
-        sys.exit(f"{ROOT / 'reports/metrics/ablation.json'}: no finished run here; run `make repro` first")
-    import yaml
-
+    if not (ROOT / LAYOUT.metrics("ablation")).is_file():
+        sys.exit(f"{ROOT / LAYOUT.metrics('ablation')}: no finished run here; run `make repro` first")
     own_seed = yaml.safe_load((ROOT / "params.yaml").read_text())["train"]["seed"]
-    results = {str(own_seed): summary(ROOT / "reports", args.variant)}
+    results = {str(own_seed): summary(ROOT, args.variant)}
     for seed in args.seeds:
         home = workspace(seed, args.variant)
         stage(home, "train.py", f"variant={args.variant}", f"train.seed={seed}", f"datamodule.seed={seed}")
         stage(home, "evaluate.py")
-        results[str(seed)] = summary(home / "reports", args.variant)
+        results[str(seed)] = summary(home, args.variant)
         print(seed, json.dumps(results[str(seed)]), flush=True)
-    out = ROOT / "reports" / "benchmarks" / f"train_seeds_{args.variant}.json"
+    out = ROOT / LAYOUT.benchmark(f"train_seeds_{args.variant}.json")
     write_json(out, {"variant": args.variant, "seeds": results})
     print(out)
 

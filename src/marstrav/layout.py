@@ -158,6 +158,10 @@ class Layout:
         """data/models/<variant>/checkpoints/best.ckpt: what evaluation loads."""
         return self.checkpoints_dir(variant) / "best.ckpt"
 
+    def last_checkpoint(self, variant: str) -> Path:
+        """data/models/<variant>/checkpoints/last.ckpt: where an interrupted run resumes."""
+        return self.checkpoints_dir(variant) / "last.ckpt"
+
     def run_state(self, variant: str) -> Path:
         """data/models/<variant>/checkpoints/run.json: fingerprint, MLflow run id, duration."""
         return self.checkpoints_dir(variant) / "run.json"
