@@ -15,6 +15,8 @@ stages:
         - src/marstrav/errors.py
         - src/marstrav/figures.py
         - src/marstrav/io
+        - src/marstrav/layout.py
+        - src/marstrav/selection.py
         - src/marstrav/terrain
         - src/marstrav/tracking.py
       params:
@@ -39,6 +41,8 @@ stages:
       - src/marstrav/errors.py
       - src/marstrav/figures.py
       - src/marstrav/io
+      - src/marstrav/layout.py
+      - src/marstrav/selection.py
       - src/marstrav/terrain
       - ${paths.terrain}
     params:
@@ -59,6 +63,8 @@ stages:
         - src/marstrav/errors.py
         - src/marstrav/figures.py
         - src/marstrav/io
+        - src/marstrav/layout.py
+        - src/marstrav/selection.py
         - src/marstrav/sim
         - src/marstrav/terrain
         - src/marstrav/tracking.py
@@ -90,6 +96,7 @@ stages:
       - src/marstrav/errors.py
       - src/marstrav/figures.py
       - src/marstrav/io
+      - src/marstrav/layout.py
       - src/marstrav/odometry
       - src/marstrav/tracking.py
       - ${paths.bags}
@@ -114,6 +121,7 @@ stages:
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
       - src/marstrav/odometry
       - src/marstrav/tracking.py
       - ${paths.bags}
@@ -142,7 +150,9 @@ stages:
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
       - src/marstrav/odometry
+      - src/marstrav/selection.py
       - src/marstrav/tracking.py
       - ${paths.bags}
       - ${paths.odometry}
@@ -172,6 +182,7 @@ stages:
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
       - src/marstrav/odometry
       - src/marstrav/sim
       - src/marstrav/terrain
@@ -207,6 +218,7 @@ stages:
       - src/marstrav/config.py
       - src/marstrav/errors.py
       - src/marstrav/io
+      - src/marstrav/layout.py
       - src/marstrav/models
       - src/marstrav/tracking.py
     params:
@@ -265,6 +277,7 @@ stages:
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
       - src/marstrav/models
       - src/marstrav/terrain
       - src/marstrav/tracking.py

@@ -34,6 +34,7 @@ from torch.nn import functional as F
 from marstrav.config import compose
 from marstrav.data.datamodule import CostmapDataModule
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 from marstrav.models.pillars import Pillars
 from marstrav.models.variants import variant_config
 from marstrav.testing.dataset import make_synthetic_dataset
@@ -215,7 +216,7 @@ def main() -> None:
             print(name, entry, flush=True)
         report["image_encoders"] = bench_encoders(args.runs, tmp / "encoders")
     report["machine"]["load_average_1m_end"] = os.getloadavg()[0]
-    out = ROOT / training_config([]).paths.benchmarks / "train.json"
+    out = ROOT / Layout.from_cfg(training_config([]).paths).benchmark("train.json")
     write_json(out, report)
     print(f"wrote {out}")
 

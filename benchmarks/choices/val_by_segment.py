@@ -26,6 +26,7 @@ from marstrav.models.checkpoint import load_network_weights
 from marstrav.training.module import CostmapModule
 from marstrav.data.shards import ShardedDataset
 from marstrav.io.files import write_json
+from marstrav.layout import Layout
 
 
 def label_means(dataset_dir: Path) -> dict:
@@ -77,7 +78,7 @@ def main() -> None:
     args = parser.parse_args()
     cfg = OmegaConf.load(args.config)
     cfg.variant = args.variant
-    checkpoint = args.checkpoint or stage.run_paths(cfg).checkpoints / "best.ckpt"
+    checkpoint = args.checkpoint or Layout.from_cfg(cfg.paths).best_checkpoint(args.variant)
     result = {"variant": args.variant, "checkpoint": str(checkpoint), **errors_by_segment(cfg, checkpoint),
               "label_means": label_means(Path(cfg.paths.dataset))}
     print(f"validation, {args.variant} ({checkpoint}); constant = training mean {result['constant']:.4f}")
