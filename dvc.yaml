@@ -240,6 +240,7 @@ stages:
         - src/marstrav/figures.py
         - src/marstrav/io
         - src/marstrav/labels
+        - src/marstrav/layout.py
         - src/marstrav/models
         - src/marstrav/tracking.py
         - src/marstrav/training
@@ -274,7 +275,6 @@ stages:
       - src/marstrav/data
       - src/marstrav/errors.py
       - src/marstrav/evaluation
-      - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/layout.py
@@ -305,12 +305,16 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/data
       - src/marstrav/errors.py
       - src/marstrav/evaluation
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
+      - src/marstrav/layout.py
+      - src/marstrav/models
       - src/marstrav/reporting
+      - src/marstrav/training
       # every stage's metrics (ablation.json, evaluate.json and the rest) for the
       # table and reports/summary.json
       - ${paths.reports}/metrics

@@ -387,9 +387,6 @@ train:
   checkpoint_every_n_steps: 50
   weight_averaging: null
   figure_frames: 4
-  models_dir: data/models
-  metrics_dir: reports/metrics
-  figures_dir: reports/figures
   augment:
     rotation_max_deg: 10.0
     translation_max_m: 0.5

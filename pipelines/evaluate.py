@@ -13,7 +13,7 @@ from marstrav.config import stage_main  # noqa: E402
 from marstrav.evaluation.stage import TRAINED_ROWS, run_evaluate_stage  # noqa: E402
 from marstrav.layout import Layout  # noqa: E402
 from marstrav.tracking import stage_run  # noqa: E402
-from marstrav.training.stage import read_run_state  # noqa: E402
+from marstrav.training.run_state import read_run_state  # noqa: E402
 
 
 def _model_runs(cfg: DictConfig) -> dict[str, str]:
@@ -21,7 +21,7 @@ def _model_runs(cfg: DictConfig) -> dict[str, str]:
     evaluation links to them; a variant without run.json gets no tag."""
     runs = {}
     for variant in TRAINED_ROWS:
-        run_id = read_run_state(cfg, variant).get("mlflow_run_id")
+        run_id = read_run_state(Layout.from_cfg(cfg.paths).run_state(variant)).get("mlflow_run_id")
         if run_id:
             runs[f"model_run.{variant}"] = run_id
     return runs

@@ -6,8 +6,9 @@
     python pipelines/train.py -m variant=full,no_color         # a Hydra sweep
     python pipelines/train.py trainer=ddp                      # every GPU of the node
 
-Resumes from <train.models_dir>/<variant>/checkpoints/last.ckpt when it was made by the
-same config and dataset. The metrics go to <train.metrics_dir>/train_<variant>.json; the
+Resumes from data/models/<variant>/checkpoints/last.ckpt when it was made by the
+same config and dataset (`marstrav.layout`; a `-m` sweep job writes under its own
+multirun/<date>/<job>/ folder instead). The metrics go to reports/metrics/train_<variant>.json; the
 MLflow run id and the stage's duration to checkpoints/run.json.
 """
 
@@ -19,7 +20,8 @@ from omegaconf import DictConfig
 
 from marstrav.config import stage_main
 from marstrav.io.files import write_json
-from marstrav.training.stage import RUN_STATE, read_run_state, run_paths, train
+from marstrav.training.run_state import read_run_state
+from marstrav.training.stage import run_paths, train
 
 log = logging.getLogger("marstrav")
 
@@ -33,7 +35,8 @@ def main(cfg: DictConfig) -> None:
     # The stage's duration is run-specific: in run.json (beside the MLflow run id), so the
     # metrics file repeats exactly.
     duration_s = round(time.perf_counter() - started, 2)
-    write_json(run_paths(cfg).checkpoints / RUN_STATE, {**read_run_state(cfg), "duration_s": duration_s})
+    state = run_paths(cfg).run_state
+    write_json(state, {**read_run_state(state), "duration_s": duration_s})
     log.info("train %s: best val/mae %s at step %s of %s", cfg.variant, metrics["best_val_mae"], metrics["best_step"],
              metrics["global_step"])
 

@@ -66,9 +66,7 @@ def test_the_config_keys_that_repeat_a_layout_path_agree_with_it(default_cfg):
     assert Path(default_cfg.dataset.out_dir) == layout.dataset
     assert Path(default_cfg.dataset.metrics_path) == layout.metrics("dataset")
     assert Path(default_cfg.datamodule.dataset_dir) == layout.dataset
-    assert Path(default_cfg.train.models_dir) == layout.models
-    assert Path(default_cfg.train.metrics_dir) == layout.metrics_dir
-    assert Path(default_cfg.train.figures_dir) == layout.figures
+    assert not {"models_dir", "metrics_dir", "figures_dir"} & set(default_cfg.train)  # training writes via the layout
 
 
 def test_the_layouts_stage_outputs_are_declared_in_dvc_yaml(default_cfg):
@@ -79,7 +77,8 @@ def test_the_layouts_stage_outputs_are_declared_in_dvc_yaml(default_cfg):
     declared = set()
     for body in yaml.safe_load(text)["stages"].values():
         keys = body.get("foreach", [None])
-        keys = list(default_cfg.terrains) if keys == "${terrains}" else keys
+        if isinstance(keys, str):  # foreach over a config dict: its keys
+            keys = list(default_cfg[keys.strip("${}")])
         stage = body.get("do", body)
         for key in keys:
             for out in stage.get("outs", []) + stage.get("metrics", []) + stage.get("plots", []):
@@ -91,9 +90,9 @@ def test_the_layouts_stage_outputs_are_declared_in_dvc_yaml(default_cfg):
     named += [layout.metrics(s) for s in ("odometry", "labels", "dataset", "label_quality", "ablation", "evaluate")]
     named += [layout.report(s) for s in ("terrain", "odometry", "labels", "label_quality")]
     named += [layout.figure("label_quality"), layout.odometry, layout.labels, layout.dataset, layout.encoders]
-    named += [layout.model_dir(v) for v in ("full", "no_color", "no_image_encoder")]
-    named += [layout.curves_plot(v) for v in ("full", "no_color", "no_image_encoder")]
-    named += [layout.metrics(f"train_{v}") for v in ("full", "no_color", "no_image_encoder")]
+    named += [layout.model_dir(v) for v in default_cfg.variants]
+    named += [layout.curves_plot(v) for v in default_cfg.variants]
+    named += [layout.metrics(f"train_{v}") for v in default_cfg.variants]
     named += [layout.ablation_table("md"), layout.ablation_table("csv"), layout.report("summary"),
               layout.eval_predictions.parent, layout.terrain_dir(next(iter(default_cfg.terrains)))]
     assert sorted(str(p) for p in named if str(p) not in declared) == []

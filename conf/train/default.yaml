@@ -26,12 +26,9 @@ train:
   weight_averaging: null      # {decay, start_step}: validate, keep (best.ckpt) and evaluate an exponential
                               # moving average of the weights from start_step on; null: the trained weights
   figure_frames: 4            # validation frames in the predicted-vs-label figure
-  # Per variant, named in code (params.yaml is resolved, so ${variant} here would
-  # freeze one variant's paths): <models_dir>/<variant>/{checkpoints/,curves.csv,curves.json},
-  # <metrics_dir>/train_<variant>.json, <figures_dir>/train_costmaps_<variant>.png.
-  models_dir: ${paths.data}/models
-  metrics_dir: ${paths.reports}/metrics
-  figures_dir: ${paths.figures}
+  # Where it writes is `marstrav.layout` (conf/paths): data/models/<variant>/{checkpoints/,
+  # curves.csv,curves.json}, reports/metrics/train_<variant>.json, reports/figures/
+  # train_costmaps_<variant>.png; a `-m` sweep job writes them under its own job folder.
   augment:                    # train split only; seeded per (seed, epoch, frame)
     rotation_max_deg: 10.0    # yaw about base_link z, points and label together
     translation_max_m: 0.5    # x and y shifts

@@ -88,3 +88,15 @@ def _floor_index(values, origin_m: float, cell_size_m: float):
     values = np.asarray(values)
     dtype = values.dtype.type if np.issubdtype(values.dtype, np.floating) else np.float64
     return np.floor((values - dtype(origin_m)) / dtype(cell_size_m)).astype(np.int64)
+
+
+PLANE_FIELDS = ("x_min_m", "x_max_m", "y_min_m", "y_max_m", "cell_size_m")  # what a dataset's index.json stores
+
+
+def grid_mismatch(network: BevGrid, dataset: Mapping[str, float]) -> str | None:
+    """None when the network's grid has the x-y extent and cell size of a dataset's
+    (`bev_grid` of its index.json), else which fields differ: a network of another grid
+    would read the dataset's label cells misaligned."""
+    differ = [f"{k} {getattr(network, k)} vs {dataset[k]}" for k in PLANE_FIELDS
+              if abs(float(getattr(network, k)) - float(dataset[k])) > 1e-9]
+    return None if not differ else "the network's BEV grid (model.grid) is not the dataset's: " + ", ".join(differ)

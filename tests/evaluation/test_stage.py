@@ -11,13 +11,14 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
+from marstrav.layout import Layout
 from marstrav.models.variants import variant_config
 from marstrav.config import REPO_ROOT, compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.errors import InputError
-from marstrav.evaluation.stage import (TEST_TIME_ROWS, TRAINED_ROWS, _stage_durations, predict_rows,
+from marstrav.evaluation.stage import (TEST_TIME_ROWS, TRAINED_ROWS, predict_rows,
                                        run_evaluate_stage)
 from marstrav.io.files import write_json
 from marstrav.labels.bev import observed_cells
@@ -106,7 +107,7 @@ def evaluate_script():
     return module
 
 
-# What the train stage leaves in <models_dir>/<variant>/checkpoints/run.json: training/stage.py
+# What the train stage leaves in data/models/<variant>/checkpoints/run.json: training/stage.py
 # writes the recipe fingerprint and the MLflow run id, pipelines/train.py adds the duration.
 RUN_STATES = {"full": {"fingerprint": "f" * 64, "mlflow_run_id": "run-of-full", "duration_s": 12.5},
               "no_color": {"fingerprint": "c" * 64, "mlflow_run_id": "run-of-no-color", "duration_s": 20.25},
@@ -154,15 +155,18 @@ def test_same_config_and_seed_give_the_same_ablation_json(evaluated_twice):
     assert sorted(stored["rows_observed_cells"]) == sorted(stored["rows"])
 
 
-def test_stage_durations_include_training_from_run_json(evaluated_twice):
-    _, ((results, _, evaluate), (_, _, evaluate_by_script)), _ = evaluated_twice
-    # dataset.json's 30.0 and run.json's 12.5, 20.25 and 7.0: 69.75 s in all
-    expected = {"dataset": 30.0, "train_full": 12.5, "train_no_color": 20.25, "train_no_image_encoder": 7.0}
-    for durations in (results.stage_durations_s, evaluate["stage_durations_s"],
-                      evaluate_by_script["stage_durations_s"]):
-        assert durations == expected
-        assert sum(durations.values()) == 69.75
-    assert evaluate["duration_s"] > 0
+def test_the_report_gathers_stage_durations_from_metrics_and_run_json(evaluated_twice):
+    from marstrav.reporting.report import stage_durations
+
+    root, ((results, _, evaluate), _), _ = evaluated_twice
+    # evaluate reads no other stage's files: the report stage gathers the durations
+    assert results.stage_durations_s == {} and "stage_durations_s" not in evaluate
+    durations = stage_durations(Layout.from_cfg(tiny_config(root).paths), TRAINED_ROWS)
+    # dataset.json's 30.0, run.json's 12.5, 20.25 and 7.0, and evaluate.json's own
+    assert {k: v for k, v in durations.items() if k != "evaluate"} == {
+        "dataset": 30.0, "train_full": 12.5, "train_no_color": 20.25, "train_no_image_encoder": 7.0}
+    stored = json.loads((root / "reports" / "metrics" / "evaluate.json").read_text())  # the second run's
+    assert durations["evaluate"] == stored["duration_s"] > 0
 
 
 def test_evaluate_run_is_tagged_with_the_training_runs(evaluated_twice):
@@ -179,7 +183,9 @@ def test_a_variant_without_run_json_gets_no_tag_and_no_duration(tmp_path):
     folder.mkdir(parents=True)
     write_json(folder / "run.json", {"fingerprint": "c" * 64, "mlflow_run_id": "r1"})  # training not finished
     assert evaluate_script()._model_runs(cfg) == {"model_run.no_color": "r1"}
-    assert _stage_durations(cfg) == {}
+    from marstrav.reporting.report import stage_durations
+
+    assert stage_durations(Layout.from_cfg(cfg.paths), TRAINED_ROWS) == {}
 
 
 @pytest.mark.parametrize("content, cause", [("{not json", "not valid JSON"),
@@ -191,7 +197,9 @@ def test_a_malformed_run_json_is_one_line_naming_the_file(tmp_path, tiny_test_sp
     path = tmp_path / "data" / "models" / "full" / "checkpoints" / "run.json"
     path.parent.mkdir(parents=True)
     path.write_text(content)
-    for read in (evaluate_script()._model_runs, run_evaluate_stage):  # before any work: no checkpoint here
+    from marstrav.reporting.report import stage_durations
+
+    for read in (evaluate_script()._model_runs, lambda c: stage_durations(Layout.from_cfg(c.paths), TRAINED_ROWS)):
         with pytest.raises(InputError) as caught:
             read(cfg)
         assert caught.value.source == str(path) and cause in caught.value.cause

@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from marstrav.config import REPO_ROOT
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums
 from marstrav.evaluation.results import ROW_LABELS, AblationResults, RowResult
 from marstrav.reporting.report import write_ablation_report
@@ -87,11 +88,9 @@ def test_row_result_of_the_full_model_has_a_zero_delta():
 def test_results_round_trip_through_json(tmp_path):
     original = results(pretrained=False)
     path = original.to_json(tmp_path / "ablation.json")
-    # Durations are run-specific: not in ablation.json, read back from the evaluate.json beside it.
+    # Durations are run-specific: not in ablation.json (the report stage adds them).
     assert "stage_durations_s" not in path.read_text() and "rows_observed_cells" in path.read_text()
     assert AblationResults.from_json(path) == dataclasses.replace(original, stage_durations_s={})
-    (tmp_path / "evaluate.json").write_text(json.dumps({"stage_durations_s": original.stage_durations_s}))
-    assert AblationResults.from_json(path) == original
     back = AblationResults.from_json(path)
     assert back.observed_rows["sparse_pointcloud"].n_cells == back.rows["sparse_pointcloud"].n_cells - 8 * 8
     with pytest.raises(ValueError, match="format_version 1, expected 2"):
@@ -113,7 +112,7 @@ def test_report_files_are_written_with_table_findings_and_notes(tmp_path):
     assert csv_table(results()) == csv_path.read_text()
 
 
-def test_write_report_adds_the_evaluate_duration_to_the_stage_sum(tmp_path):
+def test_write_report_sums_every_stage_duration_from_its_inputs(tmp_path):
     from omegaconf import OmegaConf
 
     from marstrav.reporting.report import write_report
@@ -121,14 +120,18 @@ def test_write_report_adds_the_evaluate_duration_to_the_stage_sum(tmp_path):
     metrics = tmp_path / "reports" / "metrics"
     metrics.mkdir(parents=True)
     results().to_json(metrics / "ablation.json")
-    # The evaluate stage stores the earlier stages' durations beside its own, not in ablation.json.
-    (metrics / "evaluate.json").write_text(json.dumps({"duration_s": 45.0, "groups": {},
-                                                       "stage_durations_s": {"simulate": 300.0, "train": 100.0}}))
-    cfg = OmegaConf.create({"paths": {"reports": str(tmp_path / "reports"), "figures": str(tmp_path / "figures")},
-                            "train": {"models_dir": str(tmp_path / "models")}, "eval": {"findings": {}}})
+    # Each stage's metrics file holds its own duration; training's is in its run.json.
+    (metrics / "evaluate.json").write_text(json.dumps({"duration_s": 45.0, "groups": {}}))
+    (metrics / "simulate_rocky.json").write_text(json.dumps({"duration_s": 300.0}))
+    run_json = tmp_path / "data" / "models" / "full" / "checkpoints" / "run.json"
+    run_json.parent.mkdir(parents=True)
+    run_json.write_text(json.dumps({"fingerprint": "f", "duration_s": 100.0}))
+    cfg = OmegaConf.create({"paths": {k: str(tmp_path / v) for k, v in OmegaConf.load(
+        REPO_ROOT / "conf" / "paths" / "default.yaml").items()}, "variants": {"full": {}, "no_color": {}},
+        "eval": {"findings": {}}})
     write_report(cfg)
     text = (tmp_path / "reports" / "ablation.md").read_text()
-    assert "simulate 300 s, train 100 s, evaluate 45 s; total 445 s." in text
+    assert "evaluate 45 s, simulate_rocky 300 s, train_full 100 s; total 445 s." in text
 
 
 def test_observed_cell_columns_in_the_table_and_the_csv():

@@ -95,3 +95,26 @@ def test_each_experiment_names_its_image_encoder(added):
         full, no_color, no_image_encoder = (variant_config(cfg, v) for v in cfg.variants)
         assert full.image_encoder == no_color.image_encoder == cfg.image_encoder
         assert no_image_encoder.image_encoder is None
+
+
+def test_a_multirun_job_writes_under_its_own_job_folder(added, tmp_path):
+    """`python pipelines/train.py -m ...`: each job's checkpoints, metrics and figure go to
+    <sweep dir>/<job>/, not data/models and reports/ (jobs would overwrite each other)."""
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    cfg = compose([*added, "variant=no_color"])
+    job = tmp_path / "multirun" / "2026-12-21_00-00-00" / "3"
+    with initialize_config_dir(str(CONF_DIR), version_base="1.3"):
+        with_hydra = hydra_compose(config_name="config", overrides=added, return_hydra_config=True)
+    with_hydra.hydra.mode, with_hydra.hydra.runtime.output_dir = RunMode.MULTIRUN, str(job)
+    HydraConfig.instance().set_config(with_hydra)  # as Hydra's launcher does in each job
+    try:
+        paths = run_paths(cfg)
+    finally:
+        HydraConfig.instance().cfg = None
+    assert paths.checkpoints == job / "models" / "no_color" / "checkpoints"
+    assert paths.run_state == job / "models" / "no_color" / "checkpoints" / "run.json"
+    assert paths.metrics_file == job / "metrics" / "train_no_color.json"
+    assert paths.figure_file == job / "figures" / "train_costmaps_no_color.png"
+    assert run_paths(cfg).checkpoints == Path("data/models/no_color/checkpoints")  # a single run: conf/paths

@@ -434,3 +434,23 @@ def test_the_curves_are_copied_beside_the_metrics_for_dvc_plots(reference):
     header, *rows = copied.read_text().splitlines()
     assert header.split(",")[:5] == ["step", "epoch", "train_loss", "val_loss", "val_mae"]
     assert [int(r.split(",")[0]) for r in rows] == [2, 4]  # the reference run's checks
+
+
+def test_a_network_grid_that_is_not_the_datasets_is_one_line_before_training(tmp_path, synthetic_dataset,
+                                                                              training_config):
+    # the synthetic dataset's grid is x, y in [-2, 2] m at 0.2 m; a 3 m x_max gives the network 25 rows, not 20
+    with pytest.raises(InputError) as caught:
+        train(training_config(tmp_path, synthetic_dataset, "bev.x_max_m=3.0"))
+    assert caught.value.source == str(synthetic_dataset / "index.json")
+    assert caught.value.cause.startswith("the network's BEV grid (model.grid) is not the dataset's: x_max_m 3.0 vs 2.0;")
+    assert not (tmp_path / "data" / "models").exists()  # nothing written
+
+
+def test_grid_mismatch_names_each_differing_field():
+    from marstrav.bev_grid import BevGrid, grid_mismatch
+
+    network = BevGrid(x_min_m=-2.0, x_max_m=10.0, y_min_m=-4.0, y_max_m=4.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2)
+    same = {"x_min_m": -2.0, "x_max_m": 10.0, "y_min_m": -4.0, "y_max_m": 4.0, "cell_size_m": 0.2}
+    assert grid_mismatch(network, same) is None  # z limits are the network's own: the index holds none
+    assert grid_mismatch(network, {**same, "cell_size_m": 0.1, "y_min_m": -5.0}) == (
+        "the network's BEV grid (model.grid) is not the dataset's: y_min_m -4.0 vs -5.0, cell_size_m 0.2 vs 0.1")

@@ -6,7 +6,7 @@ Two cell sets: the paper's metric over all labelled cells (`rows`), and the same
 the labelled cells that hold at least one LiDAR point of the clean frame
 (`observed_rows`, "observed cells"; the same cells for every row, so still paired).
 ablation.json holds no run-specific facts (durations, run ids), so the same config and
-seed give the same bytes; stage durations live in evaluate.json beside it.
+seed give the same bytes; the report stage adds the stage durations from each stage's files.
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums, bootstrap_in
 from marstrav.io.files import write_json
 
 FORMAT_VERSION = 2  # 2: observed-cell rows added, stage durations moved to evaluate.json
-RUN_FACTS_FILE = "evaluate.json"  # beside ablation.json: what varies from run to run
 REFERENCE_ROW = "full"
 # Row keys and the labels of the paper's table, in its order; then our baselines.
 PAPER_ROWS = {
@@ -113,8 +112,5 @@ class AblationResults:
 
     @classmethod
     def from_json(cls, path: str | Path) -> AblationResults:
-        """ablation.json, with the stage durations of the evaluate.json beside it (if any)."""
-        path = Path(path)
-        run_facts = path.with_name(RUN_FACTS_FILE)
-        durations = json.loads(run_facts.read_text()).get("stage_durations_s") if run_facts.is_file() else None
-        return cls.from_dict(json.loads(path.read_text()), durations)
+        """ablation.json; the stage durations are the report stage's (`reporting.report.stage_durations`)."""
+        return cls.from_dict(json.loads(Path(path).read_text()))

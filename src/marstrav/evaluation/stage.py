@@ -17,14 +17,12 @@ the observed ones (labelled cells holding a point of the clean frame).
     reports/metrics/ablation.json     AblationResults: rows, intervals, settings; no
                                       run-specific facts, so the same config and seed
                                       give the same bytes
-    reports/metrics/evaluate.json     per speed and per terrain; durations (this stage's
-                                      and the earlier stages')
+    reports/metrics/evaluate.json     per speed and per terrain; this stage's duration (the
+                                      report stage gathers every stage's)
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import logging
 import time
 from pathlib import Path
@@ -34,9 +32,10 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from marstrav.bev_grid import grid_mismatch
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.embedding_cache import load_embedding_cache, write_embedding_cache
-from marstrav.data.shards import ShardedDataset
+from marstrav.data.shards import INDEX_NAME, ShardedDataset
 from marstrav.errors import InputError
 from marstrav.evaluation.baselines import ConstantPredictor, GeometricCostmap, predict_batch
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
@@ -46,7 +45,6 @@ from marstrav.io.files import atomic_path, write_json
 from marstrav.layout import Layout
 from marstrav.models.checkpoint import load_network_weights
 from marstrav.models.variants import variant_config
-from marstrav.training.stage import read_run_state
 from marstrav.terrain.roughness import units_differ_in_appearance_only
 
 log = logging.getLogger(__name__)
@@ -134,22 +132,6 @@ def clean_embeddings(cfg: DictConfig, full, test: ShardedDataset) -> dict | None
     return load_embedding_cache(folder, test)
 
 
-def _stage_durations(cfg: DictConfig) -> dict[str, float]:
-    """The earlier stages' durations, by name: each stage's metrics file, but training's
-    (`train_<variant>`) come from the variant's checkpoints/run.json, where the train
-    stage keeps its run-specific facts."""
-    durations = {}
-    for path in Layout.from_cfg(cfg.paths).metrics_dir.glob("*.json"):
-        value = json.loads(path.read_text()).get("duration_s")
-        if isinstance(value, (int, float)) and path.stem not in ("ablation", "evaluate"):
-            durations[path.stem] = float(value)
-    for variant in TRAINED_ROWS:
-        value = read_run_state(cfg, variant).get("duration_s")
-        if value is not None:
-            durations[f"train_{variant}"] = float(value)
-    return dict(sorted(durations.items()))
-
-
 def set_torch_threads(threads: int | None) -> None:
     """eval.torch_threads: intra-op threads; null leaves torch's default (one per core)."""
     if threads is not None:
@@ -158,7 +140,6 @@ def set_torch_threads(threads: int | None) -> None:
 
 def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     started = time.perf_counter()
-    durations = _stage_durations(cfg)  # before the work: a bad run.json fails fast
     dataset_dir = Path(cfg.datamodule.dataset_dir)
     test = ShardedDataset(dataset_dir, split="test")
     if len(test) == 0:
@@ -166,6 +147,11 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     set_torch_threads(cfg.eval.torch_threads)
     torch.manual_seed(int(cfg.eval.seed))
     networks = {v: load_variant(cfg, v) for v in TRAINED_ROWS}
+    for variant, network in networks.items():
+        mismatch = grid_mismatch(network.grid, test.index["bev_grid"])
+        if mismatch:
+            raise InputError(dataset_dir / INDEX_NAME, f"{mismatch} (variant {variant}); rebuild the dataset "
+                                                         "or compose the bev it was trained with")
     baselines = fit_baselines(dataset_dir, test.grid, float(cfg.eval.baselines.geometric.plane_ridge_m2))
     corruption = Corruption.from_mapping(cfg.eval.corruptions)
     bootstrap = BootstrapConfig.from_mapping(cfg.eval.bootstrap)
@@ -207,8 +193,8 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     write_json(layout.metrics("evaluate"),
                {"duration_s": round(duration_s, 2), "ms_per_frame": round(1000 * duration_s / len(test), 1),
                 "torch_threads": torch.get_num_threads(), "test_frames": len(test),
-                "stage_durations_s": durations, "groups": groups})
-    return dataclasses.replace(results, stage_durations_s=durations)
+                "groups": groups})
+    return results
 
 
 def _row_results(by_unit: dict[str, ErrorAccumulator], rows, bootstrap: BootstrapConfig) -> dict[str, RowResult]:

@@ -12,8 +12,11 @@ from marstrav.errors import InputError
 from marstrav.evaluation.results import ROW_LABELS, AblationResults
 from marstrav.figures import pyplot, save_png
 from marstrav.io.files import atomic_path, write_json
+from marstrav.layout import Layout
+from marstrav.models.variants import variant_names
 from marstrav.reporting.findings import FindingsConfig, findings_paragraph
 from marstrav.reporting.tables import csv_table, markdown_table, report_notes
+from marstrav.training.run_state import read_run_state
 
 
 def markdown_report(results: AblationResults, findings_config=None) -> str:
@@ -49,13 +52,13 @@ def save_error_vs_speed(evaluate_metrics: dict, path: Path) -> Path:
     return save_png(fig, path, dpi=110)
 
 
-def save_training_curves(models_dir: Path, path: Path, variants=("full", "no_color", "no_image_encoder")) -> Path:
+def save_training_curves(layout: Layout, path: Path, variants) -> Path:
     """Train loss and validation MAE per validation check (each variant's curves.json, one row
     per check), against the optimiser step, one colour each."""
     plt = pyplot()
     fig, (ax_loss, ax_mae) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     for variant in variants:
-        source = models_dir / variant / "curves.json"
+        source = layout.curves(variant)
         if not source.is_file():
             continue
         curves = json.loads(source.read_text())
@@ -100,21 +103,37 @@ def run_summary(metrics_dir: Path, results: AblationResults) -> dict:
     return summary
 
 
+def stage_durations(layout: Layout, variants) -> dict[str, float]:
+    """Every stage's duration (s), by name, from the report stage's declared inputs: the
+    `duration_s` of each stage's reports/metrics/<name>.json and, for training, of each
+    variant's checkpoints/run.json (`train_<variant>`), where the train stage keeps its
+    run-specific facts so that its metrics file repeats exactly."""
+    durations = {}
+    for path in sorted(layout.metrics_dir.glob("*.json")):
+        metrics = json.loads(path.read_text())
+        value = metrics.get("duration_s") if isinstance(metrics, dict) else None
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            durations[path.stem] = float(value)
+    for variant in variants:
+        value = read_run_state(layout.run_state(variant)).get("duration_s")
+        if value is not None:
+            durations[f"train_{variant}"] = float(value)
+    return dict(sorted(durations.items()))
+
+
 def write_report(cfg: DictConfig) -> None:
-    reports = Path(cfg.paths.reports)
-    source = reports / "metrics" / "ablation.json"
+    layout = Layout.from_cfg(cfg.paths)
+    source = layout.metrics("ablation")
     if not source.is_file():
         raise InputError(source, "missing: run the evaluate stage first (dvc repro)")
-    results = AblationResults.from_json(source)
-    evaluate = reports / "metrics" / "evaluate.json"
+    variants = variant_names(cfg)
+    results = dataclasses.replace(AblationResults.from_json(source),
+                                  stage_durations_s=stage_durations(layout, variants))
+    evaluate = layout.metrics("evaluate")
     evaluate_metrics = json.loads(evaluate.read_text()) if evaluate.is_file() else {}
-    if isinstance(evaluate_metrics.get("duration_s"), (int, float)):
-        # ablation.json is written inside evaluate, before its duration is known
-        durations = {**results.stage_durations_s, "evaluate": float(evaluate_metrics["duration_s"])}
-        results = dataclasses.replace(results, stage_durations_s=durations)
-    write_ablation_report(results, reports / "ablation.md", reports / "ablation.csv",
+    write_ablation_report(results, layout.ablation_table("md"), layout.ablation_table("csv"),
                           FindingsConfig.from_mapping(cfg.eval.findings))
-    write_json(reports / "summary.json", run_summary(reports / "metrics", results))
+    write_json(layout.report("summary"), run_summary(layout.metrics_dir, results))
     if evaluate_metrics:
-        save_error_vs_speed(evaluate_metrics, Path(cfg.paths.figures) / "error_vs_speed.png")
-    save_training_curves(Path(cfg.train.models_dir), Path(cfg.paths.figures) / "training_curves.png")
+        save_error_vs_speed(evaluate_metrics, layout.figure("error_vs_speed"))
+    save_training_curves(layout, layout.figure("training_curves"), variants)

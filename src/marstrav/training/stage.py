@@ -13,6 +13,7 @@ in run.json beside the checkpoints, not in the metrics file.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import logging
@@ -31,10 +32,12 @@ from lightning.pytorch.loggers import MLFlowLogger
 from lightning.pytorch.utilities import rank_zero_only
 from omegaconf import DictConfig, OmegaConf
 
+from marstrav.bev_grid import grid_mismatch
 from marstrav.data.datamodule import CostmapDataModule
-from marstrav.data.shards import read_index
+from marstrav.data.shards import INDEX_NAME, read_index
 from marstrav.errors import InputError
 from marstrav.io.files import atomic_path, write_json
+from marstrav.layout import Layout
 from marstrav.models.checkpoint import read_checkpoint
 from marstrav.models.costmap_net import CostmapNet
 from marstrav.models.variants import variant_config
@@ -44,9 +47,6 @@ from marstrav.training.figure import save_validation_costmaps
 from marstrav.training.module import CostmapModule
 
 log = logging.getLogger(__name__)
-
-RUN_STATE = "run.json"  # beside the checkpoints: what they were trained from, and the MLflow run
-
 
 def train(cfg: DictConfig, extra_callbacks: Sequence[Callback] = ()) -> dict:
     """Trains `models[variant]` on the dataset; returns the final metrics.
@@ -83,38 +83,37 @@ class RunPaths(NamedTuple):
     metrics_file: Path
     figure_file: Path
     curves_file: Path  # a copy of curves.csv beside the metrics, in git: `dvc plots` draws it
+    run_state: Path  # run.json
+
+
+def training_layout(cfg: DictConfig) -> Layout:
+    """The layout training writes to: conf/paths', except in a Hydra multirun (`-m`),
+    where each job writes its models, metrics and figures under its own job folder
+    (<hydra.sweep.dir>/<job number>/), so the jobs of a sweep do not overwrite each
+    other or the DVC run's outputs. The dataset and encoders are read from conf/paths."""
+    layout = Layout.from_cfg(cfg.paths)
+    job_dir = _multirun_job_dir()
+    if job_dir is None:
+        return layout
+    return dataclasses.replace(layout, data=job_dir, reports=job_dir, figures=job_dir / "figures")
+
+
+def _multirun_job_dir() -> Path | None:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return None
+    return Path(HydraConfig.get().runtime.output_dir)
 
 
 def run_paths(cfg: DictConfig, variant: str | None = None) -> RunPaths:
     """The files of `variant` (default: cfg.variant), e.g. for evaluation to find best.ckpt."""
     variant = variant or cfg.variant
-    output = Path(cfg.train.models_dir) / variant
-    metrics_dir = Path(cfg.train.metrics_dir)
-    return RunPaths(output, output / "checkpoints", metrics_dir / f"train_{variant}.json",
-                    Path(cfg.train.figures_dir) / f"train_costmaps_{variant}.png", metrics_dir / f"curves_{variant}.csv")
-
-
-def read_run_state(cfg: DictConfig, variant: str | None = None) -> dict:
-    """`variant`'s run.json beside its checkpoints ({} if there is none): `fingerprint`,
-    `mlflow_run_id` and, once the stage has finished, its `duration_s`.
-
-    Bad JSON, or a field of the wrong type, is an InputError naming the file.
-    """
-    path = run_paths(cfg, variant).checkpoints / RUN_STATE
-    if not path.is_file():
-        return {}
-    try:
-        state = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InputError(path, f"not valid JSON ({err}); re-run the train stage") from None
-    if not isinstance(state, dict):
-        raise InputError(path, f"expected a JSON object, got {type(state).__name__}; re-run the train stage")
-    for key, types in (("fingerprint", str), ("mlflow_run_id", str), ("duration_s", (int, float))):
-        value = state.get(key)
-        if value is not None and (not isinstance(value, types) or isinstance(value, bool)):
-            raise InputError(path, f"{key} is {value!r}, not a {'number' if key == 'duration_s' else 'string'}; "
-                                   "re-run the train stage")
-    return state
+    layout = training_layout(cfg)
+    return RunPaths(layout.model_dir(variant), layout.checkpoints_dir(variant), layout.metrics(f"train_{variant}"),
+                    layout.figure(f"train_costmaps_{variant}"), layout.curves_plot(variant),
+                    layout.run_state(variant))
 
 
 def variant_model_config(cfg: DictConfig) -> DictConfig:
@@ -158,15 +157,18 @@ def _network(cfg: DictConfig) -> CostmapNet:
 
 
 def _datamodule(cfg: DictConfig, network: CostmapNet) -> CostmapDataModule:
+    dataset_dir = Path(cfg.datamodule.dataset_dir)
+    mismatch = grid_mismatch(network.grid, read_index(dataset_dir)["bev_grid"])
+    if mismatch:
+        raise InputError(dataset_dir / INDEX_NAME, f"{mismatch}; rebuild the dataset or compose its bev")
     encoder = network.image_encoder if cfg.datamodule.get("embedding_cache_dir") else None
     return instantiate(cfg.datamodule, image_encoder=encoder)
 
 
 def _run_fingerprint(cfg: DictConfig, datamodule: CostmapDataModule) -> str:
     """What a checkpoint depends on: all of cfg.train but when to validate or stop early and
-    where files go. max_steps is recipe: the lr schedule decays over it."""
-    not_recipe = {"max_epochs", "val_every_n_steps", "patience_checks", "figure_frames",
-                  "models_dir", "metrics_dir", "figures_dir"}
+    where files go (the layout, not cfg.train). max_steps is recipe: the lr schedule decays over it."""
+    not_recipe = {"max_epochs", "val_every_n_steps", "patience_checks", "figure_frames"}
 
     def plain(node):  # resolved inside cfg, where its interpolations point
         return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
@@ -189,8 +191,7 @@ def _read_run_state_file(path: Path) -> dict:
 
 def _resume_point(checkpoint_dir: Path, fingerprint: str) -> tuple[str | None, str | None]:
     """(last.ckpt, MLflow run id) when the checkpoints there match this run, else fresh."""
-    last = checkpoint_dir / "last.ckpt"
-    state_file = checkpoint_dir / RUN_STATE
+    last, state_file = checkpoint_dir / "last.ckpt", checkpoint_dir / "run.json"  # as Layout names them
     if last.is_file() and state_file.is_file():
         state = _read_run_state_file(state_file)
         if state.get("fingerprint") == fingerprint:
@@ -267,7 +268,7 @@ def _start_run(cfg: DictConfig, trainer: L.Trainer, logger: MLFlowLogger, paths:
     """Records which recipe and MLflow run the checkpoints belong to; logs the config once."""
     if not trainer.is_global_zero:
         return
-    write_json(paths.checkpoints / RUN_STATE, {"fingerprint": fingerprint, "mlflow_run_id": logger.run_id})
+    write_json(paths.run_state, {"fingerprint": fingerprint, "mlflow_run_id": logger.run_id})
     if not resumed:  # MLflow refuses to change a logged param, and the val interval may change
         logger.log_hyperparams(flatten(cfg))
         logger.experiment.log_text(logger.run_id, OmegaConf.to_yaml(cfg, resolve=True), "config.yaml")
