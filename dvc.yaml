@@ -107,6 +107,8 @@ stages:
       - ${paths.odometry}
       - ${paths.reports}/odometry.json:   # per bag: an output, not a metric (dvc metrics show stays short)
           cache: false
+      - ${paths.figures}/odometry.png:    # per terrain, the longest bag and the worst
+          cache: false
       # its metrics, gathered by the report stage into reports/summary.json
       - ${paths.reports}/metrics/odometry.json:
           cache: false

@@ -42,7 +42,7 @@ def test_the_default_roots_give_the_paths_the_stages_have_always_written(default
         layout.eval_predictions: "data/eval/predictions",
         layout.metrics("simulate_rocky"): "reports/metrics/simulate_rocky.json",
         layout.report("odometry"): "reports/odometry.json",
-        layout.figure("odometry_rocky"): "reports/figures/odometry_rocky.png",
+        layout.figure("odometry"): "reports/figures/odometry.png",
         layout.ablation_table("md"): "reports/ablation.md",
         layout.benchmark("train.json"): "reports/benchmarks/train.json",
     }
@@ -89,7 +89,7 @@ def test_the_layouts_stage_outputs_are_declared_in_dvc_yaml(default_cfg):
     named += [layout.figure(f"{kind}_{t}") for t in default_cfg.terrains for kind in ("terrain", "routes", "sim")]
     named += [layout.metrics(s) for s in ("odometry", "labels", "dataset", "label_quality", "ablation", "evaluate")]
     named += [layout.report(s) for s in ("terrain", "odometry", "labels", "label_quality")]
-    named += [layout.figure("label_quality"), layout.odometry, layout.labels, layout.dataset, layout.encoders]
+    named += [layout.figure("label_quality"), layout.figure("odometry"), layout.odometry, layout.labels, layout.dataset, layout.encoders]
     named += [layout.model_dir(v) for v in default_cfg.variants]
     named += [layout.curves_plot(v) for v in default_cfg.variants]
     named += [layout.metrics(f"train_{v}") for v in default_cfg.variants]

@@ -9,7 +9,7 @@ conf/paths/default.yaml::
     layout.tc_map("rocky", "rocky-seg0001")    data/labels/rocky/rocky-seg0001/tc_map.npz
     layout.tc_normalizer                       data/labels/tc_normalizer.json
     layout.metrics("labels")                   reports/metrics/labels.json
-    layout.figure("odometry_rocky")            reports/figures/odometry_rocky.png
+    layout.figure("odometry")                  reports/figures/odometry.png
 
 Paths are as configured (relative ones to the working directory: the repository under
 ``dvc repro``). A stage that writes into a staging folder first takes

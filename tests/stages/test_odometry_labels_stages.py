@@ -44,7 +44,12 @@ def test_odometry_report_scores_every_bag(staged):
     for route in ok:
         for source in ("kiss_icp", "ground_truth"):
             assert (staged / "data/odometry/rocky" / source / f"{route}.tum").is_file()
-    assert (staged / "reports/figures/odometry_rocky.png").is_file()
+    figure = staged / "reports/figures/odometry.png"  # one row per terrain: its longest bag and its worst
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image
+
+    height, width = matplotlib.image.imread(figure).shape[:2]
+    assert (width, height) == (1200, 600)  # 2 panels of 5 x 5 in at 120 dpi, one terrain
 
 
 def test_kiss_icp_poses_are_also_an_odometry_bag_with_tf_beside_the_tum_file(staged):

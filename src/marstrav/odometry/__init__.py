@@ -11,7 +11,7 @@ synthetic  an analytic LiDAR world with known ground truth (tests, benchmarks)
 from .config import MetricsConfig, OdometryConfig
 from .kiss import ground_truth_trajectory, kiss_icp_trajectory, trajectory_for_labels
 from .metrics import TrajectoryMetrics, trajectory_metrics
-from .plot import plot_trajectory_xy
+from .plot import plot_trajectory_panels, plot_trajectory_xy
 from .trajectory import covered_mask, interpolate_poses, read_tum, write_odometry_bag, write_tum
 
 __all__ = [
@@ -22,6 +22,7 @@ __all__ = [
     "ground_truth_trajectory",
     "interpolate_poses",
     "kiss_icp_trajectory",
+    "plot_trajectory_panels",
     "plot_trajectory_xy",
     "read_tum",
     "trajectory_for_labels",

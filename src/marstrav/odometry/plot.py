@@ -1,4 +1,4 @@
-"""Top view of an estimated trajectory against ground truth, as a PNG."""
+"""Top views of estimated trajectories against ground truth, as PNGs."""
 
 from __future__ import annotations
 
@@ -10,21 +10,10 @@ from marstrav.figures import save_png
 from .metrics import anchored_to_first_pose
 
 
-def plot_trajectory_xy(
-    path: str | Path, estimated: PoseSeries, ground_truth: PoseSeries | None = None, title: str = ""
-) -> Path:
-    """x-y of both trajectories, written atomically to path (a .png).
-
-    With ground truth, the estimate is drawn anchored at the first ground-truth pose
-    (as the drift is measured), so the gap at the end is the accumulated drift.
-    """
-    # Figure + Agg canvas: no pyplot, no global backend state, works headless
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    figure = Figure(figsize=(6, 6), dpi=120)
-    FigureCanvasAgg(figure)
-    axes = figure.add_subplot()
+def draw_trajectory_xy(axes, estimated: PoseSeries, ground_truth: PoseSeries | None = None, title: str = "") -> None:
+    """x-y of both trajectories on `axes`. With ground truth, the estimate is drawn
+    anchored at the first ground-truth pose (as the drift is measured), so the gap at the
+    end is the accumulated drift."""
     shown = estimated
     if ground_truth is not None:
         shown = anchored_to_first_pose(estimated, ground_truth)
@@ -35,6 +24,37 @@ def plot_trajectory_xy(
     axes.set_xlabel(f"x [m] ({shown.frame_id})")
     axes.set_ylabel("y [m]")
     axes.grid(alpha=0.3)
-    axes.legend(loc="best")
-    axes.set_title(title or "trajectory, top view")
+    axes.legend(loc="best", fontsize=8)
+    axes.set_title(title or "trajectory, top view", fontsize=10)
+
+
+def _figure(figsize):
+    # Figure + Agg canvas: no pyplot, no global backend state, works headless
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=figsize, dpi=120)
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def plot_trajectory_xy(
+    path: str | Path, estimated: PoseSeries, ground_truth: PoseSeries | None = None, title: str = ""
+) -> Path:
+    """One trajectory against ground truth (`draw_trajectory_xy`), written atomically to path (a .png)."""
+    figure = _figure((6, 6))
+    draw_trajectory_xy(figure.add_subplot(), estimated, ground_truth, title)
+    return save_png(figure, path)
+
+
+def plot_trajectory_panels(path: str | Path, rows: list[list[tuple[str, PoseSeries, PoseSeries | None]]]) -> Path:
+    """A grid of top views, rows[i][j] = (title, estimate, ground truth), e.g. one row per
+    terrain: its longest bag and its worst; written atomically to path (a .png)."""
+    n_cols = max(len(r) for r in rows)
+    figure = _figure((5.0 * n_cols, 5.0 * len(rows)))
+    for i, row in enumerate(rows):
+        for j, (title, estimated, ground_truth) in enumerate(row):
+            draw_trajectory_xy(figure.add_subplot(len(rows), n_cols, i * n_cols + j + 1), estimated, ground_truth,
+                               title)
+    figure.tight_layout()
     return save_png(figure, path)

@@ -6,7 +6,8 @@
                                                           and odom -> base_link on /tf
     data/odometry/<terrain>/ground_truth/<route_id>.tum   the simulator's pose (map frame)
     reports/odometry.json                                 ATE, relative error, drift per bag
-    reports/figures/odometry_<terrain>.png                the longest bag, estimate vs truth
+    reports/figures/odometry.png                          per terrain, the longest bag and the
+                                                          worst (largest ATE), estimate vs truth
 
 KISS-ICP runs with its own defaults, our range limits and a map voxel chosen on
 training routes; the reported drift (all routes) is what the labels inherit.
@@ -59,15 +60,13 @@ def run_odometry_stage(cfg: DictConfig) -> dict:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    from marstrav.odometry import plot_trajectory_xy, read_tum
-
     topics = {k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")}
     odometry = OmegaConf.to_container(cfg.odometry, resolve=True)
     report: dict = {"source_for_labels": cfg.odometry.source, "terrains": {}}
     started = time.perf_counter()
     layout = Layout.from_cfg(cfg.paths)
     segments_of = {terrain: ok_segments(layout.manifest(terrain)) for terrain in cfg.terrains}
-    longest_of = {}
+    shown_of = {}
     with atomic_dir(layout.odometry) as staging:
         staged = dataclasses.replace(layout, odometry=Path(staging))
         for terrain, segments in segments_of.items():
@@ -80,17 +79,35 @@ def run_odometry_stage(cfg: DictConfig) -> dict:
                                 total=len(jobs), desc=f"odometry {terrain}", unit="bag"))
             per_bag = {seg.route_id: res for seg, res in zip(segments, results)}
             report["terrains"][terrain] = {"bags": per_bag, "summary": _summary(per_bag)}
-            longest_of[terrain] = max(segments, key=lambda s: s.length_m).route_id
-    for terrain, longest in longest_of.items():
-        plot_trajectory_xy(layout.figure(f"odometry_{terrain}"),
-                           read_tum(layout.odometry_poses(terrain, "kiss_icp", longest), "odom", "base_link"),
-                           read_tum(layout.odometry_poses(terrain, "ground_truth", longest), "map", "base_link"),
-                           f"{terrain} {longest}: KISS-ICP vs ground truth")
+            shown_of[terrain] = _bags_to_show(segments, per_bag)
+    _odometry_figure(layout, shown_of)
     write_json(layout.report("odometry"), report)
     write_json(layout.metrics("odometry"),
                {"duration_s": round(time.perf_counter() - started, 2),
                 **{t: v["summary"] for t, v in report["terrains"].items()}})
     return report
+
+
+def _bags_to_show(segments, per_bag: dict) -> list[tuple[str, str]]:
+    """(what, route id) of the longest bag and of the one with the largest ATE."""
+    longest = max(segments, key=lambda s: s.length_m).route_id
+    with_ate = [r for r, m in per_bag.items() if m.get("ate_rmse_m") is not None]
+    shown = [("longest", longest)]
+    if with_ate:
+        worst = max(with_ate, key=lambda r: per_bag[r]["ate_rmse_m"])
+        shown.append((f"worst, ATE {per_bag[worst]['ate_rmse_m']:.2f} m", worst))
+    return shown
+
+
+def _odometry_figure(layout: Layout, shown_of: dict) -> None:
+    from marstrav.odometry import plot_trajectory_panels, read_tum
+
+    rows = [[(f"{terrain} {route} ({what}): KISS-ICP vs ground truth",
+              read_tum(layout.odometry_poses(terrain, "kiss_icp", route), "odom", "base_link"),
+              read_tum(layout.odometry_poses(terrain, "ground_truth", route), "map", "base_link"))
+             for what, route in shown] for terrain, shown in shown_of.items()]
+    if rows:
+        plot_trajectory_panels(layout.figure("odometry"), rows)
 
 
 def _summary(per_bag: dict) -> dict:
