@@ -633,3 +633,4 @@ only: null
 world:
   extent_m: 80.0
   resolution_m: 0.05
+terrain: null

@@ -1,6 +1,8 @@
 # The composition root. `params.yaml` is this file composed (make params, or
 # `dvc exp run -S key=value`); experiments override only what differs.
 defaults:
+  # the schema (marstrav.schema): composition refuses unknown keys and wrong types
+  - marstrav_schema
   - paths: default
   - tracking: mlflow
   - bev: default

@@ -5,8 +5,9 @@ eps_m: 1.0e-4             # minimum Delta s in the spatial jerk (the paper's eps
 weights: {w1: 1.0, w2: 1.0, w3: 1.0}   # acceleration RMS, theta_cum, jerk RMS
 include_gravity: true     # |a| of the specific force as recorded (the formula as written)
 # Used only with include_gravity: false, to express gravity in the IMU frame from the
-# orientation; must match the simulator's (or the planet's) gravity.
-gravity_world_mps2: [0.0, 0.0, -3.72076]
+# orientation: the simulator's gravity (conf/sim), pointing down. For a real rover's bags
+# set the planet's, e.g. labels.gravity_world_mps2=[0,0,-3.72076].
+gravity_world_mps2: [0.0, 0.0, "${marstrav.neg:${sim.gravity_mps2}}"]
 diff_across_cells: false  # differences only between consecutive samples inside a cell
 domain: spatial           # spatial (the paper) | time (da/dt, time-mean |w|: comparison only)
 min_samples: 2            # a cell needs >= 2 samples (and one difference) to be labelled

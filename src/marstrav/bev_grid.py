@@ -9,48 +9,43 @@ one forward-up with the rover's left on the left: ``imshow(a[::-1, ::-1])``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
+from marstrav.errors import ConfigError
 
-@dataclass(frozen=True)
+
+@dataclass
 class BevGrid:
-    """Metric extent and cell size of the BEV grid; z limits bound the pillars."""
+    """``conf/bev``: metric extent and cell size of the BEV grid; z limits bound the pillars.
+
+    The config schema (marstrav.schema) as well as the grid: every field is set in conf/.
+    """
 
     x_min_m: float
     x_max_m: float
     y_min_m: float
     y_max_m: float
-    z_min_m: float = -3.0
-    z_max_m: float = 3.0
-    cell_size_m: float = 0.2
+    z_min_m: float
+    z_max_m: float
+    cell_size_m: float
 
     def __post_init__(self) -> None:
         if self.cell_size_m <= 0:
-            raise ValueError(f"BevGrid: cell_size_m must be > 0, got {self.cell_size_m}")
+            raise ConfigError("bev.cell_size_m", f"must be > 0, got {self.cell_size_m}")
         for lo, hi, axis in ((self.x_min_m, self.x_max_m, "x"), (self.y_min_m, self.y_max_m, "y"),
                              (self.z_min_m, self.z_max_m, "z")):
             if not hi > lo:
-                raise ValueError(f"BevGrid: {axis}_max_m ({hi}) must exceed {axis}_min_m ({lo})")
+                raise ConfigError(f"bev.{axis}_max_m", f"({hi}) must exceed {axis}_min_m ({lo})")
         self._cells_along(self.x_max_m - self.x_min_m, "x")
         self._cells_along(self.y_max_m - self.y_min_m, "y")
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping) -> "BevGrid":
-        """From a config node such as conf/bev; unknown keys are refused."""
-        names = {f.name for f in fields(cls)}
-        unknown = set(cfg) - names
-        if unknown:
-            raise ValueError(f"bev config has unknown keys {sorted(unknown)}")
-        return cls(**{k: float(v) for k, v in cfg.items()})
 
     def _cells_along(self, extent_m: float, axis: str) -> int:
         cells = extent_m / self.cell_size_m
         if abs(cells - round(cells)) > 1e-6:
-            raise ValueError(f"BevGrid: {axis} extent {extent_m} m is not a whole number of "
-                             f"{self.cell_size_m} m cells")
+            raise ConfigError("bev.cell_size_m", f"the {axis} extent {extent_m} m is not a whole number of "
+                              f"{self.cell_size_m} m cells")
         return int(round(cells))
 
     @property

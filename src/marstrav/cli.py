@@ -84,12 +84,10 @@ def _topics(cfg, args):
 
 
 def _tc_config(cfg):
-    from marstrav.labels.tc import TCConfig
+    from marstrav.config_types import to_typed
+    from marstrav.labels.config import LabelsConfig
 
-    try:
-        return TCConfig.from_mapping(cfg.labels)
-    except (ValueError, TypeError) as err:
-        raise InputError("conf/labels", _one_line(err)) from None
+    return to_typed(cfg.labels, LabelsConfig, "labels")
 
 
 def _poses(bag: Path, topics, cfg, source: str):

@@ -32,3 +32,18 @@ def unreadable_file_cause(error: BaseException) -> str:
     if "central directory" in text or "zip archive" in text:
         return "truncated or corrupt (its zip directory is missing)"
     return f"{type(error).__name__}: {text}"[:200]
+
+
+class ConfigError(InputError, ValueError):
+    """A config value the schema's types allow but the code cannot use (a range, a choice).
+
+    Raised by the config dataclasses' checks (`__post_init__`); a ValueError too, so
+    library callers may catch it as one. Stages print it as one line (`stage_main`).
+    """
+
+    def __init__(self, key: str, cause: str, source: str | Path | None = None):
+        self.key = key
+        super().__init__(source, f"{key}: {cause}")
+
+    def __reduce__(self):
+        return type(self), (self.key, self.cause.removeprefix(f"{self.key}: "), self.source)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import replace
 
 import numpy as np
@@ -10,15 +12,17 @@ from scipy.spatial.transform import Rotation
 
 from marstrav.bev_grid import BevGrid
 from marstrav.data.accumulate import AccumulateConfig, Odometer, Sweep, SweepHistory, voxel_merge
-from marstrav.data.build import BuildContext, BuildCounts, DatasetConfig, accumulated_points, scan_sweep
+from marstrav.data.build import BuildContext, BuildCounts, accumulated_points, scan_sweep
 from marstrav.data.colour import Camera
 from marstrav.data.shards import FrameMeta
 from marstrav.errors import InputError
 from marstrav.io.bags import CameraFrame, PointCloud, PoseSeries, Topics
+from marstrav.config_types import to_typed
+from marstrav.testing.config import typed_config
 
 S = 1_000_000_000
 T0 = 1_700_000_000 * S
-GRID = BevGrid(x_min_m=-2.0, x_max_m=18.0, y_min_m=-10.0, y_max_m=10.0, z_min_m=-3.0, z_max_m=3.0)
+GRID = BevGrid(x_min_m=-2.0, x_max_m=18.0, y_min_m=-10.0, y_max_m=10.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2)
 # The LiDAR 0.25 m ahead of and 0.45 m above base_link, unrotated.
 T_BASE_LIDAR = np.eye(4)
 T_BASE_LIDAR[:3, 3] = [0.25, 0.0, 0.45]
@@ -37,8 +41,13 @@ def _turning_poses() -> PoseSeries:
                       "base_link")
 
 
+# One scan per frame: no history, no voxels (the dataset's config before accumulation).
+SINGLE_SCAN = AccumulateConfig(window_m=0.0, scan_spacing_m=0.1, voxel_m=0.1, odometer_bandwidth_s=0.0)
+
+
 def _context(**accumulate) -> BuildContext:
-    config = DatasetConfig(out_dir="d", metrics_path="m", accumulate=AccumulateConfig(**accumulate))
+    config = typed_config("dataset", out_dir="d", metrics_path="m", lidar_stride=1,
+                          accumulate=dataclasses.replace(SINGLE_SCAN, **accumulate))
     return BuildContext(config=config, grid=GRID, topics=Topics(), sampling="nearest", fill_value=0.0, seed=0,
                         image_hw=(3, 5))
 
@@ -104,7 +113,7 @@ def test_voxel_merge_keeps_the_scan_whole_and_the_newest_past_point_of_each_empt
 
 
 def test_history_keeps_scans_by_spacing_and_window():
-    history = SweepHistory(AccumulateConfig(window_m=1.0, scan_spacing_m=0.25))
+    history = SweepHistory(dataclasses.replace(SINGLE_SCAN, window_m=1.0, scan_spacing_m=0.25))
     T, xyz, colours = np.eye(4), np.zeros((0, 3)), np.zeros((0, 4), np.float32)
     joined = []
     for k, odometer_m in enumerate([0.0, 0.1, 0.3, 0.5, 0.6, 0.9, 1.2, 1.3]):
@@ -141,14 +150,13 @@ def test_odometer_on_the_smoothed_path_ignores_zigzag_jitter():
 
 
 def test_accumulate_config_refuses_typos_and_bad_values():
-    assert not AccumulateConfig().enabled and AccumulateConfig(window_m=0.5).enabled
-    with pytest.raises(InputError, match="unknown accumulate config keys"):
-        DatasetConfig.from_mapping({"out_dir": "d", "metrics_path": "m", "accumulate": {"window": 2.0}})
-    with pytest.raises(InputError, match="scan_spacing_m must be > 0"):
-        DatasetConfig.from_mapping({"out_dir": "d", "metrics_path": "m", "accumulate": {"scan_spacing_m": 0}})
-    config = DatasetConfig.from_mapping({"out_dir": "d", "metrics_path": "m",
-                                         "accumulate": {"window_m": 3, "voxel_m": None}})
-    assert config.accumulate == AccumulateConfig(window_m=3.0, scan_spacing_m=0.1, voxel_m=None)
+    assert not SINGLE_SCAN.enabled and dataclasses.replace(SINGLE_SCAN, window_m=0.5).enabled
+    with pytest.raises(InputError, match=r"^dataset\.accumulate\.window: Key 'window' not in 'AccumulateConfig'$"):
+        to_typed({"window": 2.0}, AccumulateConfig, "dataset.accumulate")
+    with pytest.raises(InputError, match=r"^conf/: dataset\.accumulate\.scan_spacing_m: must be > 0, got 0\.0$"):
+        typed_config("dataset", "dataset.accumulate.scan_spacing_m=0")
+    config = typed_config("dataset", "dataset.accumulate.window_m=3", "dataset.accumulate.voxel_m=null")
+    assert config.accumulate == AccumulateConfig(window_m=3.0, scan_spacing_m=0.1, voxel_m=None, odometer_bandwidth_s=2.0)
 
 
 def test_observed_fraction_of_hand_made_frames():

@@ -37,8 +37,10 @@ from marstrav.data.shards import ShardedDataset
 from marstrav.errors import InputError
 from marstrav.io.bags import BagWriter, CameraFrame, PoseSeries, Topics
 from marstrav.labels.bev import bev_label
-from marstrav.labels.bgk import BGKConfig, TCMap, interpolate_tc_grid
+from marstrav.labels.bgk import TCMap, interpolate_tc_grid
 from marstrav.odometry import write_tum
+from marstrav.config_types import to_typed
+from marstrav.testing.config import typed_config
 
 S = 1_000_000_000
 EPOCH_NS = 1_700_000_000 * S
@@ -171,7 +173,7 @@ def test_deskew_applies_the_lidar_rotation():
 
 
 def test_inside_grid_box_is_half_open_on_every_axis():
-    grid = BevGrid(x_min_m=-2.0, x_max_m=18.0, y_min_m=-10.0, y_max_m=10.0, z_min_m=-3.0, z_max_m=3.0)
+    grid = BevGrid(x_min_m=-2.0, x_max_m=18.0, y_min_m=-10.0, y_max_m=10.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2)
     points = np.array([[-2.0, 0, 0], [18.0, 0, 0], [0, -10.0, 0], [0, 10.0, 0], [0, 0, -3.0], [0, 0, 3.0],
                        [17.99, 9.99, 2.99]])
     np.testing.assert_array_equal(inside_grid_box(points, grid), [1, 0, 1, 0, 1, 0, 1])
@@ -193,10 +195,10 @@ def test_yaw_from_quaternion_ignores_roll_and_pitch():
 
 
 def test_dataset_config_refuses_typos_and_bad_values():
-    with pytest.raises(InputError, match="unknown dataset config keys"):
-        DatasetConfig.from_mapping({"out_dir": "d", "metrics_path": "m", "lidar_strid": 2})
-    with pytest.raises(InputError, match="lidar_stride"):
-        DatasetConfig.from_mapping({"out_dir": "d", "metrics_path": "m", "lidar_stride": 0})
+    with pytest.raises(InputError, match=r"^dataset\.lidar_strid: Key 'lidar_strid' not in 'DatasetConfig'$"):
+        to_typed({"out_dir": "d", "metrics_path": "m", "lidar_strid": 2}, DatasetConfig, "dataset")
+    with pytest.raises(InputError, match=r"^dataset\.lidar_stride: must be >= 1, got 0$"):
+        typed_config("dataset", lidar_stride=0)
 
 
 # ---- painted-ground bags ---------------------------------------------------------------------
@@ -309,7 +311,7 @@ def synthetic_tc_map(start_xy) -> TCMap:
     cells = np.unique((np.floor(centre / 0.2).astype(int)[:, None, :] + offsets[None]).reshape(-1, 2), axis=0)
     x, y = (cells[:, 0] + 0.5) * 0.2, (cells[:, 1] + 0.5) * 0.2
     tc = 0.5 + 0.4 * np.sin(1.3 * x) * np.cos(0.9 * y)
-    return interpolate_tc_grid(cells[:, 0], cells[:, 1], tc, 0.2, BGKConfig(resolution_m=0.05))
+    return interpolate_tc_grid(cells[:, 0], cells[:, 1], tc, 0.2, typed_config("labels.bgk", resolution_m=0.05))
 
 
 # (route, split, duration_s, start_xy, poses start_s): the val route's poses start late,
@@ -426,7 +428,7 @@ def test_points_are_deskewed_onto_the_true_ray_hits(world):
 def test_points_lie_in_the_grid_box_and_images_are_resized(world):
     _, cfg, _, _ = world
     dataset, frames = _frames(cfg)
-    grid = BevGrid.from_mapping(cfg.bev)
+    grid = to_typed(cfg.bev, BevGrid, "bev")
     for frame in frames:
         assert inside_grid_box(frame.points[:, :3].astype(np.float64), grid).all()
         assert frame.image.shape == (60, 80, 3)
@@ -455,7 +457,7 @@ def test_colours_are_the_paint_under_each_point(world):
 def test_labels_are_the_bev_crop_of_the_map_at_the_frame_pose(world):
     _, cfg, _, _ = world
     _, frames = _frames(cfg)
-    grid = BevGrid.from_mapping(cfg.bev)
+    grid = to_typed(cfg.bev, BevGrid, "bev")
     labelled = 0
     for frame in frames[::5]:
         start_xy = {route: xy for route, _, _, xy, _ in ROUTES}[frame.meta.route_id]
@@ -531,7 +533,7 @@ def _by_id(cfg) -> dict:
 def test_accumulated_frames_hold_their_scan_and_past_points_on_true_ray_hits(world, accumulated):
     _, single_cfg, truth, _ = world
     cfg, _ = accumulated
-    grid = BevGrid.from_mapping(cfg.bev)
+    grid = to_typed(cfg.bev, BevGrid, "bev")
     single, worst_m, n_past = _by_id(single_cfg), 0.0, 0
     for frame_id, frame in _by_id(cfg).items():
         own = single[frame_id].points
@@ -587,7 +589,7 @@ def test_observed_fraction_is_the_share_of_labelled_cells_with_a_point(world, ac
 
     _, single_cfg, _, single_summary = world
     cfg, summary = accumulated
-    grid = BevGrid.from_mapping(cfg.bev)
+    grid = to_typed(cfg.bev, BevGrid, "bev")
     behind = grid.centres_x_m() < 0
     for frames_cfg, fractions in ((single_cfg, single_summary["observed_fraction"]),
                                   (cfg, summary["observed_fraction"])):

@@ -9,7 +9,7 @@ from marstrav.config import CONF_DIR
 from marstrav.evaluation.baselines import (ConstantPredictor, GeometricCostmap, TrainingFrame, geometric_features,
                                            predict_batch)
 
-GRID = BevGrid(x_min_m=0.0, x_max_m=4.0, y_min_m=-2.0, y_max_m=2.0, cell_size_m=0.2)  # 20 x 20 cells
+GRID = BevGrid(x_min_m=0.0, x_max_m=4.0, y_min_m=-2.0, y_max_m=2.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2)  # 20 x 20 cells
 
 
 def ground(rng, n_points=20000, slope_x=0.0, slope_y=0.0, noise_m=0.0, step_m=0.0, step_x_m=2.0):

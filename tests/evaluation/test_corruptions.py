@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 import torch
-from omegaconf import OmegaConf
 
-from marstrav.config import CONF_DIR
 from marstrav.evaluation.corruptions import (CORRUPTIONS, Corruption, add_noise, apply_corruption, occlude_image,
                                              occlusion_mask, sparsify_points)
 from marstrav.models.image_encoder import DinoV3ImageEncoder
+from marstrav.testing.config import typed_config
+from marstrav.config_types import to_typed
 
 torch.set_num_threads(2)
 
@@ -25,19 +25,18 @@ def clean_batch(batch=2, n_points=1000, height=60, width=80, seed=0):
 
 
 def test_config_file_matches_the_defaults():
-    cfg = OmegaConf.load(CONF_DIR / "eval" / "default.yaml")
-    config = Corruption.from_mapping(cfg.corruptions)
-    assert config == Corruption()
+    config = typed_config("eval.corruptions")  # ARCHITECTURE.md's levels
     assert (config.occlusion_fraction, config.sparse_keep_fraction) == (0.25, 0.7)
     assert (config.image_noise_sigma, config.point_noise_sigma_m) == (0.05, 0.02)
-    with pytest.raises(ValueError, match="unknown keys"):
-        Corruption.from_mapping({"occlusion_fractoin": 0.2})
+    assert config.occlusion_rect_area_range == (0.02, 0.08) and config.occlusion_fill == "zero"
+    with pytest.raises(ValueError, match=r"^eval\.corruptions\.occlusion_fractoin: Key 'occlusion_fractoin' not in"):
+        to_typed({"occlusion_fractoin": 0.2}, Corruption, "eval.corruptions")
 
 
 @pytest.mark.parametrize("fraction", [0.25, 0.1, 0.6])
 @pytest.mark.parametrize("shape", [(60, 80), (37, 53)])
 def test_occlusion_masks_the_configured_fraction_exactly(fraction, shape):
-    config = Corruption(occlusion_fraction=fraction)
+    config = typed_config("eval.corruptions", occlusion_fraction=fraction)
     rng = np.random.default_rng(1)
     for _ in range(5):
         mask = occlusion_mask(*shape, config, rng)
@@ -47,7 +46,7 @@ def test_occlusion_masks_the_configured_fraction_exactly(fraction, shape):
 
 
 def test_occlusion_is_several_random_rectangles_not_a_fixed_band():
-    config = Corruption()
+    config = typed_config("eval.corruptions")
     masks = [occlusion_mask(60, 80, config, np.random.default_rng(seed)) for seed in range(4)]
     assert not np.array_equal(masks[0], masks[1])
     assert np.array_equal(masks[0], occlusion_mask(60, 80, config, np.random.default_rng(0)))
@@ -61,7 +60,7 @@ def test_occlusion_is_several_random_rectangles_not_a_fixed_band():
 def test_occluded_pixels_take_the_fill_and_the_rest_is_untouched(fill):
     _, _, image = clean_batch()
     before = image.clone()
-    occluded = occlude_image(image, Corruption(occlusion_fill=fill), np.random.default_rng(2))
+    occluded = occlude_image(image, typed_config("eval.corruptions", occlusion_fill=fill), np.random.default_rng(2))
     assert torch.equal(image, before)
     changed = (occluded != image).any(dim=1)  # (B, H, W)
     assert changed.float().mean(dim=(1, 2)).tolist() == pytest.approx([0.25, 0.25], abs=1 / (60 * 80))
@@ -111,7 +110,7 @@ def test_noisy_pixels_are_clipped_to_the_unit_interval():
 def test_each_row_changes_its_inputs_and_leaves_the_clean_tensors_alone(name):
     points, valid, image = clean_batch()
     clean = (points.clone(), valid.clone(), image.clone())
-    corrupted = apply_corruption(name, points, valid, image, np.random.default_rng(6))
+    corrupted = apply_corruption(name, points, valid, image, np.random.default_rng(6), typed_config("eval.corruptions"))
     assert all(torch.equal(a, b) for a, b in zip((points, valid, image), clean))
     points_changed = not (torch.equal(corrupted.points, points) and torch.equal(corrupted.point_valid, valid))
     image_changed = not torch.equal(corrupted.image, image)
@@ -127,18 +126,18 @@ def test_the_image_embedding_the_model_sees_differs_from_the_clean_one():
     with torch.no_grad():
         clean = encoder(image)
         for name in CORRUPTIONS:
-            inputs = apply_corruption(name, points, valid, image, np.random.default_rng(7))
+            inputs = apply_corruption(name, points, valid, image, np.random.default_rng(7), typed_config("eval.corruptions"))
             embedding = encoder(inputs.image)
             assert torch.equal(embedding, clean) != inputs.image_changed, name
 
 
 def test_draws_go_frame_by_frame_so_batching_and_padding_do_not_matter():
     points, valid, image = clean_batch()
-    together = apply_corruption("noisy_inputs", points, valid, image, np.random.default_rng(8))
+    together = apply_corruption("noisy_inputs", points, valid, image, np.random.default_rng(8), typed_config("eval.corruptions"))
     rng = np.random.default_rng(8)
     n_valid_1 = int(valid[1].sum())
-    first = apply_corruption("noisy_inputs", points[:1], valid[:1], image[:1], rng)
-    second = apply_corruption("noisy_inputs", points[1:, :n_valid_1], valid[1:, :n_valid_1], image[1:], rng)
+    first = apply_corruption("noisy_inputs", points[:1], valid[:1], image[:1], rng, typed_config("eval.corruptions"))
+    second = apply_corruption("noisy_inputs", points[1:, :n_valid_1], valid[1:, :n_valid_1], image[1:], rng, typed_config("eval.corruptions"))
     assert torch.equal(together.image, torch.cat([first.image, second.image]))
     assert torch.equal(together.points[0], first.points[0])
     assert torch.equal(together.points[1, :n_valid_1], second.points[0])
@@ -147,6 +146,6 @@ def test_draws_go_frame_by_frame_so_batching_and_padding_do_not_matter():
 def test_unknown_corruption_and_missing_image_are_refused():
     points, valid, image = clean_batch()
     with pytest.raises(ValueError, match="unknown corruption"):
-        apply_corruption("blur", points, valid, image, np.random.default_rng(0))
+        apply_corruption("blur", points, valid, image, np.random.default_rng(0), typed_config("eval.corruptions"))
     with pytest.raises(ValueError, match="needs the image"):
-        apply_corruption("occluded_image", points, valid, None, np.random.default_rng(0))
+        apply_corruption("occluded_image", points, valid, None, np.random.default_rng(0), typed_config("eval.corruptions"))

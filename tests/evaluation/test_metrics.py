@@ -14,6 +14,8 @@ from marstrav.evaluation.metrics import (BootstrapConfig, ErrorAccumulator, Erro
                                          pooled_error, resample_counts)
 from marstrav.evaluation.stage import RowAccumulators
 from marstrav.reporting.tables import RowResult
+from marstrav.testing.config import typed_config
+from marstrav.config_types import to_typed
 
 
 def two_frames():
@@ -60,7 +62,7 @@ def test_metrics_per_group_and_streamed_batches_agree():
 def test_observed_cell_metrics_by_hand():
     """two_frames() on a 2 x 2 grid of 0.2 m cells, scored on all and on observed labelled cells."""
     predicted, label, mask = two_frames()
-    grid = BevGrid(x_min_m=0.0, x_max_m=0.4, y_min_m=0.0, y_max_m=0.4, cell_size_m=0.2)
+    grid = BevGrid(x_min_m=0.0, x_max_m=0.4, y_min_m=0.0, y_max_m=0.4, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2)
     # (B, N, 6) padded clouds. Frame 0: one point, in its unlabelled cell (0, 1). Frame 1: points in
     # cells (0, 1) and (1, 0); cell (0, 0) gets only a padding point and one above z_max (3 m): unobserved.
     points = np.zeros((2, 4, 6), np.float32)
@@ -78,7 +80,7 @@ def test_observed_cell_metrics_by_hand():
     accumulators = RowAccumulators(("full", "worse"))
     for row, values in (("full", predicted), ("worse", worse)):
         accumulators.add(row, values, label, mask, observed, metas, "base_route_id")
-    config = BootstrapConfig(n_boot=50)
+    config = typed_config("eval.bootstrap", n_boot=50)
     full_all, full_observed = (accumulators.by_unit["full"].sums(), accumulators.by_unit_observed["full"].sums())
     # All labelled cells: |e| = 0.4; 0, 0.1, 0.1 -> MAE 0.6 / 4 = 0.15. Observed: frame 0 has none,
     # frame 1 keeps (0, 1) and (1, 0): |e| = 0.1, 0.1 -> MAE 0.1, MSE 0.01 over 2 cells.
@@ -106,7 +108,7 @@ def test_error_sums_round_trip_through_json():
 @pytest.mark.parametrize("yaw_rad", [0.0, math.pi / 2, 2.5])
 def test_accumulated_tc_on_a_straight_three_frame_route(yaw_rad):
     # 1 m cells, x in [-1, 3) (4 cells, one behind the rover), one cell across y.
-    grid = BevGrid(x_min_m=-1.0, x_max_m=3.0, y_min_m=-0.5, y_max_m=0.5, cell_size_m=1.0)
+    grid = BevGrid(x_min_m=-1.0, x_max_m=3.0, y_min_m=-0.5, y_max_m=0.5, z_min_m=-3.0, z_max_m=3.0, cell_size_m=1.0)
     # Frame f (rover at x = f, heading +x) predicts 0.1 (f + 1) + 0.01 i in cell i.
     predicted = np.array([[0.1 * (f + 1) + 0.01 * i for i in range(4)] for f in range(3)])[:, :, None]
     route_x = np.array([0.5, 1.5, 2.5, 3.5, 5.5])  # the last cell is beyond every frame's grid
@@ -135,7 +137,7 @@ def routes(n_routes, seed=0, cells_per_route=50):
 
 
 def test_bootstrap_interval_contains_the_estimate_and_narrows_with_more_routes():
-    config = BootstrapConfig(n_boot=1000, alpha=0.05, seed=1)
+    config = typed_config("eval.bootstrap", n_boot=1000, alpha=0.05, seed=1)
     few, many = bootstrap_interval(routes(5), config), bootstrap_interval(routes(80), config)
     for result in (few, many):
         assert result.mae.low <= result.mae.value <= result.mae.high
@@ -146,7 +148,7 @@ def test_bootstrap_interval_contains_the_estimate_and_narrows_with_more_routes()
 
 def test_paired_bootstrap_of_identical_rows_is_exactly_zero():
     sums = routes(12)
-    delta = paired_bootstrap_delta(sums, sums, BootstrapConfig(n_boot=500))
+    delta = paired_bootstrap_delta(sums, sums, typed_config("eval.bootstrap", n_boot=500))
     assert (delta.mae.value, delta.mae.low, delta.mae.high) == (0.0, 0.0, 0.0)
     assert (delta.mse.value, delta.mse.low, delta.mse.high) == (0.0, 0.0, 0.0)
 
@@ -155,7 +157,7 @@ def test_pairing_removes_the_route_to_route_spread():
     reference = routes(12)
     worse = ErrorSums(reference.keys, reference.sum_abs + 0.01 * reference.n_cells, reference.sum_sq,
                       reference.n_cells)  # every cell 0.01 worse in |e|
-    config = BootstrapConfig(n_boot=500)
+    config = typed_config("eval.bootstrap", n_boot=500)
     delta = paired_bootstrap_delta(worse, reference, config)
     assert delta.mae.value == pytest.approx(0.01)
     assert delta.mae.low == pytest.approx(0.01) and delta.mae.high == pytest.approx(0.01)
@@ -165,7 +167,7 @@ def test_pairing_removes_the_route_to_route_spread():
 
 def test_paired_bootstrap_refuses_rows_on_different_routes():
     with pytest.raises(ValueError, match="different units"):
-        paired_bootstrap_delta(routes(5), routes(6), BootstrapConfig(n_boot=10))
+        paired_bootstrap_delta(routes(5), routes(6), typed_config("eval.bootstrap", n_boot=10))
 
 
 def test_resample_counts_draw_n_units_per_resample():
@@ -178,5 +180,5 @@ def test_eval_config_composes_into_the_bootstrap_config():
     listed = any("eval" in (e if isinstance(e, str) else str(list(e)))
                  for e in OmegaConf.load(CONF_DIR / "config.yaml").defaults)
     cfg = compose([] if listed else ["+eval=default"])
-    config = BootstrapConfig.from_mapping(cfg.eval.bootstrap)
+    config = to_typed(cfg.eval.bootstrap, BootstrapConfig, "eval.bootstrap")
     assert (config.n_boot, config.alpha, config.seed) == (1000, 0.05, cfg.seed)

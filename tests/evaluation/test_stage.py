@@ -14,12 +14,13 @@ from hydra.utils import instantiate
 from marstrav.config import REPO_ROOT, compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import SYNTHETIC_GRID, ShardedDataset, make_synthetic_dataset
-from marstrav.evaluation.corruptions import Corruption, apply_corruption
+from marstrav.evaluation.corruptions import apply_corruption
 from marstrav.errors import InputError
 from marstrav.evaluation.stage import (TEST_TIME_ROWS, TRAINED_ROWS, _stage_durations, predict_rows,
                                        run_evaluate_stage)
 from marstrav.io.files import write_json
 from marstrav.labels.bev import observed_cells
+from marstrav.testing.config import typed_config
 
 torch.set_num_threads(2)
 
@@ -86,7 +87,7 @@ def test_shared_work_gives_every_rows_own_forward(tiny_test_split, cached_embedd
     if cached_embedding:
         with torch.no_grad():
             batch.image_embedding = networks["full"].encode_image(batch.image)
-    corruption = Corruption()
+    corruption = typed_config("eval.corruptions")
     fast = predict_rows(batch, networks, corruption, np.random.default_rng(3))
     reference = one_forward_per_row(batch, networks, corruption, np.random.default_rng(3))
     assert sorted(fast) == sorted(reference) == sorted((*TRAINED_ROWS, *TEST_TIME_ROWS))

@@ -7,7 +7,8 @@ import pytest
 import yaml
 
 from marstrav.labels.bev import BevGrid, bev_centres_in_world, bev_label, observed_cells
-from marstrav.labels.bgk import BGKConfig, GridGeometry, TCMap, interpolate_tc_grid
+from marstrav.labels.bgk import GridGeometry, TCMap, interpolate_tc_grid
+from marstrav.testing.config import typed_config
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -21,7 +22,7 @@ def _hand_map():
 
 
 # 3 x 3 BEV cells of 1 m centred on the rover: centres x, y in {-1, 0, 1}.
-GRID = BevGrid(x_min_m=-1.5, x_max_m=1.5, y_min_m=-1.5, y_max_m=1.5, cell_size_m=1.0)
+GRID = BevGrid(x_min_m=-1.5, x_max_m=1.5, y_min_m=-1.5, y_max_m=1.5, z_min_m=-3.0, z_max_m=3.0, cell_size_m=1.0)
 
 
 def test_yaw_90_by_hand():
@@ -64,7 +65,7 @@ def test_bilinear_is_exact_on_a_plane_and_respects_the_mask():
     gx, gy = np.meshgrid(geom.centres_x_m(), geom.centres_y_m(), indexing="ij")
     values = 0.5 + 0.1 * gx - 0.05 * gy
     tc_map = TCMap(values=values, mask=np.ones_like(values, dtype=bool), support=np.ones_like(values), geometry=geom)
-    grid = BevGrid(-1.0, 1.0, -1.0, 1.0, cell_size_m=0.25)
+    grid = BevGrid(-1.0, 1.0, -1.0, 1.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.25)
     pose = (0.33, -0.21, 0.7)
     label, mask = bev_label(tc_map, pose, grid, sampling="bilinear")
     xw, yw = bev_centres_in_world(grid, pose)
@@ -82,13 +83,12 @@ def test_bilinear_is_exact_on_a_plane_and_respects_the_mask():
 
 
 def test_batched_poses_and_config_grid():
-    cfg = yaml.safe_load((ROOT / "conf" / "bev" / "default.yaml").read_text())
-    grid = BevGrid.from_mapping(cfg)
+    grid = typed_config("bev")
     assert grid.shape == (100, 100)
     assert grid.centres_x_m()[0] == pytest.approx(-1.9) and grid.centres_y_m()[-1] == pytest.approx(9.9)
     rng = np.random.default_rng(0)
     ix = np.arange(0, 60)
-    tc_map = interpolate_tc_grid(ix, np.zeros_like(ix), rng.uniform(0, 1, 60), 0.2, BGKConfig(resolution_m=0.05))
+    tc_map = interpolate_tc_grid(ix, np.zeros_like(ix), rng.uniform(0, 1, 60), 0.2, typed_config("labels.bgk", resolution_m=0.05))
     poses = np.array([[2.0, 0.1, 0.0], [5.0, 0.1, np.pi], [8.0, 0.3, 0.2]])
     labels, masks = bev_label(tc_map, poses, grid)
     assert labels.shape == masks.shape == (3, 100, 100) and labels.dtype == np.float32
@@ -102,7 +102,7 @@ def test_batched_poses_and_config_grid():
 
 def test_bad_grid_and_sampling():
     with pytest.raises(ValueError, match="whole number"):
-        BevGrid(0.0, 1.0, 0.0, 1.0, cell_size_m=0.3)
+        BevGrid(0.0, 1.0, 0.0, 1.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.3)
     with pytest.raises(ValueError, match="sampling"):
         bev_label(_hand_map(), (0.0, 0.0, 0.0), GRID, sampling="cubic")
     crop = yaml.safe_load((ROOT / "conf" / "labels" / "default.yaml").read_text())["crop"]

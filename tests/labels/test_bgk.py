@@ -1,10 +1,8 @@
 """Bayesian kernel interpolation (paper, Data Production) against its formula and brute force."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from marstrav.labels.bgk import (
     BGKConfig,
@@ -13,8 +11,9 @@ from marstrav.labels.bgk import (
     interpolate_tc_points,
     sparse_kernel,
 )
+from marstrav.config_types import to_typed
+from marstrav.testing.config import typed_config
 
-CONF = Path(__file__).resolve().parents[2] / "conf" / "labels" / "default.yaml"
 
 
 def test_kernel_formula():
@@ -52,7 +51,7 @@ def _random_cells(rng, n, span):
 def test_grid_matches_brute_force(resolution_m):
     rng = np.random.default_rng(7)
     ix, iy, tc = _random_cells(rng, 60, 20)
-    cfg = BGKConfig(radius_m=1.0, resolution_m=resolution_m, support_threshold=0.3)
+    cfg = typed_config("labels.bgk", radius_m=1.0, resolution_m=resolution_m, support_threshold=0.3)
     out = interpolate_tc_grid(ix, iy, tc, 0.2, cfg)
     gx, gy = np.meshgrid(out.geometry.centres_x_m(), out.geometry.centres_y_m(), indexing="ij")
     ref, den = _brute_force(gx, gy, (ix + 0.5) * 0.2, (iy + 0.5) * 0.2, tc, 1.0)
@@ -72,7 +71,7 @@ def test_points_match_brute_force():
     cxy = np.stack([(ix + 0.5) * 0.2, (iy + 0.5) * 0.2], 1)
     q = rng.uniform(cxy.min(0) - 1.2, cxy.max(0) + 1.2, (4000, 2))
     q[:5] = cxy[:5]  # exactly on cells: d = 0
-    cfg = BGKConfig(support_threshold=0.5)
+    cfg = typed_config("labels.bgk", support_threshold=0.5)
     values, mask, support = interpolate_tc_points(q, cxy, tc, cfg)
     ref, den = _brute_force(q[:, 0], q[:, 1], cxy[:, 0], cxy[:, 1], tc, 1.0)
     np.testing.assert_allclose(support, den, atol=1e-9, rtol=0)
@@ -85,7 +84,7 @@ def test_support_mask_of_one_cell():
     # One cell at (0.1, 0.1) with TC 2.5: labelled exactly where K(d) > 0.5, i.e. d < 0.3204 m
     # (K(0.32) = 0.5006, K(0.33) = 0.478), always with the cell's own value; zero support
     # beyond r = 1 m.
-    cfg = BGKConfig(radius_m=1.0, resolution_m=0.01, support_threshold=0.5)
+    cfg = typed_config("labels.bgk", radius_m=1.0, resolution_m=0.01, support_threshold=0.5)
     out = interpolate_tc_grid([0], [0], [2.5], 0.2, cfg)
     gx, gy = np.meshgrid(out.geometry.centres_x_m(), out.geometry.centres_y_m(), indexing="ij")
     d = np.hypot(gx - 0.1, gy - 0.1)
@@ -102,7 +101,7 @@ def test_between_two_cells_by_hand():
     # Cells at x = 0.1 (TC 1) and x = 0.5 (TC 3), y = 0.1. The node at x = 0.2 is 0.1 m from
     # the first and 0.3 m from the second: K(0.1) = 0.936254, K(0.3) = 0.545928, so
     # TC_hat = (0.936254 * 1 + 0.545928 * 3) / (0.936254 + 0.545928) = 2.574038 / 1.482182 = 1.736654.
-    out = interpolate_tc_grid([0, 2], [0, 0], [1.0, 3.0], 0.2, BGKConfig(resolution_m=0.1))
+    out = interpolate_tc_grid([0, 2], [0, 0], [1.0, 3.0], 0.2, typed_config("labels.bgk", resolution_m=0.1))
     i, j = np.rint(out.geometry.fractional_index(0.2, 0.1)).astype(int)
     k1, k3 = 0.936254026691348, 0.5459280470406437
     assert out.values[i, j] == pytest.approx((k1 + 3 * k3) / (k1 + k3), rel=1e-12)
@@ -112,7 +111,7 @@ def test_between_two_cells_by_hand():
 def test_bounds_give_the_same_nodes():
     rng = np.random.default_rng(5)
     ix, iy, tc = _random_cells(rng, 40, 15)
-    cfg = BGKConfig(resolution_m=0.05)
+    cfg = typed_config("labels.bgk", resolution_m=0.05)
     full = interpolate_tc_grid(ix, iy, tc, 0.2, cfg)
     part = interpolate_tc_grid(ix, iy, tc, 0.2, cfg, bounds_xy_m=(-0.3, 0.62, 0.0, 0.81))
     fi, fj = np.rint(full.geometry.fractional_index(*part.geometry.origin_xy_m)).astype(int)
@@ -125,12 +124,12 @@ def test_bounds_give_the_same_nodes():
 
 def test_errors_and_round_trip(tmp_path):
     with pytest.raises(ValueError, match="must divide"):
-        interpolate_tc_grid([0], [0], [1.0], 0.2, BGKConfig(resolution_m=0.03))
+        interpolate_tc_grid([0], [0], [1.0], 0.2, typed_config("labels.bgk", resolution_m=0.03))
     with pytest.raises(ValueError, match="non-finite"):
-        interpolate_tc_grid([0, 1], [0, 0], [1.0, np.nan], 0.2)
+        interpolate_tc_grid([0, 1], [0, 0], [1.0, np.nan], 0.2, typed_config("labels.bgk"))
     with pytest.raises(ValueError, match="no TC cells"):
-        interpolate_tc_grid([], [], [], 0.2)
-    out = interpolate_tc_grid([0, 3], [1, 2], [1.0, 2.0], 0.2)
+        interpolate_tc_grid([], [], [], 0.2, typed_config("labels.bgk"))
+    out = interpolate_tc_grid([0, 3], [1, 2], [1.0, 2.0], 0.2, typed_config("labels.bgk"))
     out.save_npz(tmp_path / "map.npz")
     back = TCMap.load_npz(tmp_path / "map.npz")
     assert back.geometry == out.geometry
@@ -139,8 +138,7 @@ def test_errors_and_round_trip(tmp_path):
 
 
 def test_default_yaml():
-    cfg = yaml.safe_load(CONF.read_text())
-    bgk = BGKConfig.from_mapping(cfg["bgk"])
+    bgk = typed_config("labels.bgk")
     assert (bgk.radius_m, bgk.resolution_m) == (1.0, 0.05)
-    with pytest.raises(ValueError, match="unknown"):
-        BGKConfig.from_mapping({**cfg["bgk"], "radius": 1.0})
+    with pytest.raises(ValueError, match=r"^labels\.bgk\.radius: Key 'radius' not in 'BGKConfig'$"):
+        to_typed({"radius": 1.0}, BGKConfig, "labels.bgk")

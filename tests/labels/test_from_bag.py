@@ -17,7 +17,7 @@ from marstrav.labels.from_bag import (
     tc_cells_csv,
     valid_poses,
 )
-from marstrav.labels.tc import TCConfig
+from marstrav.testing.config import typed_config
 
 S = 1_000_000_000
 T0_NS = 1_000 * S
@@ -83,7 +83,7 @@ def test_samples_outside_the_pose_span_are_counted_and_dropped(tmp_path):
     accel = np.tile([0.0, 0.0, 3.0], (12, 1))
     bag = _write_bag(tmp_path / "bag", accel, np.zeros((12, 3)))
     # Poses end at 0.75 s: IMU samples 8-11 (0.8 s ... 1.1 s) have no position.
-    labels = label_bag(bag, TOPICS, TCConfig(), _line_poses(t_end_s=0.75))
+    labels = label_bag(bag, TOPICS, typed_config("labels"), _line_poses(t_end_s=0.75))
     assert labels.report["n_outside_pose_span"] == 4
     assert labels.report["n_imu_samples"] == 12 and labels.report["n_samples_used"] == 8
     assert labels.cells.ix.tolist() == [0, 1] and labels.cells.tc_raw == pytest.approx([3.0, 3.0])
@@ -92,8 +92,8 @@ def test_samples_outside_the_pose_span_are_counted_and_dropped(tmp_path):
 def test_cells_only_is_the_same_computation(tmp_path):
     rng = np.random.default_rng(3)
     bag = _write_bag(tmp_path / "bag", rng.normal(size=(12, 3)), rng.normal(size=(12, 3)))
-    cells = label_cells_from_bag(bag, TOPICS, {"cell_size_m": 0.2, "eps_m": 1e-4}, _line_poses())
-    np.testing.assert_array_equal(cells.tc_raw, label_bag(bag, TOPICS, TCConfig(), _line_poses()).cells.tc_raw)
+    cells = label_cells_from_bag(bag, TOPICS, typed_config("labels", cell_size_m=0.2, eps_m=1e-4), _line_poses())
+    np.testing.assert_array_equal(cells.tc_raw, label_bag(bag, TOPICS, typed_config("labels"), _line_poses()).cells.tc_raw)
     assert len(cells) == 3 and cells.n_samples.tolist() == [4, 4, 4]
 
 
@@ -111,12 +111,12 @@ def test_gravity_is_removed_with_the_imu_extrinsic_from_tf_static(tmp_path):
     accel = _specific_force_at_constant_velocity(R_world_base, R_base_imu, 12)
     tf = ("base", "imu", (0.1, 0.0, 0.3), R_base_imu.as_quat())
     bag = _write_bag(tmp_path / "bag", accel, np.zeros((12, 3)), tf=tf)
-    config = TCConfig(include_gravity=False)
+    config = typed_config("labels", include_gravity=False)
     labels = label_bag(bag, TOPICS, config, _line_poses(quat=R_world_base.as_quat()))
     assert labels.cells.accel_rms_mps2 == pytest.approx([0.0] * 3, abs=1e-9)
     assert labels.report["gravity"] == "removed, base->IMU rotation from /tf_static base->imu"
     # As recorded (the default), |a| is the full specific force: g.
-    included = label_bag(bag, TOPICS, TCConfig(), _line_poses(quat=R_world_base.as_quat()))
+    included = label_bag(bag, TOPICS, typed_config("labels"), _line_poses(quat=R_world_base.as_quat()))
     assert included.cells.accel_rms_mps2 == pytest.approx([MARS_G] * 3, rel=1e-12)
 
 
@@ -124,7 +124,7 @@ def test_without_tf_static_the_imu_is_taken_as_aligned_with_the_base(tmp_path):
     R_base_imu = Rotation.from_euler("x", 90.0, degrees=True)
     accel = _specific_force_at_constant_velocity(Rotation.identity(), R_base_imu, 12)  # (0, g, 0)
     bag = _write_bag(tmp_path / "bag", accel, np.zeros((12, 3)))
-    labels = label_bag(bag, TOPICS, TCConfig(include_gravity=False), _line_poses())
+    labels = label_bag(bag, TOPICS, typed_config("labels", include_gravity=False), _line_poses())
     assert labels.report["gravity"].startswith("removed, base->IMU rotation from identity (")
     # (0, g, 0) + (0, 0, -g): the wrong mount leaves |a| = g sqrt(2), as identity implies.
     assert labels.cells.accel_rms_mps2 == pytest.approx([MARS_G * np.sqrt(2.0)] * 3, rel=1e-12)
@@ -135,7 +135,7 @@ def test_a_parked_rover_is_an_input_error(tmp_path):
     poses = _line_poses(speed_mps=0.0)
     poses.position[:, 0] += np.linspace(0, 0.012, len(poses.stamp_ns))  # odometry creep
     with pytest.raises(InputError) as err:
-        label_bag(bag, TOPICS, TCConfig(), poses)
+        label_bag(bag, TOPICS, typed_config("labels"), poses)
     assert str(err.value) == f"{bag}: rover never moved (0.012 m travelled; a label cell is 0.2 m)"
 
 
@@ -143,7 +143,7 @@ def test_all_samples_unusable_is_an_input_error_with_the_counts(tmp_path):
     accel = np.full((12, 3), np.nan)
     bag = _write_bag(tmp_path / "bag", accel, np.zeros((12, 3)))
     with pytest.raises(InputError) as err:
-        label_bag(bag, TOPICS, TCConfig(), _line_poses())
+        label_bag(bag, TOPICS, typed_config("labels"), _line_poses())
     assert str(err.value).startswith(f"{bag}: no cell labelled (12 IMU samples; dropped:")
     assert "nonfinite 12" in str(err.value)
 
@@ -151,13 +151,13 @@ def test_all_samples_unusable_is_an_input_error_with_the_counts(tmp_path):
 def test_a_missing_imu_topic_lists_the_topics(tmp_path):
     bag = _write_bag(tmp_path / "bag", np.ones((12, 3)), np.zeros((12, 3)))
     with pytest.raises(InputError) as err:
-        label_bag(bag, Topics(imu="/imu/data"), TCConfig(), _line_poses())
+        label_bag(bag, Topics(imu="/imu/data"), typed_config("labels"), _line_poses())
     assert str(err.value) == f"{bag}: no topic /imu/data (topics: /my/imu)"
 
 
 def test_csv_has_the_promised_columns_and_one_row_per_cell(tmp_path):
     bag = _write_bag(tmp_path / "bag", np.tile([0.0, 0.0, 3.0], (12, 1)), np.zeros((12, 3)))
-    cells = label_cells_from_bag(bag, TOPICS, TCConfig(), _line_poses())
+    cells = label_cells_from_bag(bag, TOPICS, typed_config("labels"), _line_poses())
     text = tc_cells_csv(cells, [0.0, 0.5, 1.0])
     assert text.splitlines() == [
         ",".join(TC_CELLS_COLUMNS),

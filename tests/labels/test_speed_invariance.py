@@ -27,7 +27,8 @@ from marstrav.labels.speed_invariance import (
     shared_cell_tc,
     speed_invariance,
 )
-from marstrav.labels.tc import CellCosts, SampleCounts, TCConfig
+from marstrav.labels.tc import CellCosts, SampleCounts
+from marstrav.testing.config import typed_config
 
 S = 1_000_000_000
 T0_NS = 500 * S
@@ -68,7 +69,7 @@ def drives(tmp_path_factory):
 
 
 def test_spatial_domain_tc_is_speed_invariant_and_time_domain_is_not(drives):
-    report = speed_invariance(drives, TOPICS, TCConfig())
+    report = speed_invariance(drives, TOPICS, typed_config("labels"))
     spatial, time = report["spatial"]["pairs"][0], report["time"]["pairs"][0]
     assert spatial["speeds_mps"] == [0.3, 0.9] and spatial["n_cells"] == time["n_cells"] == 30
     assert spatial["pearson_r"] > 0.95
@@ -84,12 +85,12 @@ def test_time_domain_correlation_is_the_spatial_terms_with_jerk_times_speed(driv
     # TC per cell is accel_rms + theta + v * spatial jerk, computed here from the spatial cells.
     rebuilt = {}
     for drive in drives:
-        samples = imu_on_trajectory(drive.bag, TOPICS, TCConfig(), drive.poses)
-        labels = labels_by_domain(samples, TCConfig())
+        samples = imu_on_trajectory(drive.bag, TOPICS, typed_config("labels"), drive.poses)
+        labels = labels_by_domain(samples, typed_config("labels"))
         c = labels["spatial"].cells
         rebuilt[drive.speed_mps] = dataclasses.replace(c, tc_raw=c.accel_rms_mps2 + c.angular_radps + drive.speed_mps * c.jerk_rms)
         np.testing.assert_allclose(labels["time"].cells.tc_raw, rebuilt[drive.speed_mps].tc_raw, rtol=1e-6)
-    report = speed_invariance(drives, TOPICS, TCConfig())
+    report = speed_invariance(drives, TOPICS, typed_config("labels"))
     expected = pearson_r(*shared_cell_tc(rebuilt[0.3], rebuilt[0.9]))
     assert report["time"]["pairs"][0]["pearson_r"] == pytest.approx(expected, abs=1e-9)
 
@@ -120,4 +121,4 @@ def test_only_cells_both_drives_labelled_are_compared_and_matched_by_ix_iy():
 
 def test_one_speed_is_not_a_comparison(drives):
     with pytest.raises(ValueError, match="distinct speeds"):
-        speed_invariance([drives[0], drives[0]], TOPICS, TCConfig())
+        speed_invariance([drives[0], drives[0]], TOPICS, typed_config("labels"))

@@ -1,13 +1,10 @@
 """The paper's TC formula (Data Production) against numbers worked by hand."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 
 from marstrav.labels.tc import (
-    TCConfig,
     acceleration_rms,
     angular_change_per_distance,
     cell_costs,
@@ -17,8 +14,12 @@ from marstrav.labels.tc import (
     temporal_jerk_rms,
     traversability_cost,
 )
+from marstrav.config_types import to_typed
+from marstrav.errors import ConfigError
+from marstrav.labels.config import LabelsConfig
+from marstrav.testing.config import typed_config
 
-CONF = Path(__file__).resolve().parents[2] / "conf" / "labels" / "default.yaml"
+TC = typed_config("labels")  # conf/labels: the paper's settings
 
 # Three samples, all in cell (0, 0) (x, y in [0, 0.2)):
 #   p0 = (0.01, 0.01, 0.00)
@@ -60,7 +61,7 @@ def test_terms_by_hand():
 
 
 def test_cell_costs_one_cell_by_hand():
-    out = cell_costs(T, P, A, W)
+    out = cell_costs(T, P, A, W, TC)
     assert len(out) == 1
     assert (out.ix[0], out.iy[0]) == (0, 0)
     assert (out.x_m[0], out.y_m[0]) == pytest.approx((0.1, 0.1))
@@ -74,7 +75,7 @@ def test_cell_costs_one_cell_by_hand():
 
 
 def test_time_domain_by_hand():
-    out = cell_costs(T, P, A, W, TCConfig(domain="time"))
+    out = cell_costs(T, P, A, W, typed_config("labels", domain="time"))
     assert out.jerk_rms[0] == pytest.approx(JERK_RMS_T, rel=1e-12)
     assert out.angular_radps[0] == pytest.approx(THETA_T, rel=1e-12)
     assert out.tc_raw[0] == pytest.approx(ACC_RMS + THETA_T + JERK_RMS_T, rel=1e-12)
@@ -83,7 +84,7 @@ def test_time_domain_by_hand():
 def test_positions_2d_use_planar_distance():
     # Without z, ds1 = 0.06: j1 = 3 / 0.06 = 50 -> RMS sqrt((6400 + 2500) / 2) = sqrt(4450);
     # theta = (0.5 * 0.05 + 1 * 0.06) / 0.11 = 0.085 / 0.11
-    out = cell_costs(T, P[:, :2], A, W)
+    out = cell_costs(T, P[:, :2], A, W, TC)
     assert out.jerk_rms[0] == pytest.approx(np.sqrt(4450), rel=1e-12)
     assert out.angular_radps[0] == pytest.approx(0.085 / 0.11, rel=1e-12)
 
@@ -95,25 +96,25 @@ def test_eps_regularises_small_steps_and_standstill():
     p = np.array([[0.1, 0.1, 0.0], [0.1, 0.1, 0.0]])
     a = np.array([[0.0, 0, 3.72], [0, 0, 3.73]])
     w = np.array([[0.0, 0, 0.5], [0, 0, 0.5]])
-    out = cell_costs(t, p, a, w)
+    out = cell_costs(t, p, a, w, TC)
     assert out.jerk_rms[0] == pytest.approx(100.0, rel=1e-9)
     assert out.angular_radps[0] == 0.0
     # ds = 5e-5 < eps = 1e-4 still divides by eps; with eps_m = 1e-5 it divides by ds:
     # 0.01 / 5e-5 = 200.
     p[1, 0] += 5e-5
-    assert cell_costs(t, p, a, w).jerk_rms[0] == pytest.approx(100.0, rel=1e-9)
-    assert cell_costs(t, p, a, w, TCConfig(eps_m=1e-5)).jerk_rms[0] == pytest.approx(200.0, rel=1e-6)
+    assert cell_costs(t, p, a, w, TC).jerk_rms[0] == pytest.approx(100.0, rel=1e-9)
+    assert cell_costs(t, p, a, w, typed_config("labels", eps_m=1e-5)).jerk_rms[0] == pytest.approx(200.0, rel=1e-6)
 
 
 def test_gravity_removal_by_hand():
     # Gravity (0, 0, -3) in the IMU frame: a' = a + g = (0,0,0), (0,4,0), (0,4,-3)
     # -> RMS sqrt((0 + 16 + 25) / 3) = sqrt(41 / 3); differences (jerk) unchanged.
     g = np.tile([0.0, 0.0, -3.0], (3, 1))
-    out = cell_costs(T, P, A, W, TCConfig(include_gravity=False), gravity_imu_mps2=g)
+    out = cell_costs(T, P, A, W, typed_config("labels", include_gravity=False), gravity_imu_mps2=g)
     assert out.accel_rms_mps2[0] == pytest.approx(np.sqrt(41 / 3), rel=1e-12)
     assert out.jerk_rms[0] == pytest.approx(JERK_RMS, rel=1e-12)
     with pytest.raises(ValueError, match="gravity_imu_mps2"):
-        cell_costs(T, P, A, W, TCConfig(include_gravity=False))
+        cell_costs(T, P, A, W, typed_config("labels", include_gravity=False))
 
 
 def test_gravity_in_imu_frame():
@@ -136,7 +137,7 @@ def _four_samples_two_cells():
 def test_differences_inside_cell_by_default():
     # Cell 0: pair (0,1): j = 1 / 0.1 = 10, theta = 1. Cell 1: pair (2,3): j = 4 / 0.1 = 40,
     # theta = 3. The border pair (1,2) is not used.
-    out = cell_costs(*_four_samples_two_cells())
+    out = cell_costs(*_four_samples_two_cells(), TC)
     np.testing.assert_array_equal(out.ix, [0, 1])
     np.testing.assert_array_equal(out.n_pairs, [1, 1])
     np.testing.assert_allclose(out.jerk_rms, [10.0, 40.0], rtol=1e-12)
@@ -147,7 +148,7 @@ def test_differences_inside_cell_by_default():
 def test_differences_across_cells_option():
     # Cell 0 gets pairs (0,1) and (1,2): j = 10, 20 -> sqrt((100 + 400) / 2) = sqrt(250);
     # theta = (1 * 0.1 + 2 * 0.1) / 0.2 = 1.5. Cell 1 keeps only (2,3): 40 and 3.
-    out = cell_costs(*_four_samples_two_cells(), TCConfig(diff_across_cells=True))
+    out = cell_costs(*_four_samples_two_cells(), typed_config("labels", diff_across_cells=True))
     np.testing.assert_array_equal(out.n_pairs, [2, 1])
     np.testing.assert_allclose(out.jerk_rms, [np.sqrt(250), 40.0], rtol=1e-12)
     np.testing.assert_allclose(out.angular_radps, [1.5, 3.0], rtol=1e-12)
@@ -163,7 +164,7 @@ def test_revisited_cell_does_not_bridge_visits():
     p = np.stack([x, np.full(6, 0.1)], axis=1)
     a = np.zeros((6, 3))
     a[:, 2] = [1, 2, 3, 4, 5, 6]
-    out = cell_costs(t, p, a, np.zeros((6, 3)))
+    out = cell_costs(t, p, a, np.zeros((6, 3)), TC)
     np.testing.assert_array_equal(out.n_samples, [4, 2])
     np.testing.assert_array_equal(out.n_pairs, [2, 1])
     assert out.jerk_rms[0] == pytest.approx(20.0, rel=1e-12)
@@ -173,7 +174,7 @@ def test_negative_coordinates_and_order():
     # x = -0.05 -> ix = floor(-0.25) = -1, centre -0.1; cells come out sorted by (ix, iy).
     t = np.arange(6) * 0.1
     p = np.array([[0.05, 0.05], [0.06, 0.05], [-0.05, 0.05], [-0.06, 0.05], [-0.05, -0.3], [-0.06, -0.3]])
-    out = cell_costs(t, p, np.ones((6, 3)), np.zeros((6, 3)))
+    out = cell_costs(t, p, np.ones((6, 3)), np.zeros((6, 3)), TC)
     np.testing.assert_array_equal(out.ix, [-1, -1, 0])
     np.testing.assert_array_equal(out.iy, [-2, 0, 0])
     np.testing.assert_allclose(out.x_m, [-0.1, -0.1, 0.1])
@@ -183,12 +184,12 @@ def test_negative_coordinates_and_order():
 def test_single_sample_cell_is_dropped_and_counted():
     t = np.arange(4) * 0.1
     p = np.array([[0.05, 0.1], [0.1, 0.1], [0.15, 0.1], [0.25, 0.1]])  # last one alone in cell 1
-    out = cell_costs(t, p, np.ones((4, 3)), np.zeros((4, 3)))
+    out = cell_costs(t, p, np.ones((4, 3)), np.zeros((4, 3)), TC)
     np.testing.assert_array_equal(out.ix, [0])
     c = out.counts
     assert (c.n_cells_dropped, c.n_samples_in_dropped_cells, c.n_used) == (1, 1, 3)
     # min_samples 4 drops the 3-sample cell as well.
-    assert len(cell_costs(t, p, np.ones((4, 3)), np.zeros((4, 3)), TCConfig(min_samples=4))) == 0
+    assert len(cell_costs(t, p, np.ones((4, 3)), np.zeros((4, 3)), typed_config("labels", min_samples=4))) == 0
 
 
 def _random_stream(n, seed):
@@ -211,10 +212,10 @@ def test_nan_and_out_of_order_are_counted_and_dropped():
     bad_t[80] = bad_t[79]  # duplicate stamp
     bad_t[120] = bad_t[100]  # jumps back
     dropped = [20, 40, 60, 80, 120]
-    out = cell_costs(bad_t, bad_p, bad_a, bad_w)
+    out = cell_costs(bad_t, bad_p, bad_a, bad_w, TC)
     assert (out.counts.n_input, out.counts.n_nonfinite, out.counts.n_out_of_order) == (300, 3, 2)
     keep = np.setdiff1d(np.arange(300), dropped)
-    ref = cell_costs(t[keep], p[keep], a[keep], w[keep])
+    ref = cell_costs(t[keep], p[keep], a[keep], w[keep], TC)
     np.testing.assert_array_equal(out.ix, ref.ix)
     np.testing.assert_array_equal(out.tc_raw, ref.tc_raw)
     assert np.isfinite(out.tc_raw).all()
@@ -240,7 +241,7 @@ def _reference_cell_costs(t, p, a, w, cell_size_m, eps_m):
 
 def test_vectorised_matches_per_cell_loop():
     t, p, a, w = _random_stream(3000, seed=2)
-    out = cell_costs(t, p, a, w)
+    out = cell_costs(t, p, a, w, TC)
     ref = _reference_cell_costs(t, p, a, w, 0.2, 1e-4)
     assert len(ref) > 20
     got = {(int(i), int(j)): (c, n, m) for i, j, c, n, m in zip(out.ix, out.iy, out.tc_raw, out.n_samples, out.n_pairs)}
@@ -261,31 +262,29 @@ def test_spatial_domain_is_speed_invariant_and_time_domain_is_not():
         w = np.stack([0.2 * np.sin(2 * np.pi * x / 0.7), np.zeros_like(x), np.zeros_like(x)], 1)
         return cell_costs(t, p, a, w, cfg)
 
-    slow, fast = drive(0.1, TCConfig()), drive(0.3, TCConfig())
+    slow, fast = drive(0.1, typed_config("labels")), drive(0.3, typed_config("labels"))
     np.testing.assert_array_equal(slow.ix, fast.ix)
     np.testing.assert_allclose(fast.jerk_rms, slow.jerk_rms, rtol=0.05)
-    slow_t, fast_t = drive(0.1, TCConfig(domain="time")), drive(0.3, TCConfig(domain="time"))
+    slow_t, fast_t = drive(0.1, typed_config("labels", domain="time")), drive(0.3, typed_config("labels", domain="time"))
     np.testing.assert_allclose(fast_t.jerk_rms / slow_t.jerk_rms, 3.0, rtol=0.05)
 
 
 def test_shape_errors_and_config():
     with pytest.raises(ValueError, match="accel_mps2"):
-        cell_costs(T, P, A[:2], W)
+        cell_costs(T, P, A[:2], W, TC)
     with pytest.raises(ValueError, match="domain"):
-        TCConfig(domain="frequency")
+        typed_config("labels", domain="frequency")
     with pytest.raises(ValueError, match="min_samples"):
-        TCConfig(min_samples=1)
+        typed_config("labels", min_samples=1)
 
 
 def test_default_yaml_builds_the_paper_config():
-    cfg = yaml.safe_load(CONF.read_text())
-    tc = TCConfig.from_mapping(cfg)
-    assert tc == TCConfig()
-    assert (tc.cell_size_m, tc.eps_m, tc.weights, tc.include_gravity, tc.diff_across_cells, tc.domain) == (
+    tc = typed_config("labels")
+    assert (tc.cell_size_m, tc.eps_m, tuple(tc.weights), tc.include_gravity, tc.diff_across_cells, tc.domain) == (
         0.2, 1e-4, (1.0, 1.0, 1.0), True, False, "spatial",
     )
-    with pytest.raises(ValueError, match="unknown labels config keys"):
-        TCConfig.from_mapping({**cfg, "cell_size": 0.2})
+    with pytest.raises(ConfigError, match=r"^labels\.cell_size: Key 'cell_size' not in 'LabelsConfig'$"):
+        to_typed({"cell_size": 0.2}, LabelsConfig, "labels")
 
 
 def test_readings_beyond_the_imu_limits_are_counted_and_dropped():
@@ -295,28 +294,32 @@ def test_readings_beyond_the_imu_limits_are_counted_and_dropped():
     bad_a[50, 2] = 230_471.0  # 3.5 m/s^2 with a flipped exponent bit
     bad_w[70, 1] = -36.0  # beyond 2000 deg/s = 34.9 rad/s
     bad_a[90, 1] = np.nan  # non-finite is counted apart
-    out = cell_costs(t, p, bad_a, bad_w)
+    out = cell_costs(t, p, bad_a, bad_w, TC)
     assert (out.counts.n_nonfinite, out.counts.n_implausible, out.counts.n_out_of_order) == (1, 3, 0)
     keep = np.setdiff1d(np.arange(300), [30, 50, 70, 90])
-    np.testing.assert_array_equal(out.tc_raw, cell_costs(t[keep], p[keep], a[keep], w[keep]).tc_raw)
+    np.testing.assert_array_equal(out.tc_raw, cell_costs(t[keep], p[keep], a[keep], w[keep], TC).tc_raw)
     # At the limit is still a reading; no limit lets everything finite through.
     at_limit = a.copy()
     at_limit[30, 0] = 160.0
-    assert cell_costs(t, p, at_limit, w).counts.n_implausible == 0
-    unlimited = cell_costs(t, p, bad_a, bad_w, TCConfig(max_abs_accel_mps2=None, max_abs_gyro_radps=None))
+    assert cell_costs(t, p, at_limit, w, TC).counts.n_implausible == 0
+    unlimited = cell_costs(t, p, bad_a, bad_w, typed_config("labels", max_abs_accel_mps2=None, max_abs_gyro_radps=None))
     assert unlimited.counts.n_implausible == 0 and not np.isfinite(unlimited.tc_raw).all()
 
 
 @pytest.mark.parametrize(("field", "value", "message"), [
-    ("include_gravity", "maybe", "labels.include_gravity must be true or false, got 'maybe'"),
-    ("diff_across_cells", "no", "labels.diff_across_cells must be true or false, got 'no'"),
-    ("diff_across_cells", 1, "labels.diff_across_cells must be true or false, got 1"),
-    ("cell_size_m", "abc", "labels.cell_size_m must be a number, got 'abc'"),
-    ("eps_m", True, "labels.eps_m must be a number, got True"),
-    ("min_samples", 2.5, "labels.min_samples must be a whole number, got 2.5"),
-    ("max_abs_accel_mps2", 0.0, "labels.max_abs_accel_mps2 must be a number > 0 or null, got 0.0"),
+    ("include_gravity", "maybe", "labels.include_gravity: Value 'maybe' is not a valid bool (type str)"),
+    ("cell_size_m", "abc", "labels.cell_size_m: Value 'abc' of type 'str' could not be converted to Float"),
+    ("eps_m", True, "labels.eps_m: Value 'True' of type 'bool' could not be converted to Float"),
+    ("min_samples", 2.5, "labels.min_samples: Value '2.5' of type 'float' could not be converted to Integer"),
 ])
 def test_config_values_of_the_wrong_type_name_the_key(field, value, message):
+    # the schema's types (what composition checks); "no"/"off" are YAML's false (test_config_schema)
     with pytest.raises(ValueError) as err:
-        TCConfig.from_mapping({field: value})
+        to_typed({field: value}, LabelsConfig, "labels")
     assert str(err.value) == message
+
+
+def test_config_values_out_of_range_name_the_key():
+    with pytest.raises(ConfigError) as err:
+        typed_config("labels", max_abs_accel_mps2=0.0)
+    assert str(err.value) == "labels.max_abs_accel_mps2: must be > 0 or null, got 0.0"

@@ -5,9 +5,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from marstrav.errors import InputError
-from marstrav.odometry import MetricsConfig, trajectory_metrics
+from marstrav.odometry import trajectory_metrics
 from marstrav.odometry.metrics import rigid_alignment
 from marstrav.odometry.trajectory import pose_matrices, pose_series
+from marstrav.testing.config import typed_config
 
 STEP_NS = 100_000_000
 
@@ -45,7 +46,7 @@ def some_transform():
 
 def test_constant_rigid_offset_has_no_error():
     gt = curvy()
-    m = trajectory_metrics(moved(gt, some_transform()), gt, MetricsConfig(segment_length_m=5.0))
+    m = trajectory_metrics(moved(gt, some_transform()), gt, typed_config("odometry.metrics", segment_length_m=5.0))
     assert m.ate_rmse_m == pytest.approx(0.0, abs=1e-9)
     assert m.final_drift_pct == pytest.approx(0.0, abs=1e-9)
     assert m.rpe_translation_pct == pytest.approx(0.0, abs=1e-9)
@@ -56,7 +57,7 @@ def test_constant_rigid_offset_has_no_error():
 def test_one_percent_scale_error_gives_one_percent_drift_and_relative_error():
     gt = straight_line(25.0)
     est = gt._replace(position=gt.position * 1.01)
-    m = trajectory_metrics(est, gt)
+    m = trajectory_metrics(est, gt, typed_config("odometry.metrics"))
     assert m.distance_m == pytest.approx(25.0)
     assert m.final_drift_pct == pytest.approx(1.0)
     assert m.final_error_m == pytest.approx(0.25)
@@ -74,7 +75,7 @@ def test_drift_is_measured_from_an_anchored_start_not_a_best_fit():
     turn[:3, :3] = Rotation.from_euler("z", 2, degrees=True).as_matrix()
     est = moved(gt, turn)
     est = est._replace(quaternion_xyzw=gt.quaternion_xyzw)  # positions rotated, heading kept
-    m = trajectory_metrics(est, gt)
+    m = trajectory_metrics(est, gt, typed_config("odometry.metrics"))
     assert m.final_error_m == pytest.approx(25.0 * 2 * np.sin(np.radians(1.0)))
     assert m.final_drift_pct == pytest.approx(100 * m.final_error_m / 25.0)
     assert m.ate_rmse_m == pytest.approx(0.0, abs=1e-9)  # a rigid rotation of the points
@@ -92,7 +93,7 @@ def test_rigid_alignment_recovers_known_rotation_and_translation():
 def test_stationary_trajectory_is_reported_without_dividing_by_zero():
     gt = pose_series(np.arange(10) * STEP_NS, np.tile(np.eye(4), (10, 1, 1)), "map", "base_link")
     est = gt._replace(position=gt.position + [[0.0, 0.0, 0.01]] * 10)
-    m = trajectory_metrics(est, gt)
+    m = trajectory_metrics(est, gt, typed_config("odometry.metrics"))
     assert m.distance_m == 0.0
     assert m.final_drift_pct is None and m.rpe_translation_pct is None and m.rpe_segments == 0
     assert m.notes[0].startswith("stationary: travelled 0.000 m")
@@ -102,7 +103,7 @@ def test_stationary_trajectory_is_reported_without_dividing_by_zero():
 
 def test_path_shorter_than_a_segment_has_no_relative_error_but_a_note():
     gt = straight_line(5.0)
-    m = trajectory_metrics(gt, gt)
+    m = trajectory_metrics(gt, gt, typed_config("odometry.metrics"))
     assert m.rpe_translation_pct is None and m.rpe_segments == 0
     assert "shorter than one 10.0 m segment" in m.notes[0]
     assert m.final_drift_pct == 0.0
@@ -111,7 +112,7 @@ def test_path_shorter_than_a_segment_has_no_relative_error_but_a_note():
 def test_poses_outside_ground_truth_time_are_counted_not_used():
     gt = straight_line(25.0)
     est = gt._replace(stamp_ns=gt.stamp_ns + 5 * STEP_NS)  # 5 poses stick out at the end
-    m = trajectory_metrics(est, gt)
+    m = trajectory_metrics(est, gt, typed_config("odometry.metrics"))
     assert (m.n_poses, m.n_unmatched) == (len(gt.stamp_ns) - 5, 5)
 
 
@@ -119,14 +120,14 @@ def test_too_few_matched_poses_is_an_input_error():
     gt = straight_line(25.0)
     late = gt._replace(stamp_ns=gt.stamp_ns + 10_000 * STEP_NS)
     with pytest.raises(InputError, match="0 estimated pose"):
-        trajectory_metrics(late, gt)
+        trajectory_metrics(late, gt, typed_config("odometry.metrics"))
     one = gt._replace(stamp_ns=gt.stamp_ns[:1], position=gt.position[:1], quaternion_xyzw=gt.quaternion_xyzw[:1])
     with pytest.raises(InputError, match="ground truth has 1 pose"):
-        trajectory_metrics(gt, one)
+        trajectory_metrics(gt, one, typed_config("odometry.metrics"))
 
 
 def test_to_dict_is_plain_json_data():
     import json
 
-    m = trajectory_metrics(straight_line(25.0), straight_line(25.0))
+    m = trajectory_metrics(straight_line(25.0), straight_line(25.0), typed_config("odometry.metrics"))
     assert json.loads(json.dumps(m.to_dict()))["rpe_segments"] == 16

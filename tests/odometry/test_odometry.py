@@ -4,13 +4,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from scipy.spatial.transform import Rotation
 
 from marstrav.errors import InputError
 from marstrav.io.bags import TOPICS, BagError, BagWriter, PointCloud, read_imu, read_odometry
 from marstrav.odometry import (
-    MetricsConfig,
     OdometryConfig,
     ground_truth_trajectory,
     kiss_icp_trajectory,
@@ -21,16 +19,20 @@ from marstrav.odometry.gravity import level_rotation
 from marstrav.io.bags import ImuSeries
 from marstrav.odometry.kiss import GyroRotations, LastPoseKissICP, kiss_config, lidar_odometry, make_kiss_icp, pose_stamp_ns
 from marstrav.odometry.synthetic import MARS_GRAVITY_MPS2, Drive, Mounts, write_synthetic_bag
+from marstrav.config_types import to_typed
+from marstrav.testing.config import typed_config
 
-CONF = Path(__file__).resolve().parents[2] / "conf" / "odometry" / "default.yaml"
 # The synthetic scene's obstacles lie within ~18 m: a 20 m range (voxel 0.2 m by
 # KISS-ICP's rule) suits it, as a real config suits its sensor and site.
 SCENE_OVERRIDES = {"max_range_m": 20.0}
 DRIVE = Drive(duration_s=5.0)
 
 
+ODOMETRY = typed_config("odometry")  # conf/odometry
+
+
 def default_config(**overrides) -> OdometryConfig:
-    return OdometryConfig.from_mapping({**yaml.safe_load(CONF.read_text()), **overrides})
+    return typed_config("odometry", **overrides)
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +67,8 @@ def test_synthetic_imu_is_consistent_with_ground_truth_motion(drive_bag):
 
 
 def test_kiss_icp_matches_ground_truth(drive_bag, kiss_poses):
-    gt = ground_truth_trajectory(drive_bag)
-    m = trajectory_metrics(kiss_poses, gt, MetricsConfig(segment_length_m=1.0))
+    gt = ground_truth_trajectory(drive_bag, TOPICS, ODOMETRY)
+    m = trajectory_metrics(kiss_poses, gt, typed_config("odometry.metrics", segment_length_m=1.0))
     assert m.n_poses == 49 and m.n_unmatched == 0
     assert m.distance_m == pytest.approx(1.9, abs=0.05)
     assert m.ate_rmse_m < 0.04
@@ -88,7 +90,7 @@ def test_kiss_icp_poses_are_gravity_aligned_base_poses(drive_bag, kiss_poses):
     assert pitch == pytest.approx(DRIVE.pitch_rad, abs=np.radians(0.2))
     assert np.abs(kiss_poses.position[:, 2]).max() < 0.04
     # the arc turns left: the base ends up ahead (+x) and to the left (+y)
-    gt_end = ground_truth_trajectory(drive_bag).position[-1] - [0, 0, DRIVE.base_height_m]
+    gt_end = ground_truth_trajectory(drive_bag, TOPICS, ODOMETRY).position[-1] - [0, 0, DRIVE.base_height_m]
     np.testing.assert_allclose(kiss_poses.position[-1], gt_end, atol=0.1)
 
 
@@ -105,7 +107,7 @@ def _registered_twice_after_a_fake_1m_motion(initial_guess: str) -> np.ndarray:
     registration followed by a pretended 1 m forward motion (last_delta)."""
     rng = np.random.default_rng(0)
     ground = np.column_stack([rng.uniform(-10, 10, (4000, 2)), np.zeros(4000)])
-    odometry = make_kiss_icp(OdometryConfig(initial_guess=initial_guess, max_range_m=20.0, voxel_size_m=0.5))
+    odometry = make_kiss_icp(typed_config("odometry", initial_guess=initial_guess, max_range_m=20.0, voxel_size_m=0.5))
     odometry.register_frame(ground, np.zeros(0))
     odometry.last_delta = np.eye(4)
     odometry.last_delta[0, 3] = 1.0
@@ -121,7 +123,7 @@ def test_last_pose_guess_does_not_carry_a_slip_along_flat_ground():
     the last pose keeps the rover where it was (what the plains routes needed, README
     "Odometry settings").
     """
-    assert isinstance(make_kiss_icp(OdometryConfig()), LastPoseKissICP)
+    assert isinstance(make_kiss_icp(typed_config("odometry")), LastPoseKissICP)
     slipped = _registered_twice_after_a_fake_1m_motion("constant_velocity")[0, 3]
     assert slipped > 0.5, f"constant-velocity guess kept only {slipped:.3f} m of the 1 m slip"
     last_pose = _registered_twice_after_a_fake_1m_motion("last_pose")
@@ -156,7 +158,7 @@ def test_gyro_guess_tracks_the_synthetic_drive_and_needs_the_imu(drive_bag):
     the last-pose start does; without the IMU's rotations the setting is refused."""
     config = default_config(**SCENE_OVERRIDES, initial_guess="gyro")
     poses = kiss_icp_trajectory(drive_bag, TOPICS, config)
-    m = trajectory_metrics(poses, ground_truth_trajectory(drive_bag), MetricsConfig(segment_length_m=1.0))
+    m = trajectory_metrics(poses, ground_truth_trajectory(drive_bag, TOPICS, ODOMETRY), typed_config("odometry.metrics", segment_length_m=1.0))
     assert m.n_poses == 49 and m.ate_rmse_m < 0.04, m
     with pytest.raises(ValueError, match="gyro needs the IMU"):
         lidar_odometry(drive_bag, TOPICS.lidar, config)
@@ -164,7 +166,7 @@ def test_gyro_guess_tracks_the_synthetic_drive_and_needs_the_imu(drive_bag):
 
 def test_initial_guess_must_be_known():
     with pytest.raises(ValueError, match="initial_guess"):
-        OdometryConfig(initial_guess="imu")
+        typed_config("odometry", initial_guess="imu")
 
 
 def test_level_rotation_recovers_roll_and_pitch_with_zero_yaw():
@@ -174,26 +176,26 @@ def test_level_rotation_recovers_roll_and_pitch_with_zero_yaw():
 
 
 def test_kiss_config_overrides_and_derives_voxel_size():
-    kiss = kiss_config(OdometryConfig(max_range_m=30.0, min_range_m=1.0, deskew=False, voxel_size_m=None))
+    kiss = kiss_config(typed_config("odometry", max_range_m=30.0, min_range_m=1.0, deskew=False, voxel_size_m=None))
     assert (kiss.data.max_range, kiss.data.min_range, kiss.data.deskew) == (30.0, 1.0, False)
     assert kiss.mapping.voxel_size == pytest.approx(0.3)
-    assert kiss_config(OdometryConfig(voxel_size_m=0.25)).mapping.voxel_size == 0.25
-    assert kiss_config(OdometryConfig()).mapping.voxel_size == 0.6  # the default (README, "Odometry settings")
+    assert kiss_config(typed_config("odometry", voxel_size_m=0.25)).mapping.voxel_size == 0.25
+    assert kiss_config(typed_config("odometry")).mapping.voxel_size == 0.6  # the default (README, "Odometry settings")
 
 
 # ---- config and source choice --------------------------------------------------------
 
 
-def test_conf_file_matches_dataclass_defaults_and_refuses_typos():
-    assert default_config() == OdometryConfig()
-    with pytest.raises(ValueError, match="voxel_size"):
-        OdometryConfig.from_mapping({"voxel_size": 0.5})
+def test_conf_file_builds_the_config_and_refuses_typos():
+    assert default_config() == ODOMETRY and ODOMETRY.voxel_size_m == 0.6 and ODOMETRY.initial_guess == "gyro"
+    with pytest.raises(ValueError, match=r"^odometry\.voxel_size: Key 'voxel_size' not in 'OdometryConfig'$"):
+        to_typed({"voxel_size": 0.5}, OdometryConfig, "odometry")
     with pytest.raises(ValueError, match="source"):
-        OdometryConfig(source="fast_lio")
+        typed_config("odometry", source="fast_lio")
 
 
 def test_trajectory_for_labels_picks_ground_truth_from_config(drive_bag):
-    poses = trajectory_for_labels(drive_bag, TOPICS, {"source": "ground_truth"})
+    poses = trajectory_for_labels(drive_bag, TOPICS, typed_config("odometry", source="ground_truth"))
     gt = read_odometry(drive_bag)
     np.testing.assert_array_equal(poses.stamp_ns, gt.stamp_ns)
     np.testing.assert_array_equal(poses.position, gt.position)
@@ -215,7 +217,7 @@ def test_ground_truth_of_another_frame_is_moved_to_base_link(tmp_path):
         for stamp in (1_000, 2_000):
             q = Rotation.from_matrix(T_map_lidar[:3, :3]).as_quat()
             writer.write_odometry(TOPICS.odometry, stamp, "map", "lidar_link", T_map_lidar[:3, 3], q)
-    poses = ground_truth_trajectory(bag)
+    poses = ground_truth_trajectory(bag, TOPICS, ODOMETRY)
     assert poses.child_frame_id == "base_link"
     np.testing.assert_allclose(poses.position, [[2.0, 1.0, 0.0]] * 2, atol=1e-12)
 
@@ -226,7 +228,7 @@ def test_ground_truth_of_another_frame_is_moved_to_base_link(tmp_path):
 def test_bag_without_lidar_topic_is_one_line_error(tmp_path):
     bag = write_synthetic_bag(tmp_path / "no_lidar", Drive(duration_s=1.0), with_lidar=False)
     with pytest.raises(BagError, match="no LiDAR topic /livox/lidar") as err:
-        kiss_icp_trajectory(bag)
+        kiss_icp_trajectory(bag, TOPICS, ODOMETRY)
     assert str(bag) in str(err.value) and "\n" not in str(err.value)
     assert isinstance(err.value, InputError)
 
@@ -234,18 +236,18 @@ def test_bag_without_lidar_topic_is_one_line_error(tmp_path):
 def test_too_few_scans_is_one_line_error(tmp_path):
     bag = write_synthetic_bag(tmp_path / "one_scan", Drive(duration_s=0.25))
     with pytest.raises(BagError, match=r"1 scan\(s\) on /livox/lidar; odometry needs at least 2"):
-        kiss_icp_trajectory(bag)
+        kiss_icp_trajectory(bag, TOPICS, ODOMETRY)
 
 
 def test_lidar_frame_other_than_configured_is_an_error(drive_bag):
     """A wrong frame name with an extrinsic of its own would otherwise pass silently."""
     with pytest.raises(BagError, match="in frame lidar_link, but odometry.lidar_frame is imu_link"):
-        kiss_icp_trajectory(drive_bag, TOPICS, OdometryConfig(lidar_frame="imu_link"))
+        kiss_icp_trajectory(drive_bag, TOPICS, typed_config("odometry", lidar_frame="imu_link"))
 
 
 def test_missing_extrinsic_is_one_line_error(drive_bag):
     with pytest.raises(BagError, match="no transform chain from base_link to camera_link"):
-        kiss_icp_trajectory(drive_bag, TOPICS, OdometryConfig(imu_frame="camera_link"))
+        kiss_icp_trajectory(drive_bag, TOPICS, typed_config("odometry", imu_frame="camera_link"))
 
 
 def test_rover_that_never_moves_is_reported_not_divided_by_zero(tmp_path):
@@ -253,7 +255,7 @@ def test_rover_that_never_moves_is_reported_not_divided_by_zero(tmp_path):
     poses = kiss_icp_trajectory(bag, TOPICS, default_config(**SCENE_OVERRIDES))
     # KISS-ICP jitters by ~1 cm per scan on a never-repeating pattern, without a trend
     assert np.abs(poses.position).max() < 0.05
-    m = trajectory_metrics(poses, ground_truth_trajectory(bag))
+    m = trajectory_metrics(poses, ground_truth_trajectory(bag, TOPICS, ODOMETRY), typed_config("odometry.metrics"))
     assert m.final_drift_pct is None and m.rpe_translation_pct is None
     assert m.notes and m.notes[0].startswith("stationary")
     assert m.ate_rmse_m < 0.03
@@ -265,4 +267,4 @@ def test_ground_truth_out_of_order_is_one_line_error(tmp_path):
         for stamp in (1_000, 1_000):
             writer.write_odometry(TOPICS.odometry, stamp, "map", "base_link", (0, 0, 0), (0, 0, 0, 1))
     with pytest.raises(BagError, match="1 pose\\(s\\) not later than the one before"):
-        ground_truth_trajectory(bag)
+        ground_truth_trajectory(bag, TOPICS, ODOMETRY)

@@ -8,9 +8,10 @@ import json
 import numpy as np
 import pytest
 
-from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums
+from marstrav.evaluation.metrics import ErrorSums
 from marstrav.reporting.tables import (PAPER_ABLATION, ROW_LABELS, AblationResults, RowResult, csv_table,
                                        image_encoder_note, markdown_table, paper_delta_mae, write_ablation_report)
+from marstrav.testing.config import typed_config
 
 PAPER_LABELS = ["Full model (baseline)", "No-Color-PointCloud (train)", "No-Image-Encoder (train)",
                 "Occlude Image (test)", "Sparse Point Cloud (test)", "Add Gaussian Noise (test)"]
@@ -27,7 +28,7 @@ def results(pretrained=True, levels=None, observed_offset=-0.02):
     """Observed-cell rows: every level shifted by `observed_offset`, on 8 fewer cells a route."""
     levels = levels or {"full": 0.06, "no_color": 0.061, "no_image_encoder": 0.06, "occluded_image": 0.06,
                         "sparse_pointcloud": 0.08, "noisy_inputs": 0.07, "constant": 0.15, "geometric": 0.10}
-    config = BootstrapConfig(n_boot=200)
+    config = typed_config("eval.bootstrap", n_boot=200)
     full = route_sums(levels["full"])
     rows = {k: RowResult.from_error_sums(route_sums(v), full, config) for k, v in levels.items()}
     full_observed = observed_sums(levels["full"] + observed_offset)
@@ -77,7 +78,7 @@ def test_a_row_not_run_says_so():
 
 def test_row_result_of_the_full_model_has_a_zero_delta():
     full = route_sums(0.06)
-    row = RowResult.from_error_sums(full, full, BootstrapConfig(n_boot=100))
+    row = RowResult.from_error_sums(full, full, typed_config("eval.bootstrap", n_boot=100))
     assert (row.delta_mae, *row.delta_mae_ci) == (0.0, 0.0, 0.0)
     assert row.mae_ci[0] <= row.mae <= row.mae_ci[1]
     assert row.n_routes == 8 and row.n_cells == int(full.n_cells.sum())
@@ -100,7 +101,7 @@ def test_results_round_trip_through_json(tmp_path):
 
 
 def test_report_files_are_written_with_table_findings_and_notes(tmp_path):
-    md, csv_path = write_ablation_report(results(), tmp_path / "ablation.md", tmp_path / "ablation.csv")
+    md, csv_path = write_ablation_report(results(), tmp_path / "ablation.md", tmp_path / "ablation.csv", typed_config("eval.findings"))
     text = md.read_text()
     assert "## Findings" in text and "Sparse points hurt most" in text
     assert "## Notes" in text and "total 120 s" in text and "route-level accumulated TC" in text
@@ -124,7 +125,8 @@ def test_write_report_adds_the_evaluate_duration_to_the_stage_sum(tmp_path):
     (metrics / "evaluate.json").write_text(json.dumps({"duration_s": 45.0, "groups": {},
                                                        "stage_durations_s": {"simulate": 300.0, "train": 100.0}}))
     cfg = OmegaConf.create({"paths": {"reports": str(tmp_path / "reports"), "figures": str(tmp_path / "figures")},
-                            "train": {"models_dir": str(tmp_path / "models")}, "eval": {"findings": {}}})
+                            "train": {"models_dir": str(tmp_path / "models")},
+                            "eval": {"findings": dataclasses.asdict(typed_config("eval.findings"))}})
     write_report(cfg)
     text = (tmp_path / "reports" / "ablation.md").read_text()
     assert "simulate 300 s, train 100 s, evaluate 45 s; total 445 s." in text

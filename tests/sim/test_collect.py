@@ -12,6 +12,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from marstrav.config import REPO_ROOT, compose
+from marstrav.testing.config import typed_config
 
 SMALL_ROUTES = ["routes.training.count=2", "routes.test.count=2", "routes.test.speeds_mps=[0.6,0.9]",
                 "routes.training.speeds_mps=[0.9]"]
@@ -133,21 +134,17 @@ def test_a_bag_reads_with_the_mcap_package(collected):
 
 def test_a_route_off_the_map_fails_and_leaves_no_bag(tmp_path, collected):
     from marstrav.io.bags import Topics
-    from marstrav.sim.collect import CollectConfig, drive_route
+    from marstrav.sim.collect import drive_route
     from marstrav.sim.routes import Route
-    from marstrav.sim.stage import _world
+    from marstrav.sim.stage import _world, sim_configs
 
     cfg = compose(["experiment=smoke"])
     terrain_dir = collected[0].parent.parent / "terrain" / "rocky"
-    configs = tuple(json.dumps(dict(cfg[k]), sort_keys=True, default=list) for k in ("sim", "rover", "sensors"))
-    from omegaconf import OmegaConf
-
-    configs = tuple(json.dumps(OmegaConf.to_container(cfg[k]), sort_keys=True) for k in ("sim", "rover", "sensors"))
-    world, rover, sensors = _world(str(terrain_dir), *configs)
+    world, rover, sensors = _world(str(terrain_dir), *sim_configs(cfg)[:3])
     # start 2 m inside the west edge and head west, out of the 24 m map
     waypoints = np.column_stack([np.linspace(-9.0, -16.0, 29), np.zeros(29)])
     route = Route("rocky-off", "rocky-off", "train", waypoints, np.pi, 0.9, 7.0, {})
-    result = drive_route(world, rover, sensors, route, Topics(), CollectConfig(), 0, tmp_path / "rocky-off")
+    result = drive_route(world, rover, sensors, route, Topics(), typed_config("collect"), 0, tmp_path / "rocky-off")
     assert result.status == "failed" and result.reason.startswith("left the map")
     assert not (tmp_path / "rocky-off").exists()
     assert not list(tmp_path.iterdir())
@@ -175,7 +172,8 @@ def test_a_bad_sensor_value_is_one_line_before_anything_is_written(tmp_path, col
                              "sensors.lidar.points_per_s=abc", *_paths(root)], cwd=tmp_path, capture_output=True,
                             text=True, timeout=300)
     assert result.returncode == 2, result.stderr[-2000:]
-    assert result.stderr.strip().splitlines()[-1] == "error: sensors.lidar.points_per_s must be a number, got 'abc'"
+    assert result.stderr.strip().splitlines()[-1] == \
+        "error: sensors.lidar.points_per_s: Value 'abc' of type 'str' could not be converted to Float"
     assert not (root / "data" / "bags").exists()  # not even routes.json
 
 

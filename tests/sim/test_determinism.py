@@ -10,13 +10,13 @@ from mcap.reader import make_reader
 
 from marstrav.config import compose
 from marstrav.io.bags import Topics
-from marstrav.sim.collect import CollectConfig, drive_route
-from marstrav.sim.rover import RoverConfig, build_rover_world
+from marstrav.sim.collect import drive_route
+from marstrav.sim.rover import build_rover_world
 from marstrav.sim.routes import Route
-from marstrav.sim.sensors import LidarConfig, SensorsConfig
 from marstrav.sim.stage import collect_terrain
-from marstrav.sim.world import WorldConfig, terrain_from_elevation
+from marstrav.sim.world import terrain_from_elevation
 from marstrav.terrain.stage import run_terrain_stage
+from marstrav.testing.config import typed_config
 
 
 def _route(route_id: str, start_xy, yaw_rad: float, length_m: float = 1.2) -> Route:
@@ -38,12 +38,12 @@ def test_camera_frames_do_not_depend_on_the_segment_driven_before(tmp_path):
     # clamped, so b's look point stays within recentre_m of it and nothing forces a move.
     y, x = np.mgrid[0:240, 0:240] * 0.05
     terrain = terrain_from_elevation("bumps", 0.12 * np.sin(x / 0.7) * np.cos(y / 0.6), 0.05)
-    sensors = dataclasses.replace(SensorsConfig(), lidar=LidarConfig(points_per_s=20_000.0))
-    world, rover = build_rover_world(terrain, WorldConfig(), RoverConfig(), sensors)
+    sensors = dataclasses.replace(typed_config("sensors"), lidar=typed_config("sensors.lidar", points_per_s=20_000.0))
+    world, rover = build_rover_world(terrain, typed_config("sim"), typed_config("rover"), sensors)
     a, b = _route("a", (0.0, 0.0), 0.0), _route("b", (-4.0, 0.0), 0.0)
     frames = []
     for i, route in enumerate((b, a, b)):  # b first in this world (as in a new process), then after a
-        result = drive_route(world, rover, sensors, route, Topics(), CollectConfig(), 0, tmp_path / f"{i}")
+        result = drive_route(world, rover, sensors, route, Topics(), typed_config("collect"), 0, tmp_path / f"{i}")
         assert result.status == "ok", result.reason
         frames.append(_camera_frames(tmp_path / f"{i}"))
     first, after_a = frames[0], frames[2]

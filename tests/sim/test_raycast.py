@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from marstrav.sim.raycast import Raycaster, ray_mesh_world
-from marstrav.sim.sensors import LidarPattern, SensorsConfig
+from marstrav.sim.sensors import LidarPattern
+from marstrav.testing.config import typed_config
 
 from .test_sensors import bumps, make_world
 
@@ -21,7 +22,7 @@ def rocky_bumps():
 
 
 def lidar_rays(world, data, count=20_000):
-    pattern = LidarPattern(SensorsConfig().lidar)
+    pattern = LidarPattern(typed_config("sensors").lidar)
     site = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_SITE, "lidar_link")
     rotation = data.site_xmat[site].reshape(3, 3)
     return data.site_xpos[site].copy(), pattern.directions(0, count) @ rotation.T

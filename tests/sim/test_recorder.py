@@ -8,7 +8,8 @@ from rosbags.highlevel import AnyReader
 
 from marstrav.io.bags import TYPESTORE, BagWriter, Topics, read_imu, read_odometry
 from marstrav.sim.recorder import BagRecorder, imu_covariances
-from marstrav.sim.sensors import ImuConfig, ImuSample, PoseSample, SensorsConfig
+from marstrav.sim.sensors import ImuSample, PoseSample, SensorsConfig
+from marstrav.testing.config import typed_config
 
 EPOCH_S = 1_700_000_000.0
 
@@ -37,7 +38,7 @@ def _by_topic(path: Path) -> dict[str, list]:
 
 def test_every_ground_truth_pose_is_also_map_to_base_link_on_tf(tmp_path):
     topics = Topics(tf="/rover/tf")  # the recorder writes where topics.tf says
-    _record(tmp_path / "bag", SensorsConfig(), topics)
+    _record(tmp_path / "bag", typed_config("sensors"), topics)
     truth = read_odometry(tmp_path / "bag")
     tf = _by_topic(tmp_path / "bag")["/rover/tf"]
     assert len(tf) == len(truth.stamp_ns) == 10
@@ -51,7 +52,7 @@ def test_every_ground_truth_pose_is_also_map_to_base_link_on_tf(tmp_path):
 
 
 def test_imu_covariances_are_the_squared_white_noise_std_and_readers_see_the_same_samples(tmp_path):
-    sensors = dataclasses.replace(SensorsConfig(), imu=ImuConfig(accel_noise_std_mps2=0.02, gyro_noise_std_rps=0.003))
+    sensors = dataclasses.replace(typed_config("sensors"), imu=typed_config("sensors.imu", accel_noise_std_mps2=0.02, gyro_noise_std_rps=0.003))
     _record(tmp_path / "with", sensors, Topics())
     imu = _by_topic(tmp_path / "with")["/imu/data"]
     msg = imu[17][1]

@@ -6,18 +6,19 @@ import mujoco
 import numpy as np
 import pytest
 
-from marstrav.sim.rover import ControllerConfig, PurePursuit, RoverConfig, build_rover_world
-from marstrav.sim.sensors import Imu, SensorsConfig
-from marstrav.sim.world import WorldConfig, WorldInputError, terrain_from_elevation
+from marstrav.sim.rover import ControllerConfig, PurePursuit, build_rover_world
+from marstrav.sim.sensors import Imu
+from marstrav.sim.world import WorldInputError, terrain_from_elevation
+from marstrav.testing.config import typed_config
 
 RES_M = 0.05
 G_MARS = 3.72076
 
 
-def flat_world(width_m=14.0, height_m=8.0, rover=RoverConfig()):
+def flat_world(width_m=14.0, height_m=8.0, rover=typed_config("rover")):
     rows, cols = int(height_m / RES_M), int(width_m / RES_M)
     terrain = terrain_from_elevation("flat", np.zeros((rows, cols), np.float32), RES_M)
-    world, handle = build_rover_world(terrain, WorldConfig(), rover, SensorsConfig())
+    world, handle = build_rover_world(terrain, typed_config("sim"), rover, typed_config("sensors"))
     return world, handle, mujoco.MjData(world.model)
 
 
@@ -39,7 +40,7 @@ def test_rover_at_rest_reads_mars_gravity_up():
     world, rover, data = flat_world()
     settle = rover.place(data, 0.0, 0.0, 0.4)
     assert settle.settled and settle.tilt_deg < 0.5
-    imu = Imu(world, SensorsConfig().imu, np.random.default_rng(0))
+    imu = Imu(world, typed_config("sensors").imu, np.random.default_rng(0))
     samples = []
     for _ in range(200):  # one second at 200 Hz
         mujoco.mj_step(world.model, data)
@@ -54,7 +55,7 @@ def test_rover_at_rest_reads_mars_gravity_up():
 def test_rover_drives_at_the_commanded_speed_on_flat_ground():
     world, rover, data = flat_world()
     rover.place(data, -5.0, 0.0, 0.0)
-    cfg = dataclasses.replace(RoverConfig().controller, speed_mps=0.6)
+    cfg = dataclasses.replace(typed_config("rover").controller, speed_mps=0.6)
     _, log = drive_along(rover, data, np.array([[-5.0, 0.0], [6.0, 0.0]]), cfg, duration_s=8.0)
     t, x = log[:, 0], log[:, 1]
     later = t > t[0] + 2.0  # after the start-up transient
@@ -68,7 +69,7 @@ def test_pure_pursuit_follows_a_turn_to_the_end():
     world, rover, data = flat_world(width_m=12.0, height_m=12.0)
     path = np.array([[-4.0, -4.0], [2.0, -4.0], [2.0, 3.0]])
     rover.place(data, -4.0, -4.0, 0.0)
-    follower, log = drive_along(rover, data, path, RoverConfig().controller, duration_s=40.0)
+    follower, log = drive_along(rover, data, path, typed_config("rover").controller, duration_s=40.0)
     assert follower.progress_m > follower.length_m - 0.5
     assert np.hypot(log[-1, 1] - 2.0, log[-1, 2] - 3.0) < 0.35
     # Cross-track error: distance of each pose to the polyline.
@@ -89,7 +90,7 @@ def test_wheel_speeds_follow_the_differential_drive_formula():
 
 
 def test_pure_pursuit_curvature_by_hand():
-    cfg = ControllerConfig(speed_mps=0.5, lookahead_m=2.0, max_yaw_rate_rps=10.0)
+    cfg = typed_config("rover.controller", speed_mps=0.5, lookahead_m=2.0, max_yaw_rate_rps=10.0)
     straight = PurePursuit(np.array([[0.0, 0.0], [10.0, 0.0]]), cfg)
     assert straight.command(0.0, 0.0, 0.0).yaw_rate_rps == pytest.approx(0.0)
     # Rover 1 m left of the line, heading along it: lookahead point (2, 0) is at
@@ -108,11 +109,11 @@ def test_rover_neither_flips_nor_sinks_on_bumpy_rocky_ground():
                  + 0.01 * rng.standard_normal((rows, cols))).astype(np.float32)
     rocks = np.array([[-2.0, 1.2, 0.7, 0.3], [1.5, -1.3, 0.8, 0.35], [4.0, 0.9, 0.6, 0.25]])
     terrain = terrain_from_elevation("bumpy", elevation, RES_M, rocks=rocks)
-    world, rover = build_rover_world(terrain, WorldConfig(), RoverConfig(), SensorsConfig())
+    world, rover = build_rover_world(terrain, typed_config("sim"), typed_config("rover"), typed_config("sensors"))
     data = mujoco.MjData(world.model)
     rover.place(data, -6.0, 0.0, 0.0)
     path = np.array([[-6.0, 0.0], [6.5, 0.0]])  # between the rocks, over the bumps
-    follower, log = drive_along(rover, data, path, RoverConfig().controller, duration_s=25.0)
+    follower, log = drive_along(rover, data, path, typed_config("rover").controller, duration_s=25.0)
     assert follower.progress_m > follower.length_m - 0.5  # it got through
     assert log[:, 5].max() < 30.0  # never close to tipping over
     # No sinking: base_link (wheel-centre height) stays about a wheel radius above the ground.

@@ -6,17 +6,18 @@ import mujoco
 import numpy as np
 import pytest
 
-from marstrav.sim.rover import RoverConfig, build_rover_world
-from marstrav.sim.sensors import (Extrinsic, Imu, Lidar, LidarConfig, LidarPattern, RgbCamera,
-                                  SensorsConfig, SensorSuite, camera_matrix, state_time_s)
-from marstrav.sim.world import GeomGroup, WorldConfig, terrain_from_elevation
+from marstrav.sim.rover import build_rover_world
+from marstrav.sim.sensors import (Extrinsic, Imu, Lidar, LidarPattern, RgbCamera,
+                                  SensorSuite, camera_matrix, state_time_s)
+from marstrav.sim.world import GeomGroup, terrain_from_elevation
+from marstrav.testing.config import typed_config
 
 RES_M = 0.05
 
 
-def make_world(elevation, rocks=None, sensors=SensorsConfig()):
+def make_world(elevation, rocks=None, sensors=typed_config("sensors")):
     terrain = terrain_from_elevation("test", np.asarray(elevation, np.float32), RES_M, rocks=rocks)
-    world, rover = build_rover_world(terrain, WorldConfig(), RoverConfig(), sensors)
+    world, rover = build_rover_world(terrain, typed_config("sim"), typed_config("rover"), sensors)
     return world, rover, mujoco.MjData(world.model)
 
 
@@ -49,7 +50,7 @@ def collect_scan(lidar, world, rover, data, speed_mps=0.0, keep_poses=False):
 
 
 def lidar_config(**changes):
-    return dataclasses.replace(LidarConfig(points_per_s=40_000.0), **changes)
+    return dataclasses.replace(typed_config("sensors.lidar", points_per_s=40_000.0), **changes)
 
 
 def test_lidar_points_stay_inside_the_field_of_view_and_range():
@@ -87,7 +88,7 @@ def test_lidar_intensity_follows_ground_brightness():
     texture = np.full((240, 240, 3), 40, np.uint8)
     texture[:120] = 220  # north half bright; the rover looks east, so both halves are seen alike
     terrain = terrain_from_elevation("halves", np.zeros((240, 240), np.float32), RES_M, texture_rgb=texture)
-    world, rover = build_rover_world(terrain, WorldConfig(), RoverConfig(), SensorsConfig())
+    world, rover = build_rover_world(terrain, typed_config("sim"), typed_config("rover"), typed_config("sensors"))
     data = mujoco.MjData(world.model)
     rover.place(data, 0.0, 0.0, 0.0)
     lidar = Lidar(world, lidar_config(), np.random.default_rng(0))
@@ -102,7 +103,7 @@ def test_lidar_intensity_follows_ground_brightness():
 def test_lidar_never_sees_the_rover():
     # A LiDAR low at the front, looking back over the chassis: its rays would hit the rover.
     behind = lidar_config(extrinsic=Extrinsic((0.45, 0.0, 0.12), (0.0, 0.0, 180.0)))
-    sensors = dataclasses.replace(SensorsConfig(), lidar=behind)
+    sensors = dataclasses.replace(typed_config("sensors"), lidar=behind)
     world, rover, data = make_world(np.zeros((240, 240)), sensors=sensors)
     rover.place(data, 0.0, 0.0, 0.0)
     lidar = Lidar(world, behind, np.random.default_rng(0))
@@ -117,7 +118,7 @@ def test_lidar_never_sees_the_rover():
     scan = collect_scan(lidar, world, rover, data)
     base_from_lidar = Extrinsic((0.45, 0.0, 0.12), (0.0, 0.0, 180.0))
     in_base = scan.points_m.astype(float) @ base_from_lidar.rotation().T + base_from_lidar.xyz_m
-    chassis = RoverConfig().chassis
+    chassis = typed_config("rover").chassis
     inside = ((np.abs(in_base[:, 0]) < chassis.length_m / 2 + 0.05) & (np.abs(in_base[:, 1]) < 0.6)
               & (in_base[:, 2] > -0.1))
     assert len(in_base) > 100 and not inside.any()
@@ -180,7 +181,7 @@ def test_camera_sees_terrain_and_a_rock_where_k_projects_it():
     for rocks in (None, rock):
         world, rover, data = make_world(flat, rocks)
         rover.place(data, 0.0, 0.0, 0.0)
-        camera = RgbCamera(world, SensorsConfig().camera)
+        camera = RgbCamera(world, typed_config("sensors").camera)
         mujoco.mj_step(world.model, data)
         images.append(camera.sample(data).rgb.astype(int))
         site = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_SITE, "camera_link")
@@ -193,7 +194,7 @@ def test_camera_sees_terrain_and_a_rock_where_k_projects_it():
     # Where K says the rock is: its centre and top, through the camera's optical frame.
     origin, link = poses[1]
     to_optical = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])  # link -> optical
-    k = camera_matrix(SensorsConfig().camera)
+    k = camera_matrix(typed_config("sensors").camera)
     z_rock = 0.0
     uv = []
     for point in ([3.0, 0.6, z_rock + 0.15], [3.0, 0.6, z_rock + 0.35]):
@@ -209,7 +210,7 @@ def test_camera_sees_terrain_and_a_rock_where_k_projects_it():
 def test_imu_noise_matches_config_and_seed_repeats():
     world, rover, data = make_world(np.zeros((100, 100)))
     rover.place(data, 0.0, 0.0, 0.0)
-    cfg = dataclasses.replace(SensorsConfig().imu, accel_noise_std_mps2=0.05, gyro_noise_std_rps=0.01)
+    cfg = dataclasses.replace(typed_config("sensors").imu, accel_noise_std_mps2=0.05, gyro_noise_std_rps=0.01)
     runs = []
     for seed in (7, 7, 8):
         imu = Imu(world, cfg, np.random.default_rng(seed))
@@ -222,7 +223,7 @@ def test_imu_noise_matches_config_and_seed_repeats():
 
 
 def test_sensors_sample_at_their_rates():
-    sensors = SensorsConfig()
+    sensors = typed_config("sensors")
     world, rover, data = make_world(np.zeros((120, 120)), sensors=sensors)
     rover.place(data, 0.0, 0.0, 0.0)
     suite = SensorSuite.create(world, sensors, seed=0)

@@ -4,8 +4,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from marstrav.sim.world import (GeomGroup, WorldConfig, WorldInputError, build_world,
+from marstrav.sim.world import (GeomGroup, WorldConfig, build_world,
                                 rock_centre_z_m, terrain_from_elevation)
+from marstrav.config_types import to_typed
+from marstrav.errors import ConfigError
+from marstrav.testing.config import typed_config
 
 RES_M = 0.05
 
@@ -20,10 +23,10 @@ def bumpy_elevation(rows: int = 120, cols: int = 140, seed: int = 0) -> np.ndarr
 
 def test_mars_gravity_and_timestep_come_from_config():
     world = build_world(terrain_from_elevation("flat", np.zeros((20, 20)), RES_M),
-                        WorldConfig(timestep_s=0.004, gravity_mps2=3.7))
+                        typed_config("sim", timestep_s=0.004, gravity_mps2=3.7))
     assert world.model.opt.timestep == pytest.approx(0.004)
     np.testing.assert_allclose(world.model.opt.gravity, [0, 0, -3.7])
-    assert WorldConfig().gravity_mps2 == pytest.approx(3.72076)
+    assert typed_config("sim").gravity_mps2 == pytest.approx(3.72076)
 
 
 @pytest.mark.parametrize("elevation, texture, rocks, cause", [
@@ -36,22 +39,24 @@ def test_mars_gravity_and_timestep_come_from_config():
 def test_bad_terrain_input_names_the_cause(elevation, texture, rocks, cause):
     terrain = terrain_from_elevation("bad", elevation, RES_M, rocks=rocks, texture_rgb=texture)
     with pytest.raises(ValueError, match="bad.*" + cause.replace("(", r"\(").replace(")", r"\)")):
-        build_world(terrain)
+        build_world(terrain, typed_config("sim"))
 
 
 def test_unknown_config_key_is_refused():
-    with pytest.raises(WorldInputError, match=r"sim\.timestep\b"):
-        WorldConfig.from_cfg({"timestep": 0.01})
-    with pytest.raises(WorldInputError, match=r"sim\.contact\.frction"):
-        WorldConfig.from_cfg({"contact": {"frction": [1, 0, 0]}})
-    assert WorldConfig.from_cfg({"contact": {"friction": [0.8, 0.01, 0.001]}}).contact.friction == (0.8, 0.01, 0.001)
+    with pytest.raises(ConfigError, match=r"^sim\.timestep: Key 'timestep' not in 'WorldConfig'$"):
+        to_typed({"timestep": 0.01}, WorldConfig, "sim")
+    with pytest.raises(ConfigError, match=r"^sim\.contact\.frction: Key 'frction' not in 'ContactConfig'$"):
+        to_typed({"contact": {"frction": [1, 0, 0]}}, WorldConfig, "sim")
+    assert typed_config("sim", "sim.contact.friction=[0.8,0.01,0.001]").contact.friction == (0.8, 0.01, 0.001)
+    with pytest.raises(ConfigError, match=r"^conf/: sim\.contact\.friction: needs 3 values, got 2"):
+        typed_config("sim", "sim.contact.friction=[0.8,0.01]")
 
 
 def test_nan_holes_take_the_nearest_height():
     elevation = np.zeros((30, 30), np.float32)
     elevation[:, 15:] = 1.0
     elevation[10:13, 20:23] = np.nan  # a hole inside the high half
-    world = build_world(terrain_from_elevation("holes", elevation, RES_M))
+    world = build_world(terrain_from_elevation("holes", elevation, RES_M), typed_config("sim"))
     x = (21 + 0.5 - 15) * RES_M  # cell centre of column 21, row 11 (product convention)
     y = (15 - 11 - 0.5) * RES_M
     assert world.surface.height_m(x, y) == pytest.approx(1.0)
@@ -68,7 +73,7 @@ def _cast(world, data, origin, dirs, groups):
 
 
 def test_ray_mesh_twin_hits_where_the_contact_hfield_is():
-    world = build_world(terrain_from_elevation("bumpy", bumpy_elevation(), RES_M))
+    world = build_world(terrain_from_elevation("bumpy", bumpy_elevation(), RES_M), typed_config("sim"))
     data = mujoco.MjData(world.model)
     mujoco.mj_forward(world.model, data)
     rng = np.random.default_rng(1)
@@ -85,7 +90,7 @@ def test_ray_mesh_twin_hits_where_the_contact_hfield_is():
 
 
 def test_surface_height_is_the_ray_mesh_height():
-    world = build_world(terrain_from_elevation("bumpy", bumpy_elevation(), RES_M))
+    world = build_world(terrain_from_elevation("bumpy", bumpy_elevation(), RES_M), typed_config("sim"))
     data = mujoco.MjData(world.model)
     mujoco.mj_forward(world.model, data)
     rng = np.random.default_rng(2)
@@ -99,7 +104,7 @@ def test_surface_height_is_the_ray_mesh_height():
 
 def test_rocks_stand_on_the_ground_and_block_rays():
     rocks = np.array([[1.0, 0.5, 0.8, 0.4], [-1.5, -0.5, 1.2, 0.5]])
-    world = build_world(terrain_from_elevation("rocky", bumpy_elevation(), RES_M, rocks=rocks))
+    world = build_world(terrain_from_elevation("rocky", bumpy_elevation(), RES_M, rocks=rocks), typed_config("sim"))
     data = mujoco.MjData(world.model)
     mujoco.mj_forward(world.model, data)
     assert len(world.rock_geom_ids) == 2
@@ -119,7 +124,7 @@ def test_multiray_culling_agrees_with_single_rays():
     rng = np.random.default_rng(4)
     rocks = np.c_[rng.uniform(-3, 3, 12), rng.uniform(-2.5, 2.5, 12), rng.uniform(0.3, 0.9, 12), rng.uniform(0.15, 0.4, 12)]
     world = build_world(terrain_from_elevation("rocky", bumpy_elevation(), RES_M, rocks=rocks),
-                        WorldConfig(rock_cell_m=2.0))  # several rock bodies
+                        typed_config("sim", rock_cell_m=2.0))  # several rock bodies
     data = mujoco.MjData(world.model)
     mujoco.mj_forward(world.model, data)
     elevation = np.radians(rng.uniform(-50, 10, 2000))
@@ -156,7 +161,7 @@ def test_texture_lies_north_up_east_right():
     elevation = np.zeros((100, 100), np.float32)
     texture = np.full((100, 100, 3), 90, np.uint8)
     texture[:50, 50:] = [220, 30, 30]  # north-east quadrant red (row 0 north, column 0 west)
-    world = build_world(terrain_from_elevation("tex", elevation, RES_M, texture_rgb=texture))
+    world = build_world(terrain_from_elevation("tex", elevation, RES_M, texture_rgb=texture), typed_config("sim"))
     image = _top_down_image(world, height_m=8.0)
     red = (image[..., 0] > 150) & (image[..., 1] < 90)
     # The 5 m square fills the middle ~74 % of the view; look inside it, off the edges.
@@ -169,12 +174,11 @@ def test_texture_lies_north_up_east_right():
     assert max(fraction.values()) < 0.02
 
 
-def test_conf_files_hold_the_code_defaults():
-    from omegaconf import OmegaConf
-
-    from marstrav.config import CONF_DIR
+def test_conf_files_build_the_sim_configs():
     from marstrav.sim.rover import RoverConfig
     from marstrav.sim.sensors import SensorsConfig
 
     for cls, group in ((WorldConfig, "sim"), (RoverConfig, "rover"), (SensorsConfig, "sensors")):
-        assert cls.from_cfg(OmegaConf.load(CONF_DIR / group / "default.yaml")) == cls(), group
+        assert isinstance(typed_config(group), cls), group
+    assert typed_config("rover").wheels.friction == (1.5, 0.005, 0.0001)
+    assert typed_config("sensors").lidar.extrinsic.rpy_deg == (0.0, 15.0, 0.0)

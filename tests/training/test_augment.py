@@ -1,17 +1,21 @@
 """Augmentation: points and BEV labels move together; noise has the asked sigma."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from marstrav.data.augment import AugmentConfig, augment_frame, move_bev, move_points
-from marstrav.data.shards import SYNTHETIC_GRID
-from marstrav.labels.bev import BevGrid
+from marstrav.config_types import to_typed
+from marstrav.data.shards import SYNTHETIC_GRID, index_grid
 
 # 20 x 20 cells of 0.2 m centred on base_link: cell (i, j) has its centre at
 # x = -2 + (i + 0.5) 0.2, y = -2 + (j + 0.5) 0.2.
-GRID = BevGrid.from_mapping(SYNTHETIC_GRID)
+GRID = index_grid(SYNTHETIC_GRID)
+# Every augmentation off, every frame's image eligible for noise: tests switch on what they test.
+NO_AUGMENT = AugmentConfig(rotation_max_deg=0.0, translation_max_m=0.0, point_noise_std_m=0.0, image_noise_std=0.0,
+                           image_noise_prob=1.0)
 
 
 def one_labelled_cell(i=3, j=5, value=0.7):
@@ -71,7 +75,7 @@ def test_noise_has_the_configured_sigma_and_flags_the_image():
     points = np.zeros((20000, 6), np.float32)
     image = np.full((64, 64, 3), 0.5, np.float32)
     label, mask = one_labelled_cell()
-    config = AugmentConfig(point_noise_std_m=0.05, image_noise_std=0.1)
+    config = dataclasses.replace(NO_AUGMENT, point_noise_std_m=0.05, image_noise_std=0.1)
     out = augment_frame(points, image, label, mask, GRID, config, rng)
     assert np.std(out.points[:, :3]) == pytest.approx(0.05, rel=0.03)
     assert np.abs(out.points[:, 3:]).max() == 0  # colours untouched
@@ -79,14 +83,14 @@ def test_noise_has_the_configured_sigma_and_flags_the_image():
     assert out.image_augmented
     np.testing.assert_array_equal(out.label, label)  # no motion asked for
 
-    clean = augment_frame(points, image, label, mask, GRID, AugmentConfig(image_noise_std=0.1,
+    clean = augment_frame(points, image, label, mask, GRID, dataclasses.replace(NO_AUGMENT, image_noise_std=0.1,
                                                                          image_noise_prob=0.0), rng)
     assert not clean.image_augmented
     np.testing.assert_array_equal(clean.image, image)
 
 
 def test_same_generator_state_same_augmentation():
-    config = AugmentConfig(rotation_max_deg=30, translation_max_m=0.5, point_noise_std_m=0.01)
+    config = dataclasses.replace(NO_AUGMENT, rotation_max_deg=30, translation_max_m=0.5, point_noise_std_m=0.01)
     points = np.random.default_rng(1).uniform(-2, 2, (100, 6)).astype(np.float32)
     label, mask = one_labelled_cell()
     image = np.zeros((4, 4, 3), np.float32)
@@ -99,5 +103,5 @@ def test_same_generator_state_same_augmentation():
 
 
 def test_unknown_augment_keys_are_refused():
-    with pytest.raises(ValueError, match="rotation_deg"):
-        AugmentConfig.from_mapping({"rotation_deg": 5})
+    with pytest.raises(ValueError, match=r"^train\.augment\.rotation_deg: Key 'rotation_deg' not in 'AugmentConfig'$"):
+        to_typed({"rotation_deg": 5}, AugmentConfig, "train.augment")

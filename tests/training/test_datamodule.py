@@ -110,7 +110,8 @@ def test_cached_embeddings_serve_clean_images_only(synthetic_dataset, tmp_path):
     encoder = tiny_encoder()
     dm = CostmapDataModule(synthetic_dataset, batch_size=4, seed=0, image_encoder=encoder,
                            embedding_cache_dir=tmp_path / "cache",
-                           augment={"image_noise_std": 0.05, "image_noise_prob": 0.5})
+                           augment={"rotation_max_deg": 0.0, "translation_max_m": 0.0, "point_noise_std_m": 0.0,
+                                    "image_noise_std": 0.05, "image_noise_prob": 0.5})
     dm.prepare_data()
     dm.setup()
     folder = write_embedding_cache(synthetic_dataset, encoder, tmp_path / "cache")  # reused, not redone

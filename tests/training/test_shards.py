@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from marstrav.data.shards import (SYNTHETIC_GRID, FrameMeta, ShardedDataset, ShardWriter,
+from marstrav.data.shards import (SYNTHETIC_GRID, FrameMeta, ShardedDataset, ShardWriter, index_grid,
                                   make_synthetic_dataset)
 from marstrav.errors import InputError
-from marstrav.labels.bev import BevGrid
 
-GRID = BevGrid.from_mapping(SYNTHETIC_GRID)
+
+GRID = index_grid(SYNTHETIC_GRID)
 IMAGE_HW = (6, 8)
 
 

@@ -22,46 +22,14 @@ bounded by the observed volume and not by the window.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
+from marstrav.data.config import AccumulateConfig  # noqa: F401 - dataset.accumulate, re-exported
 from marstrav.io.bags import PoseSeries
 from marstrav.odometry.smoothing import positions_at
 from marstrav.odometry.trajectory import NS_PER_S, path_length_m
-
-
-@dataclass(frozen=True)
-class AccumulateConfig:
-    """conf/dataset/default.yaml ``accumulate`` (unknown keys are refused)."""
-
-    window_m: float = 0.0  # 0: every frame is its own scan alone (no history, no voxels)
-    scan_spacing_m: float = 0.1
-    voxel_m: float | None = 0.1
-    odometer_bandwidth_s: float = 0.0  # smoothing of the path the window is measured on
-
-    def __post_init__(self) -> None:
-        if self.odometer_bandwidth_s < 0:
-            raise ValueError(f"accumulate.odometer_bandwidth_s must be >= 0, got {self.odometer_bandwidth_s}")
-        if self.window_m < 0:
-            raise ValueError(f"accumulate.window_m must be >= 0, got {self.window_m}")
-        if self.scan_spacing_m <= 0:
-            raise ValueError(f"accumulate.scan_spacing_m must be > 0, got {self.scan_spacing_m}")
-        if self.voxel_m is not None and self.voxel_m <= 0:
-            raise ValueError(f"accumulate.voxel_m must be null or > 0, got {self.voxel_m}")
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping | None) -> AccumulateConfig:
-        cfg = dict(cfg or {})
-        unknown = set(cfg) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"unknown accumulate config keys: {sorted(unknown)}")
-        return cls(**{k: (None if v is None else float(v)) for k, v in cfg.items()})
-
-    @property
-    def enabled(self) -> bool:
-        return self.window_m > 0
 
 
 @dataclass(frozen=True)

@@ -11,29 +11,12 @@ image is flagged so its embedding is computed afresh, never taken from the cache
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
+from marstrav.data.config import AugmentConfig  # noqa: F401 - train.augment, re-exported
 from marstrav.labels.bev import BevGrid
-
-
-@dataclass(frozen=True)
-class AugmentConfig:
-    rotation_max_deg: float = 0.0  # yaw drawn uniformly in [-max, max]
-    translation_max_m: float = 0.0  # x and y shifts drawn uniformly in [-max, max]
-    point_noise_std_m: float = 0.0  # Gaussian noise on every point's x, y, z
-    image_noise_std: float = 0.0  # Gaussian noise on pixels in [0, 1], then clipped
-    image_noise_prob: float = 1.0  # share of frames whose image gets noise
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping | None) -> AugmentConfig:
-        cfg = dict(cfg or {})
-        unknown = set(cfg) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"augment: unknown keys {sorted(unknown)}")
-        return cls(**{k: float(v) for k, v in cfg.items()})
 
 
 @dataclass(frozen=True)

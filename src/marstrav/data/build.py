@@ -28,7 +28,7 @@ from __future__ import annotations
 import logging
 import time
 from collections import Counter
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from contextlib import closing
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -39,7 +39,9 @@ from joblib import Parallel, delayed
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.bev_grid import BevGrid
-from marstrav.data.accumulate import AccumulateConfig, Odometer, Sweep, SweepHistory, move_points, voxel_merge
+from marstrav.config_types import to_typed
+from marstrav.data.config import DatasetConfig  # noqa: F401 - conf/dataset, re-exported
+from marstrav.data.accumulate import Odometer, Sweep, SweepHistory, move_points, voxel_merge
 from marstrav.data.colour import Camera, TimeNearest, point_colours, stored_image
 from marstrav.data.frames import (
     deskew_to_base,
@@ -80,49 +82,6 @@ NORMALISER_NAME = "tc_normalizer.json"
 
 
 # ---- configuration ---------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class DatasetConfig:
-    """conf/dataset/default.yaml (unknown keys are refused)."""
-
-    out_dir: str
-    metrics_path: str
-    lidar_stride: int = 1
-    image_hw: tuple[int, int] | None = (240, 320)
-    crop_to_grid: bool = True
-    max_points_per_frame: int | None = None
-    deskew: bool = True
-    max_camera_dt_s: float = 0.15
-    min_camera_depth_m: float = 0.1
-    frames_per_shard: int = 256
-    accumulate: AccumulateConfig = AccumulateConfig()
-
-    def __post_init__(self) -> None:
-        checks = [(self.lidar_stride >= 1, f"lidar_stride must be >= 1, got {self.lidar_stride}"),
-                  (self.frames_per_shard >= 1, f"frames_per_shard must be >= 1, got {self.frames_per_shard}"),
-                  (self.max_camera_dt_s >= 0, f"max_camera_dt_s must be >= 0, got {self.max_camera_dt_s}"),
-                  (self.max_points_per_frame is None or self.max_points_per_frame >= 1,
-                   f"max_points_per_frame must be null or >= 1, got {self.max_points_per_frame}"),
-                  (self.image_hw is None or (len(self.image_hw) == 2 and min(self.image_hw) >= 1),
-                   f"image_hw must be null or [H, W] >= 1, got {self.image_hw}")]
-        for ok, message in checks:
-            if not ok:
-                raise InputError(None, f"dataset.{message}")
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping) -> DatasetConfig:
-        cfg = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
-        unknown = set(cfg) - {f.name for f in fields(cls)}
-        if unknown:
-            raise InputError(None, f"unknown dataset config keys: {sorted(unknown)}")
-        if cfg.get("image_hw") is not None:
-            cfg["image_hw"] = tuple(int(v) for v in cfg["image_hw"])
-        try:
-            cfg["accumulate"] = AccumulateConfig.from_mapping(cfg.get("accumulate"))
-        except ValueError as err:
-            raise InputError(None, f"dataset.{err}") from None
-        return cls(**cfg)
 
 
 @dataclass(frozen=True)
@@ -522,8 +481,8 @@ def _image_hw(config: DatasetConfig, segments: list[Segment], topics: Topics) ->
 
 
 def build_context(cfg: DictConfig, segments: list[Segment], topics: Topics) -> BuildContext:
-    config = DatasetConfig.from_mapping(cfg.dataset)
-    return BuildContext(config=config, grid=BevGrid.from_mapping(cfg.bev), topics=topics,
+    config = to_typed(cfg.dataset, DatasetConfig, "dataset")
+    return BuildContext(config=config, grid=to_typed(cfg.bev, BevGrid, "bev"), topics=topics,
                         sampling=str(cfg.labels.crop.sampling), fill_value=float(cfg.labels.crop.fill_value),
                         seed=int(cfg.seed), image_hw=_image_hw(config, segments, topics))
 
@@ -605,7 +564,7 @@ def run_dataset_stage(cfg: DictConfig) -> dict:
     duration_s = time.perf_counter() - started
     summary["duration_s"] = round(duration_s, 2)
     summary["frames_per_s"] = round(summary["frames"]["total"] / duration_s, 2) if duration_s > 0 else None
-    write_json(DatasetConfig.from_mapping(cfg.dataset).metrics_path, summary)
+    write_json(cfg.dataset.metrics_path, summary)
     log.info("dataset: %d frames (%s) in %.1f s -> %s", summary["frames"]["total"],
              ", ".join(f"{s} {summary['frames'][s]}" for s in SPLITS), duration_s, cfg.dataset.out_dir)
     return summary

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
+from marstrav.config_types import to_typed
 from marstrav.data.augment import AugmentConfig, augment_frame
 from marstrav.data.embedding_cache import embedding_dir, load_embedding_cache, write_embedding_cache
 from marstrav.data.shards import ShardedDataset, image_as_float, read_index
@@ -169,7 +170,7 @@ class CostmapDataModule(L.LightningDataModule):
     """
 
     def __init__(self, dataset_dir: str | Path, batch_size: int = 4, num_workers: int = 0, seed: int = 0,
-                 augment: Mapping | None = None, embedding_cache_dir: str | Path | None = None,
+                 augment: AugmentConfig | None = None, embedding_cache_dir: str | Path | None = None,
                  image_encoder: torch.nn.Module | None = None, pin_memory: bool = False,
                  val_frame_stride: int = 1) -> None:
         super().__init__()
@@ -182,7 +183,9 @@ class CostmapDataModule(L.LightningDataModule):
         self.val_frame_stride = val_frame_stride
         self.dataset_dir = Path(dataset_dir)
         self.batch_size, self.num_workers, self.seed, self.pin_memory = batch_size, num_workers, seed, pin_memory
-        self.augment = AugmentConfig.from_mapping(augment)
+        # Built by hydra's instantiate from conf/datamodule, which hands ``${train.augment}``
+        # over as a config node: typed here, once (None: no augmentation).
+        self.augment = None if augment is None else to_typed(augment, AugmentConfig, "train.augment")
         self.embedding_cache_dir = None if embedding_cache_dir is None else Path(embedding_cache_dir)
         self.image_encoder = image_encoder
         self.splits: dict[str, FrameSamples] = {}

@@ -77,6 +77,17 @@ def _frame_meta(entry: Mapping) -> FrameMeta:
     return FrameMeta(**{f.name: entry[f.name] for f in fields(FrameMeta)})
 
 
+# index.json records the grid's x/y extent and cell size, not its z limits: readers have
+# always taken conf/bev's +-3 m (BevGrid's former defaults). Recording them is issue #13's
+# "the network's grid is the dataset's grid", a format change of its own.
+INDEX_Z_LIMITS_M = {"z_min_m": -3.0, "z_max_m": 3.0}
+
+
+def index_grid(bev_grid: Mapping[str, float]) -> BevGrid:
+    """The BEV grid of an index.json ``bev_grid`` entry (or a mapping with the same keys)."""
+    return BevGrid(**{**INDEX_Z_LIMITS_M, **{k: float(v) for k, v in bev_grid.items()}})
+
+
 class ShardWriter:
     """Appends frames, writes a shard per split every `frames_per_shard` frames.
 
@@ -91,7 +102,7 @@ class ShardWriter:
         if frames_per_shard < 1:
             raise ValueError(f"frames_per_shard must be >= 1, got {frames_per_shard}")
         self.folder = Path(folder)
-        self.grid = BevGrid.from_mapping(bev_grid)
+        self.grid = index_grid(bev_grid)
         self.image_hw = (int(image_hw[0]), int(image_hw[1]))
         self.frames_per_shard = frames_per_shard
         self._header = {
@@ -215,7 +226,7 @@ class ShardedDataset:
             raise InputError(self.folder, f"unknown split(s) {sorted(unknown)}; known: {SPLITS}")
         self.splits = splits
         self.frames = [entry for entry in self.index["frames"] if entry["split"] in splits]
-        self.grid = BevGrid.from_mapping(self.index["bev_grid"])
+        self.grid = index_grid(self.index["bev_grid"])
         self.image_hw = tuple(self.index["image_hw"])
         self._open: dict[str, dict[str, np.ndarray]] = {}
 
@@ -313,7 +324,7 @@ def make_synthetic_dataset(folder: str | Path, n_frames: int = 24, grid: Mapping
     contiguous blocks of frames in `split_fractions` proportions (train, val, test).
     """
     grid = dict(grid or SYNTHETIC_GRID)
-    bev = BevGrid.from_mapping(grid)
+    bev = index_grid(grid)
     rng = np.random.default_rng(seed)
     splits = _split_names(n_frames, split_fractions)
     with ShardWriter(folder, grid, image_hw, None, frames_per_shard,

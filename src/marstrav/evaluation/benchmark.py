@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from hydra.utils import instantiate
 
+from marstrav.config_types import to_typed
 from marstrav.config import compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset, make_synthetic_dataset
@@ -110,7 +111,7 @@ def run(n_frames: int, batch_size: int, rounds: int, threads: int | None) -> dic
                 parts[f"{name}: FiLM + head"] = per_frame_ms(
                     lambda b, net=net: decode(net, features[id(b)], b.image_embedding))
             parts["image encode (one fresh image)"] = per_frame_ms(lambda b: full.encode_image(b.image))
-        corruption = Corruption()
+        corruption = to_typed(cfg.eval.corruptions, Corruption, "eval.corruptions")
         for name in TEST_TIME_ROWS:
             rng = np.random.default_rng(0)
             parts[f"draw {name}"] = per_frame_ms(

@@ -14,59 +14,15 @@ depends on the generator state alone, not on the batch size, the padding or the 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
 import torch
 
-OCCLUSION_FILLS = ("zero", "mean")  # black, or the image's own mean colour per channel
+from marstrav.evaluation.config import OCCLUSION_FILLS, Corruption  # noqa: F401 - eval.corruptions
+
 CORRUPTIONS = ("occluded_image", "sparse_pointcloud", "noisy_inputs")
 _MAX_RECTANGLES = 10_000  # far above need: 25 % takes about 5 rectangles of 2-8 %
-
-
-@dataclass(frozen=True)
-class Corruption:
-    """Corruption levels (conf/eval: corruptions); the defaults are ARCHITECTURE.md's."""
-
-    occlusion_fraction: float = 0.25  # share of each image's pixels masked (exact, see occlude_image)
-    occlusion_fill: str = "zero"
-    occlusion_rect_area_range: tuple[float, float] = (0.02, 0.08)  # one rectangle's share of the image
-    occlusion_aspect_range: tuple[float, float] = (0.5, 2.0)  # height / width, drawn log-uniform
-    sparse_keep_fraction: float = 0.7  # the paper drops 30 %
-    image_noise_sigma: float = 0.05  # on pixels in [0, 1], then clipped
-    point_noise_sigma_m: float = 0.02  # on x, y, z of valid points
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.occlusion_fraction <= 1.0:
-            raise ValueError(f"occlusion_fraction must be in [0, 1], got {self.occlusion_fraction}")
-        if self.occlusion_fill not in OCCLUSION_FILLS:
-            raise ValueError(f"occlusion_fill must be one of {OCCLUSION_FILLS}, got {self.occlusion_fill!r}")
-        low, high = self.occlusion_rect_area_range
-        if not 0.0 < low <= high <= 1.0:
-            raise ValueError(f"occlusion_rect_area_range must satisfy 0 < low <= high <= 1, got {(low, high)}")
-        low, high = self.occlusion_aspect_range
-        if not 0.0 < low <= high:
-            raise ValueError(f"occlusion_aspect_range must satisfy 0 < low <= high, got {(low, high)}")
-        if not 0.0 <= self.sparse_keep_fraction <= 1.0:
-            raise ValueError(f"sparse_keep_fraction must be in [0, 1], got {self.sparse_keep_fraction}")
-        if self.image_noise_sigma < 0 or self.point_noise_sigma_m < 0:
-            raise ValueError("noise sigmas must be >= 0")
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping | None) -> Corruption:
-        cfg = dict(cfg or {})
-        unknown = set(cfg) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"eval.corruptions: unknown keys {sorted(unknown)}")
-        return cls(**{key: _config_value(key, value) for key, value in cfg.items()})
-
-
-def _config_value(key: str, value):
-    if key in ("occlusion_rect_area_range", "occlusion_aspect_range"):
-        return tuple(float(x) for x in value)
-    return str(value) if key == "occlusion_fill" else float(value)
 
 
 class ModelInputs(NamedTuple):
@@ -161,7 +117,7 @@ def add_noise(image: torch.Tensor | None, points: torch.Tensor, point_valid: tor
 
 
 def apply_corruption(name: str, points: torch.Tensor, point_valid: torch.Tensor, image: torch.Tensor | None,
-                     rng: np.random.Generator, config: Corruption = Corruption()) -> ModelInputs:
+                     rng: np.random.Generator, config: Corruption) -> ModelInputs:
     """The inputs of one test-time row (`CORRUPTIONS`) from the clean batch tensors."""
     if name == "occluded_image":
         if image is None:

@@ -15,11 +15,12 @@
 from __future__ import annotations
 
 from collections.abc import Hashable, Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from marstrav.bev_grid import BevGrid
+from marstrav.evaluation.config import BootstrapConfig  # noqa: F401 - eval.bootstrap, re-exported
 from marstrav.labels.bev import observed_cells
 
 
@@ -166,32 +167,6 @@ def accumulated_route_tc(predicted: np.ndarray, poses_xy_yaw: np.ndarray, driven
 
 
 @dataclass(frozen=True)
-class BootstrapConfig:
-    """conf/eval: bootstrap. `resample_by` names the frame field whose values are the
-    resampling units (the evaluator keys `ErrorSums` by it); the same route driven at
-    several speeds shares one `base_route_id`, so those runs are resampled together.
-    """
-
-    n_boot: int = 1000
-    alpha: float = 0.05
-    seed: int = 0
-    resample_by: str = "base_route_id"
-
-    def __post_init__(self) -> None:
-        if self.n_boot < 1 or not 0.0 < self.alpha < 1.0:
-            raise ValueError(f"bootstrap needs n_boot >= 1 and 0 < alpha < 1, got {self.n_boot}, {self.alpha}")
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping | None) -> BootstrapConfig:
-        cfg = dict(cfg or {})
-        unknown = set(cfg) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"eval.bootstrap: unknown keys {sorted(unknown)}")
-        types = {"n_boot": int, "alpha": float, "seed": int, "resample_by": str}
-        return cls(**{key: types[key](value) for key, value in cfg.items()})
-
-
-@dataclass(frozen=True)
 class Estimate:
     """A point estimate with its (1 - alpha) percentile bootstrap interval."""
 
@@ -233,7 +208,7 @@ def _estimate(value: float, resampled: np.ndarray, alpha: float) -> Estimate:
     return Estimate(float(value), float(low), float(high))
 
 
-def bootstrap_interval(sums: ErrorSums, config: BootstrapConfig = BootstrapConfig()) -> BootstrapResult:
+def bootstrap_interval(sums: ErrorSums, config: BootstrapConfig) -> BootstrapResult:
     """Pooled MAE/MSE and their percentile intervals over resampled units (routes)."""
     sums = _labelled_units(sums)
     mae_b, mse_b = _resampled(sums, resample_counts(len(sums.keys), config.n_boot, config.seed))
@@ -242,7 +217,7 @@ def bootstrap_interval(sums: ErrorSums, config: BootstrapConfig = BootstrapConfi
 
 
 def paired_bootstrap_delta(row: ErrorSums, reference: ErrorSums,
-                           config: BootstrapConfig = BootstrapConfig()) -> BootstrapResult:
+                           config: BootstrapConfig) -> BootstrapResult:
     """row - reference for MAE and MSE, each resample drawing the same units for both.
 
     Both rows must cover the same units with the same labelled cells (the same test

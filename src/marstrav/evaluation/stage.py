@@ -34,6 +34,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from marstrav.config_types import to_typed
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.embedding_cache import load_embedding_cache, write_embedding_cache
 from marstrav.data.shards import ShardedDataset
@@ -164,8 +165,8 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     torch.manual_seed(int(cfg.eval.seed))
     networks = {v: load_variant(cfg, v) for v in TRAINED_ROWS}
     baselines = fit_baselines(dataset_dir, test.grid, float(cfg.eval.baselines.geometric.plane_ridge_m2))
-    corruption = Corruption.from_mapping(cfg.eval.corruptions)
-    bootstrap = BootstrapConfig.from_mapping(cfg.eval.bootstrap)
+    corruption = to_typed(cfg.eval.corruptions, Corruption, "eval.corruptions")
+    bootstrap = to_typed(cfg.eval.bootstrap, BootstrapConfig, "eval.bootstrap")
     rows = (*TRAINED_ROWS, *TEST_TIME_ROWS, *BASELINES)
     accumulators = RowAccumulators(rows)
     predictions = {r: np.zeros((len(test), *test.grid.shape), np.float16) for r in rows}

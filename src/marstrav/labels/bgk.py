@@ -23,34 +23,12 @@ would pay for all of it). Memory is the dense box, 3 x 8 bytes per node: at 0.01
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class BGKConfig:
-    """conf/labels/default.yaml, section bgk."""
-
-    radius_m: float = 1.0
-    resolution_m: float = 0.05
-    support_threshold: float = 0.5
-
-    def __post_init__(self) -> None:
-        if not self.radius_m > 0 or not self.resolution_m > 0:
-            raise ValueError(f"labels.bgk radius_m and resolution_m must be > 0, got {self.radius_m}, {self.resolution_m}")
-        if not self.support_threshold >= 0:
-            raise ValueError(f"labels.bgk.support_threshold must be >= 0, got {self.support_threshold}")
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping) -> BGKConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = set(cfg) - known
-        if unknown:
-            raise ValueError(f"unknown labels.bgk config keys: {sorted(unknown)}")
-        return cls(**{k: float(cfg[k]) for k in cfg})
+from marstrav.labels.config import BGKConfig
 
 
 @dataclass(frozen=True)
@@ -134,7 +112,7 @@ def interpolate_tc_grid(
     cell_iy,
     tc,
     cell_size_m: float,
-    config: BGKConfig = BGKConfig(),
+    config: BGKConfig,
     bounds_xy_m: tuple[float, float, float, float] | None = None,
 ) -> TCMap:
     """TC_hat = sum K TC_n / sum K on the fine grid around the cells (paper, Data Production).
@@ -189,7 +167,7 @@ def interpolate_tc_grid(
     return TCMap(values=num, mask=mask, support=den, geometry=geometry)
 
 
-def interpolate_tc_points(query_xy_m, cell_xy_m, tc, config: BGKConfig = BGKConfig()):
+def interpolate_tc_points(query_xy_m, cell_xy_m, tc, config: BGKConfig):
     """TC_hat and support at arbitrary query points (paper, Data Production), exact.
 
     query_xy_m: (M, 2) world points; cell_xy_m: (N, 2) cell centres; tc: (N,).

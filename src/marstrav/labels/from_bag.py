@@ -32,7 +32,6 @@ with the base (identity) and the report says so.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -163,19 +162,14 @@ def gravity_per_sample(poses: PoseSeries, stamps_ns, rotation_base_imu, gravity_
 # ---- the bag ----------------------------------------------------------------------
 
 
-def _tc_config(labels_cfg) -> TCConfig:
-    return labels_cfg if isinstance(labels_cfg, TCConfig) else TCConfig.from_mapping(labels_cfg)
-
-
-def imu_on_trajectory(bag, topics: Topics, labels_cfg, poses: PoseSeries,
+def imu_on_trajectory(bag, topics: Topics, config: TCConfig, poses: PoseSeries,
                       pose_bandwidth_s: float = 0.0) -> ImuOnTrajectory:
     """Read the IMU of bag and give every sample inside the pose time span its position.
 
-    labels_cfg: a `TCConfig` or the labels config group; pose_bandwidth_s smooths the
+    config: the labels' `TCConfig`; pose_bandwidth_s smooths the
     positions (`interpolate_positions`). Raises `BagError` for an
     unreadable bag or a missing topic and `InputError` for a trajectory that never moves.
     """
-    config = _tc_config(labels_cfg)
     poses, n_poses_dropped = valid_poses(poses)
     _check_trajectory(bag, poses, config.cell_size_m)
     imu = read_imu(bag, topics.imu)
@@ -244,15 +238,14 @@ def label_samples(samples: ImuOnTrajectory, config: TCConfig, source: str | Path
     return BagLabels(cells, report)
 
 
-def label_bag(bag, topics: Topics, labels_cfg, poses: PoseSeries, pose_bandwidth_s: float = 0.0) -> BagLabels:
+def label_bag(bag, topics: Topics, config: TCConfig, poses: PoseSeries, pose_bandwidth_s: float = 0.0) -> BagLabels:
     """Per-cell TC of bag along poses (base frame, odometry frame), with its report dict."""
-    config = _tc_config(labels_cfg)
     return label_samples(imu_on_trajectory(bag, topics, config, poses, pose_bandwidth_s), config, bag)
 
 
-def label_cells_from_bag(bag, topics: Topics, labels_cfg: TCConfig | Mapping, poses: PoseSeries) -> CellCosts:
+def label_cells_from_bag(bag, topics: Topics, config: TCConfig, poses: PoseSeries) -> CellCosts:
     """`label_bag` without the report: the cells only (their own counts are in .counts)."""
-    return label_bag(bag, topics, labels_cfg, poses).cells
+    return label_bag(bag, topics, config, poses).cells
 
 
 _DROPPED = ("n_outside_pose_span", "n_in_pose_gaps", "n_nonfinite", "n_implausible", "n_out_of_order",

@@ -23,9 +23,11 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from marstrav.config_types import to_typed
 from marstrav.io.files import write_json
 from marstrav.labels import quality as q
 from marstrav.labels.bgk import BGKConfig, TCMap, interpolate_tc_grid
+from marstrav.labels.config import LabelsConfig
 from marstrav.odometry.smoothing import positions_at
 
 log = logging.getLogger(__name__)
@@ -93,7 +95,7 @@ def relabelled(cfg: DictConfig, source: str, bandwidth_s: float) -> list[BagCell
 
     labelled = label_all_bags(cfg, source, bandwidth_s)
     normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
-    bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
+    bgk = to_typed(cfg.labels.bgk, BGKConfig, "labels.bgk")
     out = []
     for (terrain, route), (seg, labels) in labelled.items():
         cells = labels.cells
@@ -205,7 +207,8 @@ def speed_study(cfg: DictConfig) -> dict:
                 continue
             drives = [Drive(s["speed_mps"], bags_dir / s["bag"], poses_for(cfg, terrain, s["route_id"]))
                       for s in sorted(segs, key=lambda s: s["speed_mps"])]
-            studies[f"{terrain}/{base}"] = speed_invariance(drives, topics, cfg.labels, bandwidth)
+            studies[f"{terrain}/{base}"] = speed_invariance(drives, topics, to_typed(cfg.labels, LabelsConfig, "labels"),
+                                                             bandwidth)
     summary = {}
     for domain in ("spatial", "time"):
         r = [s[domain]["mean_pearson_r"] for s in studies.values() if s[domain]["mean_pearson_r"] is not None]

@@ -79,14 +79,13 @@ def _domain_summary(pairs: list[dict]) -> dict:
     return {"pairs": pairs, "mean_pearson_r": float(np.mean(values)) if values else None}
 
 
-def speed_invariance(drives: Sequence[Drive], topics: Topics, labels_cfg, pose_bandwidth_s: float = 0.0) -> dict:
+def speed_invariance(drives: Sequence[Drive], topics: Topics, config: TCConfig, pose_bandwidth_s: float = 0.0) -> dict:
     """JSON-ready report: per domain, the per-cell TC correlation of every pair of speeds.
 
     drives: the same route at two or more distinct speeds, with their base poses;
-    labels_cfg: `TCConfig` or the labels config group (its ``domain`` is overridden);
+    config: the labels' `TCConfig` (its ``domain`` is overridden);
     pose_bandwidth_s: the labels' pose smoothing (`from_bag.interpolate_positions`).
     """
-    config = labels_cfg if isinstance(labels_cfg, TCConfig) else TCConfig.from_mapping(labels_cfg)
     speeds = [float(d.speed_mps) for d in drives]
     if len(set(speeds)) < 2 or len(set(speeds)) != len(speeds):
         raise ValueError(f"speed invariance needs two or more drives at distinct speeds, got {speeds}")

@@ -21,11 +21,13 @@ from pathlib import Path
 
 import numpy as np
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
+from marstrav.config_types import to_typed
 from marstrav.io.bags import Topics
 from marstrav.io.files import atomic_path, write_json
 from marstrav.labels.bgk import BGKConfig, interpolate_tc_grid
+from marstrav.labels.config import LabelsConfig
 from marstrav.labels.from_bag import label_bag, tc_cells_csv
 from marstrav.labels.normalize import TCNormalizer
 from marstrav.odometry import read_tum
@@ -57,11 +59,12 @@ def label_all_bags(cfg: DictConfig, source: str | None = None,
     if bandwidth_s is None:
         bandwidth_s = float(cfg.labels.pose_smoothing.bandwidth_s)
     topics, out = _topics(cfg), {}
+    labels = to_typed(cfg.labels, LabelsConfig, "labels")
     for terrain in cfg.terrains:
         bags_dir = Path(cfg.paths.bags) / terrain
         segments = ok_segments(bags_dir)
         # collect.n_jobs bags at once, as the odometry stage; results come back in order
-        jobs = (delayed(label_bag)(bags_dir / seg["bag"], topics, cfg.labels,
+        jobs = (delayed(label_bag)(bags_dir / seg["bag"], topics, labels,
                                    poses_for(cfg, terrain, seg["route_id"], source), bandwidth_s) for seg in segments)
         labelled = Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs)
         for seg, labels in zip(segments, tqdm(labelled, total=len(segments), desc=f"labels {terrain}", unit="bag")):
@@ -96,7 +99,7 @@ def run_labels_stage(cfg: DictConfig) -> dict:
     normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
     labels_dir = Path(cfg.paths.labels)
     normalizer.save(labels_dir / "tc_normalizer.json")
-    bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
+    bgk = to_typed(cfg.labels.bgk, BGKConfig, "labels.bgk")
     bags = {f"{terrain}/{route}": write_bag_labels(labels_dir / terrain / route, labels, normalizer, bgk)
             for (terrain, route), (_seg, labels) in labelled.items()}
     report = {"normalizer": {"lo": normalizer.lo, "hi": normalizer.hi,

@@ -43,104 +43,11 @@ distance-weighted mean rate (rad/s), although the paper calls it a change per di
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
-DOMAINS = ("spatial", "time")
-
-# Keys of conf/labels that belong to the other label modules, not to TCConfig.
-_OTHER_LABEL_SECTIONS = ("normalize", "bgk", "crop", "pose_smoothing")
-
-
-@dataclass(frozen=True)
-class TCConfig:
-    """How IMU samples become per-cell costs (conf/labels/default.yaml)."""
-
-    cell_size_m: float = 0.2
-    eps_m: float = 1e-4
-    weights: tuple[float, float, float] = (1.0, 1.0, 1.0)  # w1 accel, w2 angular, w3 jerk
-    include_gravity: bool = True
-    diff_across_cells: bool = False
-    domain: str = "spatial"
-    min_samples: int = 2
-    # Used only with include_gravity false, by gravity_in_imu_frame (Mars: 3.72076).
-    gravity_world_mps2: tuple[float, float, float] = (0.0, 0.0, -3.72076)
-    # Physically possible readings, per axis (None: no limit): 16 g and 2000 deg/s, the
-    # widest full-scale ranges of MEMS IMUs. The default data peak at 94.6 m/s^2, 2.8 rad/s.
-    max_abs_accel_mps2: float | None = 160.0
-    max_abs_gyro_radps: float | None = 35.0
-    # IMU samples between two poses further apart than this get no position (None: no
-    # limit): a straight line across a long odometry dropout would invent the cells it
-    # crosses (from_bag.imu_on_trajectory). KISS-ICP at 10 Hz: 0.1 s; longest seen 0.14 s.
-    max_pose_gap_s: float | None = 0.5
-
-    def __post_init__(self) -> None:
-        _check_types(self)
-        if not self.cell_size_m > 0:
-            raise ValueError(f"labels.cell_size_m must be > 0, got {self.cell_size_m}")
-        if not self.eps_m > 0:
-            raise ValueError(f"labels.eps_m must be > 0, got {self.eps_m}")
-        if len(self.weights) != 3:
-            raise ValueError(f"labels.weights needs w1, w2, w3, got {self.weights}")
-        if self.domain not in DOMAINS:
-            raise ValueError(f"labels.domain must be one of {DOMAINS}, got {self.domain!r}")
-        if self.min_samples < 2:
-            raise ValueError(f"labels.min_samples must be >= 2 (one sample has no difference), got {self.min_samples}")
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping) -> TCConfig:
-        """Build from the labels config group; unknown keys are an error (typos)."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(cfg) - known - set(_OTHER_LABEL_SECTIONS)
-        if unknown:
-            raise ValueError(f"unknown labels config keys: {sorted(unknown)}")
-        kwargs = {k: cfg[k] for k in known if k in cfg}
-        if "weights" in kwargs:
-            w = kwargs["weights"]
-            if isinstance(w, Mapping):
-                if set(w) != {"w1", "w2", "w3"}:
-                    raise ValueError(f"labels.weights needs exactly w1, w2, w3, got {sorted(w)}")
-                w = (w["w1"], w["w2"], w["w3"])
-            kwargs["weights"] = _floats("weights", w)
-        if "gravity_world_mps2" in kwargs:
-            kwargs["gravity_world_mps2"] = _floats("gravity_world_mps2", kwargs["gravity_world_mps2"])
-        return cls(**kwargs)
-
-
-def _floats(name: str, values) -> tuple[float, ...]:
-    try:
-        return tuple(float(x) for x in values)
-    except (TypeError, ValueError):
-        raise ValueError(f"labels.{name} must be numbers, got {values!r}") from None
-
-
-_BOOL_FIELDS = ("include_gravity", "diff_across_cells")
-_NUMBER_FIELDS = ("cell_size_m", "eps_m", "min_samples")
-_OPTIONAL_LIMITS = ("max_abs_accel_mps2", "max_abs_gyro_radps", "max_pose_gap_s")
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-
-
-def _check_types(config: TCConfig) -> None:
-    """Name the key and the value: "no" or "maybe" is not a boolean, "abc" not a size."""
-    for name in _BOOL_FIELDS:
-        value = getattr(config, name)
-        if not isinstance(value, (bool, np.bool_)):
-            raise ValueError(f"labels.{name} must be true or false, got {value!r}")
-    for name in _NUMBER_FIELDS:
-        value = getattr(config, name)
-        if not _is_number(value):
-            raise ValueError(f"labels.{name} must be a number, got {value!r}")
-    for name in _OPTIONAL_LIMITS:
-        value = getattr(config, name)
-        if value is not None and not (_is_number(value) and value > 0):
-            raise ValueError(f"labels.{name} must be a number > 0 or null, got {value!r}")
-    if not isinstance(config.min_samples, (int, np.integer)):
-        raise ValueError(f"labels.min_samples must be a whole number, got {config.min_samples!r}")
+from marstrav.labels.config import DOMAINS, TCConfig  # noqa: F401 - TCConfig: the formula's settings
 
 
 @dataclass(frozen=True)
@@ -263,7 +170,7 @@ def traversability_cost(accel_rms_mps2, angular_radps, jerk_rms, weights=(1.0, 1
     return w1 * np.asarray(accel_rms_mps2) + w2 * np.asarray(angular_radps) + w3 * np.asarray(jerk_rms)
 
 
-def gravity_in_imu_frame(orientation_xyzw, gravity_world_mps2=(0.0, 0.0, -3.72076)) -> np.ndarray:
+def gravity_in_imu_frame(orientation_xyzw, gravity_world_mps2) -> np.ndarray:
     """Gravitational acceleration (pointing down) expressed in the IMU frame, (n, 3).
 
     orientation_xyzw: (n, 4) unit quaternions (ROS order x, y, z, w) rotating IMU-frame
@@ -339,7 +246,7 @@ def cell_costs(
     positions_m,
     accel_mps2,
     gyro_radps,
-    config: TCConfig = TCConfig(),
+    config: TCConfig,
     gravity_imu_mps2=None,
 ) -> CellCosts:
     """Bin an IMU stream into trajectory cells and compute the paper's TC per cell.

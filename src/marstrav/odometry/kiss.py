@@ -32,7 +32,6 @@ and deskew settings and its own defaults for everything else.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +39,6 @@ from kiss_icp.kiss_icp import KissICP
 from tqdm import tqdm
 
 from marstrav.io.bags import (
-    TOPICS,
     BagError,
     PointCloud,
     PoseSeries,
@@ -60,20 +58,18 @@ log = logging.getLogger("marstrav")
 
 
 def trajectory_for_labels(
-    bag, topics: Topics = TOPICS, config: OdometryConfig | Mapping = OdometryConfig()
+    bag, topics: Topics, config: OdometryConfig
 ) -> PoseSeries:
     """The base trajectory the labels use: ``config.source`` kiss_icp or ground_truth."""
-    config = _odometry_config(config)
     if config.source == "ground_truth":
         return ground_truth_trajectory(bag, topics, config)
     return kiss_icp_trajectory(bag, topics, config)
 
 
 def kiss_icp_trajectory(
-    bag, topics: Topics = TOPICS, config: OdometryConfig | Mapping = OdometryConfig()
+    bag, topics: Topics, config: OdometryConfig
 ) -> PoseSeries:
     """KISS-ICP poses of base_frame in the gravity-aligned world_frame (see module doc)."""
-    topics, config = _topics(topics), _odometry_config(config)
     _scan_count(bag, topics.lidar, config.min_frames)  # fail on the LiDAR topic before anything else
     T_base_lidar = read_extrinsic(bag, config.base_frame, config.lidar_frame, topics.tf_static)
     T_base_imu = read_extrinsic(bag, config.base_frame, config.imu_frame, topics.tf_static)
@@ -105,10 +101,9 @@ def kiss_icp_trajectory(
 
 
 def ground_truth_trajectory(
-    bag, topics: Topics = TOPICS, config: OdometryConfig | Mapping = OdometryConfig()
+    bag, topics: Topics, config: OdometryConfig
 ) -> PoseSeries:
     """The bag's nav_msgs/Odometry, as the pose of base_frame (via /tf_static if needed)."""
-    topics, config = _topics(topics), _odometry_config(config)
     poses = read_odometry(bag, topics.odometry)
     if len(poses.stamp_ns) == 0:
         raise BagError(Path(bag), f"no messages on {topics.odometry}")
@@ -319,13 +314,3 @@ def initial_level(
     up = np.round(force / magnitude, 4)
     log.info("gravity: %.3f m/s^2 from %d IMU samples, up in base %s", magnitude, used, up)
     return level_rotation(force)
-
-
-def _topics(topics: Topics | Mapping) -> Topics:
-    if isinstance(topics, Topics):
-        return topics
-    return Topics(**{k: v for k, v in topics.items() if k != "_target_"})
-
-
-def _odometry_config(config: OdometryConfig | Mapping) -> OdometryConfig:
-    return config if isinstance(config, OdometryConfig) else OdometryConfig.from_mapping(config)

@@ -61,7 +61,7 @@ class TrajectoryMetrics:
 
 
 def trajectory_metrics(
-    estimated: PoseSeries, ground_truth: PoseSeries, config: MetricsConfig = MetricsConfig()
+    estimated: PoseSeries, ground_truth: PoseSeries, config: MetricsConfig
 ) -> TrajectoryMetrics:
     """Score an estimate against ground truth (see module doc)."""
     P, G, unmatched = matched_poses(estimated, ground_truth)

@@ -22,8 +22,10 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from marstrav.config_types import to_typed
 from marstrav.errors import InputError
 from marstrav.io.bags import Topics
+from marstrav.odometry.config import OdometryConfig
 from marstrav.io.files import atomic_dir, write_json
 
 log = logging.getLogger(__name__)
@@ -42,12 +44,12 @@ def ok_segments(bags_dir: Path) -> list[dict]:
     return segments
 
 
-def _odometry_one(bag: str, topics: dict, odometry: dict, out: dict) -> dict:
+def _odometry_one(bag: str, topics: dict, config, out: dict) -> dict:
     """Worker: both trajectories of one bag to TUM, KISS-ICP's also as a bag, and the metrics."""
-    from marstrav.odometry import (OdometryConfig, ground_truth_trajectory, kiss_icp_trajectory,
+    from marstrav.odometry import (ground_truth_trajectory, kiss_icp_trajectory,
                                    trajectory_metrics, write_odometry_bag, write_tum)
 
-    config, names = OdometryConfig.from_mapping(odometry), Topics(**topics)
+    names = Topics(**topics)
     started = time.perf_counter()
     estimated = kiss_icp_trajectory(Path(bag), names, config)
     elapsed = time.perf_counter() - started
@@ -72,7 +74,7 @@ def run_odometry_stage(cfg: DictConfig) -> dict:
     from marstrav.odometry import plot_trajectory_xy, read_tum
 
     topics = {k: v for k, v in OmegaConf.to_container(cfg.topics).items() if not k.startswith("_")}
-    odometry = OmegaConf.to_container(cfg.odometry, resolve=True)
+    odometry = to_typed(cfg.odometry, OdometryConfig, "odometry")
     report: dict = {"source_for_labels": cfg.odometry.source, "terrains": {}}
     started = time.perf_counter()
     segments_of = {terrain: ok_segments(Path(cfg.paths.bags) / terrain) for terrain in cfg.terrains}

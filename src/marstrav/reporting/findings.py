@@ -14,9 +14,10 @@ observed cells alone (labelled cells holding a LiDAR point) differs, one sentenc
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from enum import Enum
 
+from marstrav.evaluation.config import FindingsConfig  # noqa: F401 - eval.findings, re-exported
 from marstrav.reporting.tables import (AblationResults, RowResult, ROW_LABELS, REFERENCE_ROW, ci_label,
                                        paper_delta_mae)
 
@@ -34,22 +35,6 @@ class Outcome(str, Enum):
     HOLDS = "holds"
     DOES_NOT_HOLD = "does not hold"
     NOT_TESTABLE = "not testable"
-
-
-@dataclass(frozen=True)
-class FindingsConfig:
-    """conf/eval: findings. ΔMAE thresholds on the [0, 1] TC scale."""
-
-    negligible_delta_mae: float = 0.002  # |ΔMAE| below this "barely matters" / "adds little"
-    moderate_max_delta_mae: float = 0.02  # a significant ΔMAE up to this hurts "moderately"
-
-    @classmethod
-    def from_mapping(cls, cfg: Mapping | None) -> FindingsConfig:
-        cfg = dict(cfg or {})
-        unknown = set(cfg) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"eval.findings: unknown keys {sorted(unknown)}")
-        return cls(**{k: float(v) for k, v in cfg.items()})
 
 
 @dataclass(frozen=True)
@@ -174,17 +159,17 @@ def beats_baselines(rows: Mapping[str, RowResult]) -> Finding:
     return Finding(claim, Outcome.HOLDS if all(beaten) else Outcome.DOES_NOT_HOLD, "; ".join(parts))
 
 
-def paper_findings(results: AblationResults, config: FindingsConfig = FindingsConfig()) -> list[Finding]:
+def paper_findings(results: AblationResults, config: FindingsConfig) -> list[Finding]:
     """The paper's findings, then ours against the baselines; all NOT_TESTABLE without the full row."""
     return _findings(results.rows, results.image_encoder_pretrained, config)
 
 
-def observed_cell_findings(results: AblationResults, config: FindingsConfig = FindingsConfig()) -> list[Finding]:
+def observed_cell_findings(results: AblationResults, config: FindingsConfig) -> list[Finding]:
     """The same findings decided on the observed cells (`AblationResults.observed_rows`)."""
     return _findings(results.observed_rows, results.image_encoder_pretrained, config)
 
 
-def observed_cell_sentence(results: AblationResults, config: FindingsConfig = FindingsConfig()) -> str | None:
+def observed_cell_sentence(results: AblationResults, config: FindingsConfig) -> str | None:
     """One sentence naming the findings whose verdict differs on observed cells; None if none does."""
     if not results.observed_rows:
         return None
@@ -223,7 +208,7 @@ def _findings(rows: Mapping[str, RowResult], pretrained: bool, config: FindingsC
     return findings
 
 
-def findings_paragraph(results: AblationResults, config: FindingsConfig = FindingsConfig()) -> str:
+def findings_paragraph(results: AblationResults, config: FindingsConfig) -> str:
     findings = paper_findings(results, config)
     *paper, baselines = findings
     intro = (f"Decided from the paired {ci_label(results.bootstrap.alpha)} of each row's ΔMAE to our full model "

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from marstrav.config_types import to_typed
 from marstrav.errors import InputError
 from marstrav.io.files import atomic_path, write_json
 from marstrav.reporting.findings import FindingsConfig
@@ -108,7 +109,7 @@ def write_report(cfg: DictConfig) -> None:
         durations = {**results.stage_durations_s, "evaluate": float(evaluate_metrics["duration_s"])}
         results = dataclasses.replace(results, stage_durations_s=durations)
     write_ablation_report(results, reports / "ablation.md", reports / "ablation.csv",
-                          FindingsConfig.from_mapping(cfg.eval.findings))
+                          to_typed(cfg.eval.findings, FindingsConfig, "eval.findings"))
     write_json(reports / "summary.json", run_summary(reports / "metrics", results))
     if evaluate_metrics:
         save_error_vs_speed(evaluate_metrics, Path(cfg.paths.figures) / "error_vs_speed.png")

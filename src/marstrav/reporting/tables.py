@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from marstrav.evaluation.config import FindingsConfig
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums, bootstrap_interval, paired_bootstrap_delta
 from marstrav.io.files import atomic_path, write_json
 
@@ -76,7 +77,7 @@ class RowResult:
 
     @classmethod
     def from_error_sums(cls, row: ErrorSums, reference: ErrorSums,
-                        config: BootstrapConfig = BootstrapConfig()) -> RowResult:
+                        config: BootstrapConfig) -> RowResult:
         """From per-route sums of this row and of the full model (same routes and cells)."""
         own, delta = bootstrap_interval(row, config), paired_bootstrap_delta(row, reference, config)
         pooled = row.pooled()
@@ -98,7 +99,7 @@ class AblationResults:
 
     rows: dict[str, RowResult]
     image_encoder_pretrained: bool
-    bootstrap: BootstrapConfig = BootstrapConfig()
+    bootstrap: BootstrapConfig
     corruption: dict = field(default_factory=dict)  # the eval.corruptions settings used
     terrain_units_appearance_only: bool = True  # the default terrain: one rigid contact for every unit
     stage_durations_s: dict[str, float] = field(default_factory=dict)  # not stored in ablation.json
@@ -124,7 +125,7 @@ class AblationResults:
         if unknown:
             raise ValueError(f"ablation results: unknown rows {sorted(unknown)}")
         return cls({k: RowResult.from_dict(r) for k, r in data["rows"].items()}, bool(data["image_encoder_pretrained"]),
-                   BootstrapConfig.from_mapping(data["bootstrap"]), dict(data["corruption"]),
+                   BootstrapConfig(**data["bootstrap"]), dict(data["corruption"]),
                    bool(data["terrain_units_appearance_only"]), dict(stage_durations_s or {}), tuple(data["notes"]),
                    {k: RowResult.from_dict(r) for k, r in data["rows_observed_cells"].items()},
                    dict(data.get("image_encoder") or {}))
@@ -248,10 +249,10 @@ def report_notes(results: AblationResults) -> list[str]:
     return notes + list(results.notes)
 
 
-def markdown_report(results: AblationResults, findings_config=None) -> str:
-    from marstrav.reporting.findings import FindingsConfig, findings_paragraph  # it reads this module's rows
+def markdown_report(results: AblationResults, findings_config: FindingsConfig) -> str:
+    from marstrav.reporting.findings import findings_paragraph  # it reads this module's rows
 
-    paragraph = findings_paragraph(results, findings_config or FindingsConfig())
+    paragraph = findings_paragraph(results, findings_config)
     notes = "\n".join(f"- {note}" for note in report_notes(results))
     return (f"# Ablation results\n\nOur reproduction of the paper's Table \"Ablation results\", with the paper's "
             f"numbers beside ours.\n\n{markdown_table(results)}\n\n## Findings\n\n{paragraph}\n\n"
@@ -259,7 +260,7 @@ def markdown_report(results: AblationResults, findings_config=None) -> str:
 
 
 def write_ablation_report(results: AblationResults, markdown_path: str | Path, csv_path: str | Path,
-                          findings_config=None) -> tuple[Path, Path]:
+                          findings_config: FindingsConfig) -> tuple[Path, Path]:
     """reports/ablation.md and reports/ablation.csv, each written atomically."""
     for path, text in ((markdown_path, markdown_report(results, findings_config)), (csv_path, csv_table(results))):
         with atomic_path(path) as tmp:

@@ -17,26 +17,12 @@ import mujoco
 import numpy as np
 
 from marstrav.io.bags import BagWriter, Topics
+from marstrav.sim.config import CollectConfig  # noqa: F401 - conf/collect, re-exported
 from marstrav.sim.recorder import BagRecorder
 from marstrav.sim.rover import PurePursuit, Rover
 from marstrav.sim.routes import Route
 from marstrav.sim.sensors import SensorsConfig, SensorSuite, state_time_s
 from marstrav.sim.world import World
-
-
-@dataclass(frozen=True)
-class CollectConfig:
-    """`sim.collect`: failure rules and recording options."""
-
-    max_tilt_deg: float = 45.0
-    stuck_window_s: float = 6.0
-    stuck_min_progress_m: float = 0.15
-    timeout_factor: float = 2.5  # of the time the route takes at its speed
-    map_margin_m: float = 0.5
-    epoch_s: float = 1_700_000_000.0  # ROS stamp of simulation time 0
-    compressed_images: bool = False
-    image_format: str = "jpeg"  # of CompressedImage: jpeg (as RealSense drivers send) or png
-    jpeg_quality: int = 90
 
 
 class SegmentFailed(Exception):

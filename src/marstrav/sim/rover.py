@@ -9,80 +9,18 @@ about y, each driven by a velocity actuator. All rover geoms are in
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Mapping
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
+from marstrav.sim.config import (ChassisConfig, ControllerConfig, DriveConfig, RoverConfig,  # noqa: F401 - conf/rover
+                                 SettleConfig, WheelConfig)
 from marstrav.sim.sensors import SensorsConfig, add_sensor_mounts
-from marstrav.sim.world import GeomGroup, World, WorldConfig, WorldInputError, build_world, from_mapping
+from marstrav.sim.world import GeomGroup, World, WorldConfig, WorldInputError, build_world
 from marstrav.terrain.product import TerrainProduct
 
 WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
-
-
-@dataclass(frozen=True)
-class ChassisConfig:
-    length_m: float = 0.70
-    width_m: float = 0.40
-    height_m: float = 0.20
-    mass_kg: float = 30.0
-    offset_z_m: float = 0.12  # box centre above base_link
-
-
-@dataclass(frozen=True)
-class WheelConfig:
-    radius_m: float = 0.15
-    mass_kg: float = 1.5
-    wheelbase_m: float = 0.50  # front to rear axle
-    track_m: float = 0.70  # left to right wheel centres
-    friction: tuple[float, float, float] = (1.5, 0.005, 0.0001)  # grousered wheels (see conf)
-
-
-@dataclass(frozen=True)
-class DriveConfig:
-    velocity_gain_nms: float = 10.0  # wheel torque per rad/s of speed error
-    max_torque_nm: float = 12.0
-    max_wheel_speed_radps: float = 12.0
-
-
-@dataclass(frozen=True)
-class ControllerConfig:
-    """Pure pursuit at constant commanded speed."""
-
-    speed_mps: float = 0.6
-    lookahead_m: float = 1.2
-    max_yaw_rate_rps: float = 0.8
-    track_scale: float = 4.5  # skid steer turns as if the track were wider (MuJoCo sphere wheels)
-    yaw_rate_gain: float = 1.0  # feedback on the measured yaw rate, like a gyro-closed drive loop
-    goal_tolerance_m: float = 0.3
-
-
-@dataclass(frozen=True)
-class SettleConfig:
-    duration_s: float = 1.5
-    drop_m: float = 0.02  # start this far above the ground, then let it settle
-    max_speed_mps: float = 0.05  # settled when the chassis moves slower than this
-
-
-@dataclass(frozen=True)
-class RoverConfig:
-    """``conf/rover``."""
-
-    chassis: ChassisConfig = field(default_factory=ChassisConfig)
-    wheels: WheelConfig = field(default_factory=WheelConfig)
-    drive: DriveConfig = field(default_factory=DriveConfig)
-    controller: ControllerConfig = field(default_factory=ControllerConfig)
-    settle: SettleConfig = field(default_factory=SettleConfig)
-
-    @classmethod
-    def from_cfg(cls, cfg: Mapping | None) -> "RoverConfig":
-        rover = from_mapping(cls, cfg, "rover")
-        if min(rover.wheels.radius_m, rover.chassis.mass_kg, rover.wheels.mass_kg,
-               rover.controller.lookahead_m) <= 0:
-            raise WorldInputError(None, "rover masses, wheel radius and lookahead must be positive")
-        return rover
 
 
 def wheel_offsets_m(cfg: RoverConfig) -> np.ndarray:

@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Mapping
 
 import mujoco
 import numpy as np
 
-from marstrav.sim.world import VISIBLE_GROUPS, World, WorldInputError, from_mapping
+from marstrav.sim.config import (CameraConfig, Extrinsic, GroundTruthConfig, ImuConfig,  # noqa: F401 - conf/sensors
+                                 LidarConfig, SensorsConfig, rpy_matrix)
+from marstrav.sim.world import VISIBLE_GROUPS, World, WorldInputError
 from marstrav.sim.raycast import Raycaster
 
 # Camera link (x forward, y left, z up) -> optical frame (z forward, x right, y down).
@@ -38,15 +39,6 @@ LINK_TO_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]]
 # Optical frame -> MuJoCo camera frame (x right, y up, looks along -z).
 OPTICAL_TO_MUJOCO = np.diag([1.0, -1.0, -1.0])
 GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
-
-
-def rpy_matrix(rpy_deg) -> np.ndarray:
-    """Rotation R = Rz(yaw) Ry(pitch) Rx(roll) from roll, pitch, yaw in degrees."""
-    roll, pitch, yaw = np.radians(np.asarray(rpy_deg, dtype=float))
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
 
 
 def matrix_quat_wxyz(rotation: np.ndarray) -> np.ndarray:
@@ -58,95 +50,6 @@ def matrix_quat_wxyz(rotation: np.ndarray) -> np.ndarray:
 def state_time_s(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     """Time of the state ``data``'s kinematics describe after ``mj_step`` (see module doc)."""
     return float(data.time - model.opt.timestep)
-
-
-@dataclass(frozen=True)
-class Extrinsic:
-    xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    def rotation(self) -> np.ndarray:
-        return rpy_matrix(self.rpy_deg)
-
-
-@dataclass(frozen=True)
-class LidarConfig:
-    frame_id: str = "lidar_link"
-    extrinsic: Extrinsic = field(default_factory=lambda: Extrinsic((0.25, 0.0, 0.45), (0.0, 15.0, 0.0)))
-    rate_hz: float = 10.0
-    points_per_s: float = 200_000.0
-    elevation_min_deg: float = -7.0
-    elevation_max_deg: float = 52.0
-    range_min_m: float = 0.1
-    range_max_m: float = 70.0
-    range_noise_std_m: float = 0.02
-    slice_s: float = 0.01  # rays of one time slice share the sensor pose of that slice
-    ray_backend: str = "embree"  # embree | mujoco: same hits (raycast.py), embree about 10x faster
-
-
-@dataclass(frozen=True)
-class CameraConfig:
-    frame_id: str = "camera_optical"
-    link_frame_id: str = "camera_link"
-    extrinsic: Extrinsic = field(default_factory=lambda: Extrinsic((0.33, 0.0, 0.30), (0.0, 15.0, 0.0)))
-    width_px: int = 320
-    height_px: int = 240
-    rate_hz: float = 5.0
-    hfov_deg: float = 90.0
-    vfov_deg: float = 65.0
-
-
-@dataclass(frozen=True)
-class ImuConfig:
-    frame_id: str = "imu_link"
-    extrinsic: Extrinsic = field(default_factory=lambda: Extrinsic((0.0, 0.0, 0.10), (0.0, 0.0, 0.0)))
-    rate_hz: float = 200.0
-    accel_noise_std_mps2: float = 0.01  # white noise per sample
-    gyro_noise_std_rps: float = 0.001
-    accel_bias_std_mps2: float = 0.005  # turn-on bias, drawn once per run
-    gyro_bias_std_rps: float = 0.0005
-
-
-@dataclass(frozen=True)
-class GroundTruthConfig:
-    frame_id: str = "base_link"
-    parent_frame_id: str = "map"
-    rate_hz: float = 50.0
-
-
-@dataclass(frozen=True)
-class SensorsConfig:
-    """``conf/sensors``."""
-
-    lidar: LidarConfig = field(default_factory=LidarConfig)
-    camera: CameraConfig = field(default_factory=CameraConfig)
-    imu: ImuConfig = field(default_factory=ImuConfig)
-    ground_truth: GroundTruthConfig = field(default_factory=GroundTruthConfig)
-
-    @classmethod
-    def from_cfg(cls, cfg: Mapping | None) -> "SensorsConfig":
-        sensors = from_mapping(cls, cfg, "sensors")
-        lidar = sensors.lidar
-        if not (-90 <= lidar.elevation_min_deg < lidar.elevation_max_deg <= 90):
-            raise WorldInputError(None, "sensors.lidar elevation limits must satisfy -90 <= min < max <= 90")
-        if not (0 <= lidar.range_min_m < lidar.range_max_m):
-            raise WorldInputError(None, "sensors.lidar ranges must satisfy 0 <= range_min_m < range_max_m")
-        rates = (lidar.rate_hz, lidar.points_per_s, sensors.camera.rate_hz, sensors.imu.rate_hz,
-                 sensors.ground_truth.rate_hz, lidar.slice_s)
-        if min(rates) <= 0:
-            raise WorldInputError(None, "sensor rates, points_per_s and slice_s must be positive")
-        return sensors
-
-    def static_transforms(self) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
-        """(parent, child, xyz_m, quat_wxyz) of every sensor frame, for ``/tf_static``."""
-        base = self.ground_truth.frame_id
-        cam = self.camera
-        return [
-            (base, self.lidar.frame_id, np.array(self.lidar.extrinsic.xyz_m), matrix_quat_wxyz(self.lidar.extrinsic.rotation())),
-            (base, cam.link_frame_id, np.array(cam.extrinsic.xyz_m), matrix_quat_wxyz(cam.extrinsic.rotation())),
-            (cam.link_frame_id, cam.frame_id, np.zeros(3), matrix_quat_wxyz(LINK_TO_OPTICAL)),
-            (base, self.imu.frame_id, np.array(self.imu.extrinsic.xyz_m), matrix_quat_wxyz(self.imu.extrinsic.rotation())),
-        ]
 
 
 def camera_matrix(cfg: CameraConfig) -> np.ndarray:

@@ -15,7 +15,6 @@ bags do not depend on sharding.
 from __future__ import annotations
 
 import errno
-import functools
 import json
 import logging
 import os
@@ -52,64 +51,49 @@ def shard_routes(routes: list, index: int, count: int) -> list:
     return ordered[index::count]
 
 
-@functools.lru_cache(maxsize=2)
-def _world(terrain_dir: str, sim_json: str, rover_json: str, sensors_json: str):
-    """Build a terrain's world once per worker process."""
-    from marstrav.sim.rover import RoverConfig, build_rover_world
-    from marstrav.sim.sensors import SensorsConfig
-    from marstrav.sim.world import WorldConfig
+_WORLDS: dict = {}  # per worker process: the last two terrains' worlds
+
+
+def _world(terrain_dir: str, sim, rover_cfg, sensors):
+    """Build a terrain's world once per worker process (the configs are fixed for a run)."""
+    from marstrav.sim.rover import build_rover_world
     from marstrav.terrain.dtm import read_terrain
 
-    sensors = SensorsConfig.from_cfg(json.loads(sensors_json))
-    world, rover = build_rover_world(read_terrain(Path(terrain_dir)), WorldConfig.from_cfg(json.loads(sim_json)),
-                                     RoverConfig.from_cfg(json.loads(rover_json)), sensors)
-    return world, rover, sensors
+    key = (terrain_dir, repr((sim, rover_cfg, sensors)))
+    if key not in _WORLDS:
+        if len(_WORLDS) >= 2:
+            _WORLDS.pop(next(iter(_WORLDS)))
+        world, rover = build_rover_world(read_terrain(Path(terrain_dir)), sim, rover_cfg, sensors)
+        _WORLDS[key] = world, rover, sensors
+    return _WORLDS[key]
 
 
-def _drive_one(terrain_dir: str, configs: tuple[str, str, str], collect: dict, topics: dict,
+def _drive_one(terrain_dir: str, configs: tuple, collect, topics: dict,
                route: dict, seed: int, bag_path: str) -> dict:
     """Worker: one segment -> bag + result dict (runs in a joblib process)."""
     import numpy as np
 
     from marstrav.io.bags import Topics
-    from marstrav.sim.collect import CollectConfig, drive_route
+    from marstrav.sim.collect import drive_route
     from marstrav.sim.routes import Route
 
     world, rover, sensors = _world(terrain_dir, *configs)
     route = Route(**{**route, "waypoints_xy_m": np.asarray(route["waypoints_xy_m"], dtype=float)})
-    result = drive_route(world, rover, sensors, route, Topics(**topics), CollectConfig(**collect), seed,
-                         Path(bag_path))
+    result = drive_route(world, rover, sensors, route, Topics(**topics), collect, seed, Path(bag_path))
     return {**result.to_dict(), "wall_time_s": result.wall_time_s}
 
 
-def check_sim_configs(cfg: DictConfig) -> None:
-    """Parse the sim, rover and sensors groups before anything is planned or written.
+def sim_configs(cfg: DictConfig) -> tuple:
+    """(sim, rover, sensors, collect) as typed configs, before anything is planned or written.
 
-    A bad value (``sensors.lidar.points_per_s=abc``) then fails in one line naming the
-    group, not in a worker process after routes.json exists.
+    A bad value (``sensors.lidar.points_per_s=0``) then fails in one line naming the
+    key, not in a worker process after routes.json exists.
     """
-    from marstrav.sim.collect import CollectConfig
-    from marstrav.sim.rover import RoverConfig
-    from marstrav.sim.sensors import SensorsConfig
-    from marstrav.sim.world import WorldConfig, from_mapping
+    from marstrav.config_types import to_typed
+    from marstrav.sim.config import CollectConfig, RoverConfig, SensorsConfig, WorldConfig
 
-    container = OmegaConf.to_container(cfg, resolve=True)
-    container["collect"] = _recording_options(container["collect"])
-    for group, parse in (("sim", WorldConfig.from_cfg), ("rover", RoverConfig.from_cfg),
-                         ("sensors", SensorsConfig.from_cfg),
-                         ("collect", lambda c: from_mapping(CollectConfig, c, "collect"))):
-        try:
-            parse(container[group])
-        except InputError:
-            raise
-        except (ValueError, TypeError, KeyError) as err:
-            cause = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            raise InputError(f"conf/{group}", cause) from None
-
-
-def _recording_options(collect: dict) -> dict:
-    """conf/collect without how the stage runs (n_jobs, shard): CollectConfig's fields."""
-    return {k: v for k, v in collect.items() if k not in ("n_jobs", "shard")}
+    return (to_typed(cfg.sim, WorldConfig, "sim"), to_typed(cfg.rover, RoverConfig, "rover"),
+            to_typed(cfg.sensors, SensorsConfig, "sensors"), to_typed(cfg.collect, CollectConfig, "collect"))
 
 
 def remove_partial_bags(out_dir: Path, routes: list) -> int:
@@ -144,7 +128,7 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
 
     terrain_dir = Path(cfg.paths.terrain) / name
     out_dir = Path(cfg.paths.bags) / name
-    check_sim_configs(cfg)
+    sim, rover, sensors, collect = sim_configs(cfg)
     plan = plan_for_terrain(cfg, terrain_dir, out_dir)
     mine = shard_routes(plan.routes, int(cfg.collect.shard.index), int(cfg.collect.shard.count))
     todo = _pending(mine, out_dir)
@@ -152,10 +136,8 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
     log.info("terrain %s: %d segments planned, %d in this shard, %d to drive", name, len(plan.routes), len(mine),
              len(todo))
     container = OmegaConf.to_container(cfg, resolve=True)
-    configs = tuple(json.dumps(container[k], sort_keys=True) for k in ("sim", "rover", "sensors"))
-    collect = _recording_options(container["collect"])
     topics = {k: v for k, v in container["topics"].items() if not k.startswith("_")}
-    jobs = (delayed(_drive_one)(str(terrain_dir), configs, collect, topics, _route_dict(r), int(cfg.seed),
+    jobs = (delayed(_drive_one)(str(terrain_dir), (sim, rover, sensors), collect, topics, _route_dict(r), int(cfg.seed),
                                 str(out_dir / r.route_id)) for r in todo)
     wall_s = sim_s = 0.0
     try:

@@ -25,19 +25,17 @@ the world body is avoided for ray geoms for the same reason.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-import types
-import typing
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Callable, Iterable, Mapping
+from typing import Callable, Iterable
 
 import mujoco
 import numpy as np
 from scipy import ndimage
 
 from marstrav.errors import InputError
+from marstrav.sim.config import ContactConfig, VisualConfig, WorldConfig  # noqa: F401 - conf/sim, re-exported
 from marstrav.terrain.product import TerrainProduct
 
 log = logging.getLogger(__name__)
@@ -59,124 +57,6 @@ class GeomGroup(IntEnum):
 
 # Groups the camera renders; the hidden contact hfield and ray mesh are left out.
 VISIBLE_GROUPS = (GeomGroup.VISUAL_GROUND, GeomGroup.ROCKS, GeomGroup.ROVER)
-
-
-def from_mapping(cls, mapping: Mapping | None, section: str):
-    """Build config dataclass ``cls`` from a (Hydra) mapping; nested dataclasses too.
-
-    Unknown keys raise ``WorldInputError`` naming ``section.key``, so a typo in a
-    YAML file stops the run instead of being ignored; lists become tuples.
-    """
-    values = dict(mapping or {})
-    hints = typing.get_type_hints(cls)
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(values) - set(names))
-    if unknown:
-        raise WorldInputError(None, f"unknown config key {section}.{unknown[0]} (known: {', '.join(names)})")
-    kwargs = {}
-    for name, value in values.items():
-        if dataclasses.is_dataclass(hints[name]):
-            kwargs[name] = from_mapping(hints[name], value, f"{section}.{name}")
-        elif isinstance(value, (list, tuple)) or type(value).__name__ == "ListConfig":
-            kwargs[name] = tuple(value)
-        else:
-            kwargs[name] = value
-        _check_type(hints[name], kwargs[name], f"{section}.{name}")
-    return cls(**kwargs)
-
-
-_WANTED = {float: "a number", int: "a whole number", bool: "true or false", str: "a string"}
-_WANTED_ALL = {float: "numbers", int: "whole numbers", bool: "true/false values", str: "strings"}
-
-
-def _fits(kind, value) -> bool:
-    if kind is bool:
-        return isinstance(value, bool)
-    if kind is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if kind is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if kind is str:
-        return isinstance(value, str)
-    return True  # other types: the dataclass's own checks
-
-
-def _check_type(hint, value, key: str) -> None:
-    """A scalar of the annotated kind (float, int, bool, str, optionally None), or a tuple of them.
-
-    "abc" for a rate, or "no" for a flag, is named here with its key instead of failing
-    later as a comparison between str and int (or, for a flag, being taken as true).
-    """
-    kinds = typing.get_args(hint) if isinstance(hint, types.UnionType) or typing.get_origin(hint) is typing.Union \
-        else (hint,)
-    if value is None and type(None) in kinds:
-        return
-    scalar = [k for k in kinds if k in _WANTED]
-    if scalar:
-        if not any(_fits(k, value) for k in scalar):
-            raise WorldInputError(None, f"{key} must be {_WANTED[scalar[0]]}, got {value!r}")
-        return
-    for kind in kinds:
-        if typing.get_origin(kind) is tuple and isinstance(value, tuple):
-            items = [a for a in typing.get_args(kind) if a is not Ellipsis]
-            if items and all(a in _WANTED for a in items) and len(set(items)) == 1:
-                bad = [v for v in value if not _fits(items[0], v)]
-                if bad:
-                    raise WorldInputError(None, f"{key} must hold only {_WANTED_ALL[items[0]]}, got {bad[0]!r}")
-
-
-@dataclass(frozen=True)
-class ContactConfig:
-    """Ground and rock contact (MuJoCo ``friction``, ``solref``, ``solimp``)."""
-
-    friction: tuple[float, float, float] = (1.0, 0.005, 0.0001)
-    solref: tuple[float, float] = (0.01, 1.0)
-    solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
-
-
-@dataclass(frozen=True)
-class VisualConfig:
-    """What the camera sees: ground level of detail, light, sky, clipping."""
-
-    near_size_m: float = 10.0  # side of the fine ground patch, placed ahead of the camera
-    near_lead_m: float = 4.0  # patch centre this far ahead of the camera
-    near_stride: int = 2  # fine patch keeps every n-th DTM vertex
-    far_stride: int = 16  # coarse ground keeps every n-th DTM vertex
-    far_drop_m: float = 0.02  # coarse ground sits this far under the fine one
-    recentre_m: float = 3.0  # move the fine patch when the rover is this far off its centre
-    camera_near_m: float = 0.05  # near clip plane (MuJoCo's znear is relative to extent)
-    sun_azimuth_deg: float = 135.0  # direction the sunlight comes from, ENU
-    sun_elevation_deg: float = 35.0
-    sun_diffuse: tuple[float, float, float] = (0.9, 0.85, 0.8)
-    ambient: tuple[float, float, float] = (0.35, 0.3, 0.28)
-    sky_zenith_rgb: tuple[float, float, float] = (0.45, 0.35, 0.3)
-    sky_horizon_rgb: tuple[float, float, float] = (0.85, 0.68, 0.5)
-    sphere_slices: int = 12  # tessellation of rocks and wheels on screen (MuJoCo default 28)
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """``conf/sim``: physics options of the world."""
-
-    timestep_s: float = 0.005
-    gravity_mps2: float = 3.72076
-    integrator: str = "implicitfast"
-    contact_stride: int = 1  # >1 decimates the contact hfield (faster, coarser contact)
-    hfield_base_m: float = 1.0  # thickness of the solid under the lowest point
-    rock_cell_m: float = 40.0  # rocks are grouped into one static body per cell (faster rays)
-    contact: ContactConfig = field(default_factory=ContactConfig)
-    visual: VisualConfig = field(default_factory=VisualConfig)
-
-    @classmethod
-    def from_cfg(cls, cfg: Mapping | None) -> "WorldConfig":
-        world = from_mapping(cls, cfg, "sim")
-        if world.timestep_s <= 0 or world.gravity_mps2 <= 0:
-            raise WorldInputError(None, "sim.timestep_s and sim.gravity_mps2 must be positive")
-        if world.contact_stride < 1 or world.visual.near_stride < 1 or world.visual.far_stride < 1:
-            raise WorldInputError(None, "sim strides must be integers >= 1")
-        if world.integrator not in ("Euler", "RK4", "implicit", "implicitfast"):
-            raise WorldInputError(None, f"sim.integrator={world.integrator!r} is not a MuJoCo integrator")
-        return world
 
 
 @dataclass(frozen=True)
@@ -267,10 +147,9 @@ class World:
         return float(-self.model.opt.gravity[2])
 
 
-def build_world(terrain: TerrainProduct, cfg: WorldConfig | None = None,
+def build_world(terrain: TerrainProduct, cfg: WorldConfig,
                 attach: Iterable[Callable[[mujoco.MjSpec], None]] = ()) -> World:
     """Compile the MuJoCo world of ``terrain``; ``attach`` callables add the rover etc."""
-    cfg = cfg or WorldConfig()
     surface = SurfaceGrid(_filled_elevation(terrain), float(terrain.resolution_m))
     texture = _checked_texture(terrain)
     rocks = _checked_rocks(terrain)
