@@ -11,10 +11,14 @@ stages:
       deps:
         - pipelines/terrain.py
         - src/marstrav/__init__.py
+        - src/marstrav/bev_grid.py
         - src/marstrav/config.py
+        - src/marstrav/config_types.py
+        - src/marstrav/configs
         - src/marstrav/errors.py
         - src/marstrav/io
         - src/marstrav/reporting
+        - src/marstrav/schema.py
         - src/marstrav/terrain
         - src/marstrav/tracking.py
       params:
@@ -35,10 +39,14 @@ stages:
     deps:
       - pipelines/terrain_report.py
       - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/reporting
+      - src/marstrav/schema.py
       - src/marstrav/terrain
       - ${paths.terrain}
     params:
@@ -55,10 +63,14 @@ stages:
       deps:
         - pipelines/simulate.py
         - src/marstrav/__init__.py
+        - src/marstrav/bev_grid.py
         - src/marstrav/config.py
+        - src/marstrav/config_types.py
+        - src/marstrav/configs
         - src/marstrav/errors.py
         - src/marstrav/io
         - src/marstrav/reporting
+        - src/marstrav/schema.py
         - src/marstrav/sim
         - src/marstrav/terrain
         - src/marstrav/tracking.py
@@ -86,10 +98,14 @@ stages:
     deps:
       - pipelines/odometry.py
       - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/odometry
+      - src/marstrav/schema.py
       - src/marstrav/tracking.py
       - ${paths.bags}
     params:
@@ -108,11 +124,15 @@ stages:
     deps:
       - pipelines/labels.py
       - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/odometry
+      - src/marstrav/schema.py
       - src/marstrav/tracking.py
       - ${paths.bags}
       - ${paths.odometry}
@@ -135,11 +155,14 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/data
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/odometry
+      - src/marstrav/schema.py
       - src/marstrav/tracking.py
       - ${paths.bags}
       - ${paths.odometry}
@@ -164,12 +187,16 @@ stages:
     deps:
       - pipelines/label_quality.py
       - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/odometry
       - src/marstrav/reporting
+      - src/marstrav/schema.py
       - src/marstrav/sim
       - src/marstrav/terrain
       - src/marstrav/tracking.py
@@ -202,9 +229,12 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/models
+      - src/marstrav/schema.py
       - src/marstrav/tracking.py
     params:
       - image_encoder
@@ -220,6 +250,8 @@ stages:
         - src/marstrav/__init__.py
         - src/marstrav/bev_grid.py
         - src/marstrav/config.py
+        - src/marstrav/config_types.py
+        - src/marstrav/configs
         - src/marstrav/data
         - src/marstrav/errors.py
         - src/marstrav/io
@@ -228,6 +260,7 @@ stages:
         - src/marstrav/odometry
         - src/marstrav/predict
         - src/marstrav/reporting
+        - src/marstrav/schema.py
         - src/marstrav/tracking.py
         - src/marstrav/training.py
         - ${paths.dataset}
@@ -257,6 +290,8 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/data
       - src/marstrav/errors.py
       - src/marstrav/evaluation
@@ -266,6 +301,7 @@ stages:
       - src/marstrav/odometry
       - src/marstrav/predict
       - src/marstrav/reporting
+      - src/marstrav/schema.py
       - src/marstrav/terrain
       - src/marstrav/tracking.py
       - src/marstrav/training.py
@@ -293,11 +329,14 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/evaluation
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/reporting
+      - src/marstrav/schema.py
       # every stage's metrics (ablation.json, evaluate.json and the rest) for the
       # table and reports/summary.json
       - ${paths.reports}/metrics

@@ -14,7 +14,7 @@ from omegaconf import OmegaConf
 
 from marstrav.config import CONF_DIR, REPO_ROOT, composition_error_line, validated
 from marstrav.errors import ConfigError, InputError
-from marstrav.labels.config import BGKConfig
+from marstrav.configs.labels import BGKConfig
 from marstrav.schema import register
 from marstrav.testing.config import typed_config
 

@@ -85,7 +85,7 @@ def _topics(cfg, args):
 
 def _tc_config(cfg):
     from marstrav.config_types import to_typed
-    from marstrav.labels.config import LabelsConfig
+    from marstrav.configs.labels import LabelsConfig
 
     return to_typed(cfg.labels, LabelsConfig, "labels")
 

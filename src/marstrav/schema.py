@@ -25,11 +25,11 @@ from dataclasses import dataclass
 from typing import Any, Dict, Optional
 
 from marstrav.bev_grid import BevGrid
-from marstrav.data.config import AugmentConfig, DatasetConfig
-from marstrav.evaluation.config import EvalConfig
-from marstrav.labels.config import LabelsConfig
-from marstrav.odometry.config import OdometryConfig
-from marstrav.sim.config import CollectConfig, RoverConfig, SensorsConfig, WorldConfig
+from marstrav.configs.data import AugmentConfig, DatasetConfig
+from marstrav.configs.evaluation import EvalConfig
+from marstrav.configs.labels import LabelsConfig
+from marstrav.configs.odometry import OdometryConfig
+from marstrav.configs.sim import CollectConfig, RoverConfig, SensorsConfig, WorldConfig
 
 SCHEMA_NAME = "marstrav_schema"
 

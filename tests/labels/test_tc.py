@@ -16,7 +16,7 @@ from marstrav.labels.tc import (
 )
 from marstrav.config_types import to_typed
 from marstrav.errors import ConfigError
-from marstrav.labels.config import LabelsConfig
+from marstrav.configs.labels import LabelsConfig
 from marstrav.testing.config import typed_config
 
 TC = typed_config("labels")  # conf/labels: the paper's settings

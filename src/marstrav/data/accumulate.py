@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from marstrav.data.config import AccumulateConfig  # noqa: F401 - dataset.accumulate, re-exported
+from marstrav.configs.data import AccumulateConfig  # noqa: F401 - dataset.accumulate, re-exported
 from marstrav.io.bags import PoseSeries
 from marstrav.odometry.smoothing import positions_at
 from marstrav.odometry.trajectory import NS_PER_S, path_length_m

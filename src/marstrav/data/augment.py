@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from marstrav.data.config import AugmentConfig  # noqa: F401 - train.augment, re-exported
+from marstrav.configs.data import AugmentConfig  # noqa: F401 - train.augment, re-exported
 from marstrav.labels.bev import BevGrid
 
 

@@ -40,7 +40,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from marstrav.bev_grid import BevGrid
 from marstrav.config_types import to_typed
-from marstrav.data.config import DatasetConfig  # noqa: F401 - conf/dataset, re-exported
+from marstrav.configs.data import DatasetConfig  # noqa: F401 - conf/dataset, re-exported
 from marstrav.data.accumulate import Odometer, Sweep, SweepHistory, move_points, voxel_merge
 from marstrav.data.colour import Camera, TimeNearest, point_colours, stored_image
 from marstrav.data.frames import (

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from marstrav.evaluation.config import OCCLUSION_FILLS, Corruption  # noqa: F401 - eval.corruptions
+from marstrav.configs.evaluation import OCCLUSION_FILLS, Corruption  # noqa: F401 - eval.corruptions
 
 CORRUPTIONS = ("occluded_image", "sparse_pointcloud", "noisy_inputs")
 _MAX_RECTANGLES = 10_000  # far above need: 25 % takes about 5 rectangles of 2-8 %

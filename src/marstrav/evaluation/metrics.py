@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from marstrav.bev_grid import BevGrid
-from marstrav.evaluation.config import BootstrapConfig  # noqa: F401 - eval.bootstrap, re-exported
+from marstrav.configs.evaluation import BootstrapConfig  # noqa: F401 - eval.bootstrap, re-exported
 from marstrav.labels.bev import observed_cells
 
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from marstrav.labels.config import BGKConfig
+from marstrav.configs.labels import BGKConfig
 
 
 @dataclass(frozen=True)

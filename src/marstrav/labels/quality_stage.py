@@ -27,7 +27,7 @@ from marstrav.config_types import to_typed
 from marstrav.io.files import write_json
 from marstrav.labels import quality as q
 from marstrav.labels.bgk import BGKConfig, TCMap, interpolate_tc_grid
-from marstrav.labels.config import LabelsConfig
+from marstrav.configs.labels import LabelsConfig
 from marstrav.odometry.smoothing import positions_at
 
 log = logging.getLogger(__name__)

@@ -27,7 +27,7 @@ from marstrav.config_types import to_typed
 from marstrav.io.bags import Topics
 from marstrav.io.files import atomic_path, write_json
 from marstrav.labels.bgk import BGKConfig, interpolate_tc_grid
-from marstrav.labels.config import LabelsConfig
+from marstrav.configs.labels import LabelsConfig
 from marstrav.labels.from_bag import label_bag, tc_cells_csv
 from marstrav.labels.normalize import TCNormalizer
 from marstrav.odometry import read_tum

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from marstrav.labels.config import DOMAINS, TCConfig  # noqa: F401 - TCConfig: the formula's settings
+from marstrav.configs.labels import DOMAINS, TCConfig  # noqa: F401 - TCConfig: the formula's settings
 
 
 @dataclass(frozen=True)

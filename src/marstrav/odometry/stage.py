@@ -25,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from marstrav.config_types import to_typed
 from marstrav.errors import InputError
 from marstrav.io.bags import Topics
-from marstrav.odometry.config import OdometryConfig
+from marstrav.configs.odometry import OdometryConfig
 from marstrav.io.files import atomic_dir, write_json
 
 log = logging.getLogger(__name__)

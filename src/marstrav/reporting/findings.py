@@ -17,7 +17,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
 
-from marstrav.evaluation.config import FindingsConfig  # noqa: F401 - eval.findings, re-exported
+from marstrav.configs.evaluation import FindingsConfig  # noqa: F401 - eval.findings, re-exported
 from marstrav.reporting.tables import (AblationResults, RowResult, ROW_LABELS, REFERENCE_ROW, ci_label,
                                        paper_delta_mae)
 

@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from marstrav.evaluation.config import FindingsConfig
+from marstrav.configs.evaluation import FindingsConfig
 from marstrav.evaluation.metrics import BootstrapConfig, ErrorSums, bootstrap_interval, paired_bootstrap_delta
 from marstrav.io.files import atomic_path, write_json
 

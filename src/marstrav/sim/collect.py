@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from marstrav.io.bags import BagWriter, Topics
-from marstrav.sim.config import CollectConfig  # noqa: F401 - conf/collect, re-exported
+from marstrav.configs.sim import CollectConfig  # noqa: F401 - conf/collect, re-exported
 from marstrav.sim.recorder import BagRecorder
 from marstrav.sim.rover import PurePursuit, Rover
 from marstrav.sim.routes import Route

@@ -6,7 +6,7 @@ import numpy as np
 
 from marstrav.io.bags import BagWriter, Topics
 from marstrav.sim.sensors import (CameraFrame, CameraIntrinsics, ImuConfig, ImuSample, LidarScan, PoseSample,
-                                  SensorsConfig)
+                                  SensorsConfig, static_transforms)
 
 
 def stamp_ns(epoch_s: float, t_s: float) -> int:
@@ -48,7 +48,7 @@ class BagRecorder:
 
     def write_static_transforms(self) -> None:
         self.bag.write_tf_static([(parent, child, xyz, wxyz_to_xyzw(quat))
-                                  for parent, child, xyz, quat in self.sensors.static_transforms()])
+                                  for parent, child, xyz, quat in static_transforms(self.sensors)])
 
     def lidar(self, scan: LidarScan) -> None:
         self.bag.write_pointcloud(self.topics.lidar, stamp_ns(self.epoch_s, scan.stamp_s), scan.frame_id,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from marstrav.sim.config import (ChassisConfig, ControllerConfig, DriveConfig, RoverConfig,  # noqa: F401 - conf/rover
+from marstrav.configs.sim import (ChassisConfig, ControllerConfig, DriveConfig, RoverConfig,  # noqa: F401 - conf/rover
                                  SettleConfig, WheelConfig)
 from marstrav.sim.sensors import SensorsConfig, add_sensor_mounts
 from marstrav.sim.world import GeomGroup, World, WorldConfig, WorldInputError, build_world

@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from marstrav.sim.config import (CameraConfig, Extrinsic, GroundTruthConfig, ImuConfig,  # noqa: F401 - conf/sensors
+from marstrav.configs.sim import (CameraConfig, Extrinsic, GroundTruthConfig, ImuConfig,  # noqa: F401 - conf/sensors
                                  LidarConfig, SensorsConfig, rpy_matrix)
 from marstrav.sim.world import VISIBLE_GROUPS, World, WorldInputError
 from marstrav.sim.raycast import Raycaster
@@ -50,6 +50,18 @@ def matrix_quat_wxyz(rotation: np.ndarray) -> np.ndarray:
 def state_time_s(model: mujoco.MjModel, data: mujoco.MjData) -> float:
     """Time of the state ``data``'s kinematics describe after ``mj_step`` (see module doc)."""
     return float(data.time - model.opt.timestep)
+
+
+def static_transforms(sensors: SensorsConfig) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """(parent, child, xyz_m, quat_wxyz) of every sensor frame, for ``/tf_static``."""
+    base = sensors.ground_truth.frame_id
+    lidar, cam, imu = sensors.lidar, sensors.camera, sensors.imu
+    return [
+        (base, lidar.frame_id, np.array(lidar.extrinsic.xyz_m), matrix_quat_wxyz(lidar.extrinsic.rotation())),
+        (base, cam.link_frame_id, np.array(cam.extrinsic.xyz_m), matrix_quat_wxyz(cam.extrinsic.rotation())),
+        (cam.link_frame_id, cam.frame_id, np.zeros(3), matrix_quat_wxyz(LINK_TO_OPTICAL)),
+        (base, imu.frame_id, np.array(imu.extrinsic.xyz_m), matrix_quat_wxyz(imu.extrinsic.rotation())),
+    ]
 
 
 def camera_matrix(cfg: CameraConfig) -> np.ndarray:

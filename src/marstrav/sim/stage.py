@@ -90,7 +90,7 @@ def sim_configs(cfg: DictConfig) -> tuple:
     key, not in a worker process after routes.json exists.
     """
     from marstrav.config_types import to_typed
-    from marstrav.sim.config import CollectConfig, RoverConfig, SensorsConfig, WorldConfig
+    from marstrav.configs.sim import CollectConfig, RoverConfig, SensorsConfig, WorldConfig
 
     return (to_typed(cfg.sim, WorldConfig, "sim"), to_typed(cfg.rover, RoverConfig, "rover"),
             to_typed(cfg.sensors, SensorsConfig, "sensors"), to_typed(cfg.collect, CollectConfig, "collect"))

@@ -35,7 +35,7 @@ import numpy as np
 from scipy import ndimage
 
 from marstrav.errors import InputError
-from marstrav.sim.config import ContactConfig, VisualConfig, WorldConfig  # noqa: F401 - conf/sim, re-exported
+from marstrav.configs.sim import ContactConfig, VisualConfig, WorldConfig  # noqa: F401 - conf/sim, re-exported
 from marstrav.terrain.product import TerrainProduct
 
 log = logging.getLogger(__name__)

@@ -243,19 +243,6 @@ class SensorsConfig:
     imu: ImuConfig
     ground_truth: GroundTruthConfig
 
-    def static_transforms(self) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
-        """(parent, child, xyz_m, quat_wxyz) of every sensor frame, for ``/tf_static``."""
-        from marstrav.sim.sensors import LINK_TO_OPTICAL, matrix_quat_wxyz  # MuJoCo: not at schema import
-
-        base = self.ground_truth.frame_id
-        cam = self.camera
-        return [
-            (base, self.lidar.frame_id, np.array(self.lidar.extrinsic.xyz_m), matrix_quat_wxyz(self.lidar.extrinsic.rotation())),
-            (base, cam.link_frame_id, np.array(cam.extrinsic.xyz_m), matrix_quat_wxyz(cam.extrinsic.rotation())),
-            (cam.link_frame_id, cam.frame_id, np.zeros(3), matrix_quat_wxyz(LINK_TO_OPTICAL)),
-            (base, self.imu.frame_id, np.array(self.imu.extrinsic.xyz_m), matrix_quat_wxyz(self.imu.extrinsic.rotation())),
-        ]
-
 
 # ---- conf/collect ---------------------------------------------------------------
 
