@@ -48,13 +48,17 @@ def simulate(cfg) -> None:
 def ground_truth_inputs(cfg) -> None:
     """The odometry stage's ground-truth TUM files, then the labels stage on them."""
     from marstrav.labels.stage import run_labels_stage
-    from marstrav.odometry import ground_truth_trajectory, write_tum
+    from hydra.utils import instantiate
+
+    from marstrav.config_types import to_typed
+    from marstrav.odometry import OdometryConfig, ground_truth_trajectory, write_tum
     from marstrav.odometry.stage import ok_segments
 
     bags = Path(cfg.paths.bags) / TERRAIN
     for segment in ok_segments(bags):
         tum = Path(cfg.paths.odometry) / TERRAIN / "ground_truth" / f"{segment['route_id']}.tum"
-        write_tum(tum, ground_truth_trajectory(bags / segment["bag"]))
+        write_tum(tum, ground_truth_trajectory(bags / segment["bag"], instantiate(cfg.topics),
+                                               to_typed(cfg.odometry, OdometryConfig, "odometry")))
     run_labels_stage(cfg)
 
 

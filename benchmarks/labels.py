@@ -20,9 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from marstrav.labels.bev import BevGrid, bev_label
-from marstrav.labels.bgk import BGKConfig, interpolate_tc_grid
-from marstrav.labels.tc import TCConfig, cell_costs
+from marstrav.labels.bev import bev_label
+from marstrav.labels.bgk import interpolate_tc_grid
+from marstrav.labels.tc import cell_costs
+from marstrav.testing.config import typed_config
 
 ROOT = Path(__file__).resolve().parents[1]
 IMU_RATE_HZ = 200.0
@@ -58,14 +59,14 @@ def bench_tc(stream, repeats):
     out = {}
     n = len(stream[0])
     for domain in ("spatial", "time"):
-        cfg = TCConfig(domain=domain)
+        cfg = typed_config("labels", domain=domain)
         seconds, cells = best_time(lambda: cell_costs(*stream, cfg), repeats)
         out[domain] = {"seconds": seconds, "samples_per_s": n / seconds, "cells": len(cells)}
     return out
 
 
 def bench_bgk(cells, resolution_m, repeats):
-    cfg = BGKConfig(resolution_m=resolution_m)
+    cfg = typed_config("labels.bgk", resolution_m=resolution_m)
     seconds, tc_map = best_time(lambda: interpolate_tc_grid(cells.ix, cells.iy, cells.tc_raw, cells.cell_size_m, cfg), repeats)
     nodes = int(np.prod(tc_map.geometry.shape))
     labelled = int(tc_map.mask.sum())
@@ -82,9 +83,7 @@ def bench_bgk(cells, resolution_m, repeats):
 
 
 def bench_bev(tc_map, stream, repeats, n_frames=200):
-    import yaml
-
-    grid = BevGrid.from_mapping(yaml.safe_load((ROOT / "conf" / "bev" / "default.yaml").read_text()))
+    grid = typed_config("bev")
     t, p = stream[0], stream[1]
     idx = np.linspace(1, len(t) - 1, n_frames).astype(int)
     yaw = np.arctan2(p[idx, 1] - p[idx - 1, 1], p[idx, 0] - p[idx - 1, 0])
@@ -116,7 +115,7 @@ def main() -> None:
     tc = bench_tc(stream, args.repeats)
     for domain, r in tc.items():
         print(f"TC ({domain}): {r['samples_per_s']:,.0f} IMU samples/s ({args.samples:,} samples -> {r['cells']:,} cells in {r['seconds']:.3f} s)")
-    cells = cell_costs(*stream, TCConfig())
+    cells = cell_costs(*stream, typed_config("labels"))
     bgk, maps = [], {}
     for resolution_m in (0.05, 0.01):  # default, paper
         r, maps[resolution_m] = bench_bgk(cells, resolution_m, args.repeats)

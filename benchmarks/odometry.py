@@ -20,12 +20,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from marstrav.io.bags import TOPICS, iter_pointclouds
 from marstrav.io.files import write_json
 from marstrav.odometry import (
-    MetricsConfig,
     OdometryConfig,
     ground_truth_trajectory,
     kiss_icp_trajectory,
@@ -33,17 +31,17 @@ from marstrav.odometry import (
 )
 from marstrav.odometry.kiss import kiss_config, point_times_s
 from marstrav.odometry.synthetic import Drive, LidarPattern, write_synthetic_bag
+from marstrav.testing.config import typed_config
 
 ROOT = Path(__file__).resolve().parents[1]
 PATTERN = LidarPattern(n_azimuth=720, n_elevation=32, range_noise_m=0.01)
 
 
 def configs() -> dict[str, OdometryConfig]:
-    conf = yaml.safe_load((ROOT / "conf" / "odometry" / "default.yaml").read_text())
-    default = OdometryConfig.from_mapping(conf)
+    default = typed_config("odometry")
     return {
         "default (max_range 40 m, voxel 0.4 m)": default,
-        "scene range (max_range 20 m, voxel 0.2 m)": OdometryConfig(max_range_m=20.0),
+        "scene range (max_range 20 m, voxel 0.2 m)": typed_config("odometry", max_range_m=20.0),
     }
 
 
@@ -68,7 +66,8 @@ def bench_config(bag: Path, scans, config: OdometryConfig, repeats: int) -> dict
     n = len(scans)
     register_s, _ = best_time(lambda: register_all(scans, config), repeats)
     total_s, poses = best_time(lambda: kiss_icp_trajectory(bag, TOPICS, config), repeats)
-    metrics = trajectory_metrics(poses, ground_truth_trajectory(bag), MetricsConfig(segment_length_m=2.0))
+    metrics = trajectory_metrics(poses, ground_truth_trajectory(bag, TOPICS, config),
+                                 typed_config("odometry.metrics", segment_length_m=2.0))
     return {
         "max_range_m": config.max_range_m,
         "voxel_size_m": kiss_config(config).mapping.voxel_size,

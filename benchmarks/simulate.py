@@ -35,13 +35,12 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from omegaconf import OmegaConf
 
 from marstrav.io.files import write_json
 from marstrav.sim.raycast import Raycaster
-from marstrav.sim.rover import PurePursuit, RoverConfig, build_rover_world
+from marstrav.sim.rover import PurePursuit, build_rover_world
 from marstrav.sim.sensors import Lidar, RgbCamera, SensorsConfig, SensorSuite, state_time_s
-from marstrav.sim.world import WorldConfig
+from marstrav.sim.stage import sim_configs
 
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_RAYS_PER_S = 1_000_000
@@ -186,9 +185,7 @@ def main() -> None:
     start = cpu_s()
     terrain, cfg = load_terrain(args.terrain)
     terrain_s = cpu_s() - start
-    sim = WorldConfig.from_cfg(OmegaConf.load(ROOT / "conf/sim/default.yaml"))
-    rover_cfg = RoverConfig.from_cfg(OmegaConf.load(ROOT / "conf/rover/default.yaml"))
-    sensors = SensorsConfig.from_cfg(OmegaConf.load(ROOT / "conf/sensors/default.yaml"))
+    sim, rover_cfg, sensors = sim_configs(cfg)[:3]
     start = cpu_s()
     world, rover = build_rover_world(terrain, sim, rover_cfg, sensors)
     build_s = cpu_s() - start

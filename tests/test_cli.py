@@ -272,16 +272,17 @@ def test_imu_samples_in_a_long_odometry_gap_get_no_label(tmp_path, caplog):
 
 
 @pytest.mark.parametrize(("override", "expected"), [
-    ("labels.diff_across_cells=no", "labels.diff_across_cells must be true or false, got 'no'"),
-    ("labels.include_gravity=maybe", "labels.include_gravity must be true or false, got 'maybe'"),
-    ("labels.cell_size_m=abc", "labels.cell_size_m must be a number, got 'abc'"),
-    ("labels.weights.w2=heavy", "labels.weights must be numbers, got"),
-    ("labels.max_pose_gap_s=-1", "labels.max_pose_gap_s must be a number > 0 or null, got -1"),
+    ("labels.diff_across_cells=nope", "labels.diff_across_cells: Value 'nope' is not a valid bool (type str)"),
+    ("labels.include_gravity=maybe", "labels.include_gravity: Value 'maybe' is not a valid bool (type str)"),
+    ("labels.cell_size_m=abc", "labels.cell_size_m: Value 'abc' of type 'str' could not be converted to Float"),
+    ("labels.weights.w2=heavy", "labels.weights.w2: Value 'heavy' of type 'str' could not be converted to Float"),
+    ("+labels.bgk.radus_m=1", "labels.bgk.radus_m: Key 'radus_m' not in 'BGKConfig'"),
+    ("labels.max_pose_gap_s=-1", "labels.max_pose_gap_s: must be > 0 or null, got -1.0"),
 ])
 def test_a_config_value_of_the_wrong_type_is_a_one_line_error_naming_the_key(tmp_path, capsys, override, expected):
     out = tmp_path / "out"
     assert label(write_route_bag(tmp_path / "user_bag"), out, "--config-override", override) == 2
-    assert one_line_error(capsys).startswith(f"error: conf/labels: {expected}")
+    assert one_line_error(capsys) == f"error: --config-override: {expected}"
     _assert_nothing_written(out)
 
 

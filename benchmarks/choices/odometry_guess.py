@@ -22,6 +22,7 @@ from marstrav.config import compose
 from marstrav.io.files import write_json
 from marstrav.odometry import OdometryConfig, trajectory_metrics
 from marstrav.odometry.kiss import ground_truth_trajectory, kiss_icp_trajectory
+from marstrav.config_types import to_typed
 
 from odometry_voxel import training_bags
 
@@ -51,7 +52,7 @@ def main() -> None:
     logging.disable(logging.INFO)
     cfg = compose()
     topics = instantiate(cfg.topics)
-    base = OdometryConfig.from_mapping(cfg.odometry)
+    base = to_typed(cfg.odometry, OdometryConfig, "odometry")
     bags = training_bags(cfg, args.per_terrain)
     by_terrain = {terrain: [b for b in bags if b.parent.name == terrain] for terrain in cfg.terrains}
     result = {"per_terrain": args.per_terrain, "settings": {}}

@@ -23,6 +23,7 @@ from hydra.utils import instantiate
 from marstrav.config import compose
 from marstrav.odometry import OdometryConfig, trajectory_metrics
 from marstrav.odometry.kiss import ground_truth_trajectory, kiss_icp_trajectory
+from marstrav.config_types import to_typed
 
 
 def training_bags(cfg, per_terrain: int) -> list[Path]:
@@ -43,7 +44,7 @@ def main() -> None:
     logging.disable(logging.INFO)
     cfg = compose()
     topics = instantiate(cfg.topics)
-    base = OdometryConfig.from_mapping(cfg.odometry)
+    base = to_typed(cfg.odometry, OdometryConfig, "odometry")
     bags = training_bags(cfg, args.per_terrain)
     result = {"bags": [str(b) for b in bags], "voxels": {}}
     for voxel in args.voxels:

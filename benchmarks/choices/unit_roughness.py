@@ -21,10 +21,11 @@ import mujoco
 import numpy as np
 from scipy import ndimage
 
-from marstrav.labels.tc import TCConfig, cell_costs
+from marstrav.labels.tc import cell_costs
 from marstrav.sim.rover import PurePursuit, RoverConfig, build_rover_world
 from marstrav.sim.sensors import Imu, SensorsConfig
 from marstrav.sim.world import WorldConfig, terrain_from_elevation
+from marstrav.testing.config import typed_config
 
 RES_M, SECTION_M, LEAD_M, WIDTH_M = 0.05, 6.0, 3.0, 6.0
 
@@ -82,7 +83,7 @@ def main() -> None:
     length = z.shape[1] * RES_M
     rows = []
     for speed in args.speeds:
-        cells = cell_costs(*drive(z, speed), TCConfig())
+        cells = cell_costs(*drive(z, speed), typed_config("labels"))
         for k, rms in enumerate(rms_m):
             lo = -length / 2 + LEAD_M + k * SECTION_M
             inner = (cells.x_m >= lo + 1.0) & (cells.x_m < lo + SECTION_M - 0.5)  # past the section's edges

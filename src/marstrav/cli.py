@@ -51,13 +51,18 @@ def _compose(overrides: list[str]):
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from marstrav.config import CONF_DIR, compose
+    from marstrav.config import CONF_DIR, compose, composition_error_line
 
+    # blame the overrides only when there are some
+    source = "--config-override" if overrides else CONF_DIR
     try:
         return compose(overrides)
-    except (HydraException, OmegaConfBaseException) as err:
-        # blame the overrides only when there are some
-        raise InputError("--config-override" if overrides else CONF_DIR, _one_line(err)) from None
+    except InputError as err:  # a value out of range (the config dataclasses' checks)
+        raise InputError(source, err.cause) from None
+    except HydraException as err:  # a misspelt key, a wrong type: composition refused it
+        raise InputError(source, composition_error_line(err)) from None
+    except OmegaConfBaseException as err:
+        raise InputError(source, _one_line(err)) from None
 
 
 def _one_line(err: BaseException) -> str:
