@@ -59,12 +59,12 @@ def label_all_bags(cfg: DictConfig, source: str | None = None,
     if bandwidth_s is None:
         bandwidth_s = float(cfg.labels.pose_smoothing.bandwidth_s)
     topics, out = _topics(cfg), {}
-    labels = to_typed(cfg.labels, LabelsConfig, "labels")
+    tc_config = to_typed(cfg.labels, LabelsConfig, "labels")
     for terrain in cfg.terrains:
         bags_dir = Path(cfg.paths.bags) / terrain
         segments = ok_segments(bags_dir)
         # collect.n_jobs bags at once, as the odometry stage; results come back in order
-        jobs = (delayed(label_bag)(bags_dir / seg["bag"], topics, labels,
+        jobs = (delayed(label_bag)(bags_dir / seg["bag"], topics, tc_config,
                                    poses_for(cfg, terrain, seg["route_id"], source), bandwidth_s) for seg in segments)
         labelled = Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs)
         for seg, labels in zip(segments, tqdm(labelled, total=len(segments), desc=f"labels {terrain}", unit="bag")):
