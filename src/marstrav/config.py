@@ -154,7 +154,12 @@ def validated(cfg: DictConfig, source: str = "config") -> DictConfig:
     try:
         # as plain containers: a node that Hydra typed (or opened, for +key=value) merges unchecked
         merged = OmegaConf.merge(OmegaConf.structured(MarstravConfig), OmegaConf.to_container(cfg))
-        OmegaConf.to_object(merged)  # builds every typed section: runs its __post_init__ checks
+        # build every typed section, which runs its __post_init__ checks; on a resolved copy,
+        # as OmegaConf's to_object cannot follow an absolute interpolation inside a nested
+        # dataclass's list (labels.gravity_world_mps2 -> sim.gravity_mps2); the stage keeps
+        # its config's interpolations as Hydra gave them
+        OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(MarstravConfig),
+                                            OmegaConf.to_container(cfg, resolve=True)))
     except OmegaConfBaseException as err:
         key, cause = key_and_cause(err)
         raise ConfigError(key, cause, source) from None

@@ -74,10 +74,12 @@ def to_typed(node, cls: type[T], section: str) -> T:
     then built, which runs the dataclass's own checks. Errors are `ConfigError` naming
     ``section.key``.
     """
-    from omegaconf import OmegaConf
+    from omegaconf import DictConfig, OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
     try:
+        if isinstance(node, DictConfig):  # resolved where it sits: ${sim.gravity_mps2} needs its root
+            node = OmegaConf.to_container(node, resolve=True)
         return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(cls), node))
     except OmegaConfBaseException as err:
         raise ConfigError(*key_and_cause(err, section)) from None
