@@ -331,7 +331,7 @@ def test_a_config_typo_is_a_one_line_error(tmp_path, capsys):
     bag = write_route_bag(tmp_path / "user_bag")
     out = tmp_path / "out"
     assert label(bag, out, "--config-override", "labels.eps_mm=0.1") == 2
-    assert one_line_error(capsys).startswith("error: --config-override: Could not override 'labels.eps_mm'")
+    assert one_line_error(capsys) == "error: --config-override: labels.eps_mm: Key 'eps_mm' not in 'LabelsConfig'"
     _assert_nothing_written(out)
 
 
