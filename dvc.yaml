@@ -11,11 +11,15 @@ stages:
       deps:
         - pipelines/terrain.py
         - src/marstrav/__init__.py
+        - src/marstrav/bev_grid.py
         - src/marstrav/config.py
+        - src/marstrav/config_types.py
+        - src/marstrav/configs
         - src/marstrav/errors.py
         - src/marstrav/figures.py
         - src/marstrav/io
         - src/marstrav/layout.py
+        - src/marstrav/schema.py
         - src/marstrav/selection.py
         - src/marstrav/terrain
         - src/marstrav/tracking.py
@@ -37,11 +41,15 @@ stages:
     deps:
       - pipelines/terrain_report.py
       - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/layout.py
+      - src/marstrav/schema.py
       - src/marstrav/selection.py
       - src/marstrav/terrain
       - ${paths.terrain}
@@ -59,11 +67,15 @@ stages:
       deps:
         - pipelines/simulate.py
         - src/marstrav/__init__.py
+        - src/marstrav/bev_grid.py
         - src/marstrav/config.py
+        - src/marstrav/config_types.py
+        - src/marstrav/configs
         - src/marstrav/errors.py
         - src/marstrav/figures.py
         - src/marstrav/io
         - src/marstrav/layout.py
+        - src/marstrav/schema.py
         - src/marstrav/selection.py
         - src/marstrav/sim
         - src/marstrav/terrain
@@ -92,12 +104,16 @@ stages:
     deps:
       - pipelines/odometry.py
       - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/layout.py
       - src/marstrav/odometry
+      - src/marstrav/schema.py
       - src/marstrav/tracking.py
       - ${paths.bags}
     params:
@@ -118,13 +134,17 @@ stages:
     deps:
       - pipelines/labels.py
       - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/layout.py
       - src/marstrav/odometry
+      - src/marstrav/schema.py
       - src/marstrav/tracking.py
       - ${paths.bags}
       - ${paths.odometry}
@@ -147,6 +167,8 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/data
       - src/marstrav/errors.py
       - src/marstrav/figures.py
@@ -154,6 +176,7 @@ stages:
       - src/marstrav/labels
       - src/marstrav/layout.py
       - src/marstrav/odometry
+      - src/marstrav/schema.py
       - src/marstrav/selection.py
       - src/marstrav/tracking.py
       - ${paths.bags}
@@ -179,13 +202,17 @@ stages:
     deps:
       - pipelines/label_quality.py
       - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/figures.py
       - src/marstrav/io
       - src/marstrav/labels
       - src/marstrav/layout.py
       - src/marstrav/odometry
+      - src/marstrav/schema.py
       - src/marstrav/sim
       - src/marstrav/terrain
       - src/marstrav/tracking.py
@@ -218,10 +245,13 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/errors.py
       - src/marstrav/io
       - src/marstrav/layout.py
       - src/marstrav/models
+      - src/marstrav/schema.py
       - src/marstrav/tracking.py
     params:
       - image_encoder
@@ -237,6 +267,8 @@ stages:
         - src/marstrav/__init__.py
         - src/marstrav/bev_grid.py
         - src/marstrav/config.py
+        - src/marstrav/config_types.py
+        - src/marstrav/configs
         - src/marstrav/data
         - src/marstrav/errors.py
         - src/marstrav/figures.py
@@ -244,6 +276,7 @@ stages:
         - src/marstrav/labels
         - src/marstrav/layout.py
         - src/marstrav/models
+        - src/marstrav/schema.py
         - src/marstrav/tracking.py
         - src/marstrav/training
         - ${paths.dataset}
@@ -274,6 +307,8 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/data
       - src/marstrav/errors.py
       - src/marstrav/evaluation
@@ -281,6 +316,7 @@ stages:
       - src/marstrav/labels
       - src/marstrav/layout.py
       - src/marstrav/models
+      - src/marstrav/schema.py
       - src/marstrav/terrain
       - src/marstrav/tracking.py
       - src/marstrav/training
@@ -307,6 +343,8 @@ stages:
       - src/marstrav/__init__.py
       - src/marstrav/bev_grid.py
       - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
       - src/marstrav/data
       - src/marstrav/errors.py
       - src/marstrav/evaluation
@@ -316,6 +354,7 @@ stages:
       - src/marstrav/layout.py
       - src/marstrav/models
       - src/marstrav/reporting
+      - src/marstrav/schema.py
       - src/marstrav/training
       # every stage's metrics (ablation.json, evaluate.json and the rest) for the
       # table and reports/summary.json

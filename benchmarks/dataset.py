@@ -50,12 +50,16 @@ def ground_truth_inputs(cfg) -> None:
     """The odometry stage's ground-truth TUM files, then the labels stage on them."""
     from marstrav.io.manifest import ok_segments
     from marstrav.labels.stage import run_labels_stage
-    from marstrav.odometry import ground_truth_trajectory, write_tum
+    from hydra.utils import instantiate
+
+    from marstrav.config_types import to_typed
+    from marstrav.odometry import OdometryConfig, ground_truth_trajectory, write_tum
 
     layout = Layout.from_cfg(cfg.paths)
     for segment in ok_segments(layout.manifest(TERRAIN)):
         tum = layout.odometry_poses(TERRAIN, "ground_truth", segment.route_id)
-        write_tum(tum, ground_truth_trajectory(layout.bag(TERRAIN, segment.bag)))
+        write_tum(tum, ground_truth_trajectory(layout.bag(TERRAIN, segment.bag), instantiate(cfg.topics),
+                                               to_typed(cfg.odometry, OdometryConfig, "odometry")))
     run_labels_stage(cfg)
 
 

@@ -1,7 +1,6 @@
 """conf/ is the single source of truth; params.yaml is its composition."""
 
 import ast
-from pathlib import Path
 
 import pytest
 import yaml

@@ -50,13 +50,18 @@ def _compose(overrides: list[str]):
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from marstrav.config import CONF_DIR, compose
+    from marstrav.config import CONF_DIR, compose, composition_error_line
 
+    # blame the overrides only when there are some
+    source = "--config-override" if overrides else CONF_DIR
     try:
         return compose(overrides)
-    except (HydraException, OmegaConfBaseException) as err:
-        # blame the overrides only when there are some
-        raise InputError("--config-override" if overrides else CONF_DIR, _one_line(err)) from None
+    except InputError as err:  # a value out of range (the config dataclasses' checks)
+        raise InputError(source, err.cause) from None
+    except HydraException as err:  # a misspelt key, a wrong type: composition refused it
+        raise InputError(source, composition_error_line(err)) from None
+    except OmegaConfBaseException as err:
+        raise InputError(source, _one_line(err)) from None
 
 
 def _one_line(err: BaseException) -> str:
@@ -83,12 +88,10 @@ def _topics(cfg, args):
 
 
 def _tc_config(cfg):
-    from marstrav.labels.tc import TCConfig
+    from marstrav.config_types import to_typed
+    from marstrav.configs.labels import LabelsConfig
 
-    try:
-        return TCConfig.from_mapping(cfg.labels)
-    except (ValueError, TypeError) as err:
-        raise InputError("conf/labels", _one_line(err)) from None
+    return to_typed(cfg.labels, LabelsConfig, "labels")
 
 
 def _poses(bag: Path, topics, cfg, source: str):

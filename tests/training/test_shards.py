@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from marstrav.data.shards import FrameMeta, ShardedDataset, ShardWriter
+from marstrav.data.shards import FrameMeta, ShardedDataset, ShardWriter, index_grid
 from marstrav.errors import InputError
-from marstrav.labels.bev import BevGrid
 from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
-GRID = BevGrid.from_mapping(SYNTHETIC_GRID)
+
+GRID = index_grid(SYNTHETIC_GRID)
 IMAGE_HW = (6, 8)
 
 

@@ -54,7 +54,7 @@ class RowResult:
 
     @classmethod
     def from_error_sums(cls, row: ErrorSums, reference: ErrorSums,
-                        config: BootstrapConfig = BootstrapConfig()) -> RowResult:
+                        config: BootstrapConfig) -> RowResult:
         """From per-route sums of this row and of the full model (same routes and cells)."""
         own, delta = bootstrap_interval(row, config), paired_bootstrap_delta(row, reference, config)
         pooled = row.pooled()
@@ -76,7 +76,7 @@ class AblationResults:
 
     rows: dict[str, RowResult]
     image_encoder_pretrained: bool
-    bootstrap: BootstrapConfig = BootstrapConfig()
+    bootstrap: BootstrapConfig
     corruption: dict = field(default_factory=dict)  # the eval.corruptions settings used
     terrain_units_appearance_only: bool = True  # the default terrain: one rigid contact for every unit
     stage_durations_s: dict[str, float] = field(default_factory=dict)  # not stored in ablation.json
@@ -102,7 +102,7 @@ class AblationResults:
         if unknown:
             raise ValueError(f"ablation results: unknown rows {sorted(unknown)}")
         return cls({k: RowResult.from_dict(r) for k, r in data["rows"].items()}, bool(data["image_encoder_pretrained"]),
-                   BootstrapConfig.from_mapping(data["bootstrap"]), dict(data["corruption"]),
+                   BootstrapConfig(**data["bootstrap"]), dict(data["corruption"]),
                    bool(data["terrain_units_appearance_only"]), dict(stage_durations_s or {}), tuple(data["notes"]),
                    {k: RowResult.from_dict(r) for k, r in data["rows_observed_cells"].items()},
                    dict(data.get("image_encoder") or {}))

@@ -10,6 +10,8 @@ import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
+from marstrav.config_types import to_typed
+from marstrav.configs.labels import LabelsConfig
 from marstrav.io.bags import Topics
 from marstrav.io.manifest import Segment, ok_segments
 from marstrav.labels.from_bag import label_bag
@@ -34,10 +36,11 @@ def label_all_bags(cfg: DictConfig, source: str | None = None,
     if bandwidth_s is None:
         bandwidth_s = float(cfg.labels.pose_smoothing.bandwidth_s)
     topics, out, layout = bag_topics_of(cfg), {}, Layout.from_cfg(cfg.paths)
+    tc_config = to_typed(cfg.labels, LabelsConfig, "labels")
     for terrain in cfg.terrains:
         segments = ok_segments(layout.manifest(terrain))
         # collect.n_jobs bags at once, as the odometry stage; results come back in order
-        jobs = (delayed(label_bag)(layout.bag(terrain, seg.bag), topics, cfg.labels,
+        jobs = (delayed(label_bag)(layout.bag(terrain, seg.bag), topics, tc_config,
                                    stored_poses(cfg, terrain, seg.route_id, source), bandwidth_s) for seg in segments)
         labelled = Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs)
         for seg, labels in zip(segments, tqdm(labelled, total=len(segments), desc=f"labels {terrain}", unit="bag")):

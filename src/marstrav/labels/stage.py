@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
+from marstrav.config_types import to_typed
 from marstrav.io.files import atomic_path, write_json
 from marstrav.labels.all_bags import fit_normalizer, label_all_bags
 from marstrav.labels.bgk import BGKConfig, interpolate_tc_grid
@@ -52,7 +53,7 @@ def run_labels_stage(cfg: DictConfig) -> dict:
     normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
     layout = Layout.from_cfg(cfg.paths)
     normalizer.save(layout.tc_normalizer)
-    bgk = BGKConfig(**OmegaConf.to_container(cfg.labels.bgk))
+    bgk = to_typed(cfg.labels.bgk, BGKConfig, "labels.bgk")
     bags = {f"{terrain}/{route}": write_bag_labels(layout.label_cells(terrain, route), layout.tc_map(terrain, route),
                                                    labels, normalizer, bgk)
             for (terrain, route), (_seg, labels) in labelled.items()}

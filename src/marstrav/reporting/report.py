@@ -8,20 +8,22 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
+from marstrav.config_types import to_typed
 from marstrav.errors import InputError
 from marstrav.evaluation.results import ROW_LABELS, AblationResults
 from marstrav.figures import pyplot, save_png
 from marstrav.io.files import atomic_path, write_json
 from marstrav.layout import Layout
 from marstrav.models.variants import variant_names
-from marstrav.reporting.findings import FindingsConfig, findings_paragraph
+from marstrav.configs.evaluation import FindingsConfig
+from marstrav.reporting.findings import findings_paragraph
 from marstrav.reporting.tables import csv_table, markdown_table, report_notes
 from marstrav.training.run_state import read_run_state
 
 
-def markdown_report(results: AblationResults, findings_config=None) -> str:
+def markdown_report(results: AblationResults, findings_config: FindingsConfig) -> str:
     """reports/ablation.md: the table, the findings it supports, how to read it."""
-    paragraph = findings_paragraph(results, findings_config or FindingsConfig())
+    paragraph = findings_paragraph(results, findings_config)
     notes = "\n".join(f"- {note}" for note in report_notes(results))
     return (f"# Ablation results\n\nOur reproduction of the paper's Table \"Ablation results\", with the paper's "
             f"numbers beside ours.\n\n{markdown_table(results)}\n\n## Findings\n\n{paragraph}\n\n"
@@ -29,7 +31,7 @@ def markdown_report(results: AblationResults, findings_config=None) -> str:
 
 
 def write_ablation_report(results: AblationResults, markdown_path: str | Path, csv_path: str | Path,
-                          findings_config=None) -> tuple[Path, Path]:
+                          findings_config: FindingsConfig) -> tuple[Path, Path]:
     """reports/ablation.md and reports/ablation.csv, each written atomically."""
     for path, text in ((markdown_path, markdown_report(results, findings_config)), (csv_path, csv_table(results))):
         with atomic_path(path) as tmp:
@@ -132,7 +134,7 @@ def write_report(cfg: DictConfig) -> None:
     evaluate = layout.metrics("evaluate")
     evaluate_metrics = json.loads(evaluate.read_text()) if evaluate.is_file() else {}
     write_ablation_report(results, layout.ablation_table("md"), layout.ablation_table("csv"),
-                          FindingsConfig.from_mapping(cfg.eval.findings))
+                          to_typed(cfg.eval.findings, FindingsConfig, "eval.findings"))
     write_json(layout.report("summary"), run_summary(layout.metrics_dir, results))
     if evaluate_metrics:
         save_error_vs_speed(evaluate_metrics, layout.figure("error_vs_speed"))

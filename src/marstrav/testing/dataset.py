@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from marstrav.bev_grid import BevGrid
-from marstrav.data.shards import FrameMeta, ShardWriter
+from marstrav.data.shards import FrameMeta, ShardWriter, index_grid
 
 # A 4 m x 4 m grid at 0.2 m (20 x 20 cells) centred on base_link: small enough for tests.
 SYNTHETIC_GRID = {"x_min_m": -2.0, "x_max_m": 2.0, "y_min_m": -2.0, "y_max_m": 2.0, "cell_size_m": 0.2}
@@ -32,7 +32,7 @@ def make_synthetic_dataset(folder: str | Path, n_frames: int = 24, grid: Mapping
     contiguous blocks of frames in `split_fractions` proportions (train, val, test).
     """
     grid = dict(grid or SYNTHETIC_GRID)
-    bev = BevGrid.from_mapping(grid)
+    bev = index_grid(grid)
     rng = np.random.default_rng(seed)
     splits = _split_names(n_frames, split_fractions)
     with ShardWriter(folder, grid, image_hw, None, frames_per_shard,
