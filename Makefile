@@ -16,7 +16,7 @@ MLFLOW_TRACKING_URI ?= sqlite:///mlflow.db
 export OMP_WAIT_POLICY ?= PASSIVE
 DEB_PACKAGES := libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
 
-.PHONY: setup repro test test-slow ui report bench clean-venv params constraints
+.PHONY: setup repro test test-slow lint format ui report bench clean-venv params constraints
 
 setup: $(STAMP)
 
@@ -42,6 +42,17 @@ test: setup
 
 test-slow: setup
 	$(VENV)/bin/pytest -q -m slow
+
+# ruff (pyproject.toml [tool.ruff]): lint and the formatter's check; CI runs it before the tests.
+LINTED := src tests benchmarks pipelines
+lint: setup
+	$(VENV)/bin/ruff check $(LINTED)
+	$(VENV)/bin/ruff format --check $(LINTED)
+
+# Apply the formatter and ruff's safe fixes.
+format: setup
+	$(VENV)/bin/ruff check --fix $(LINTED)
+	$(VENV)/bin/ruff format $(LINTED)
 
 # Recompose params.yaml from conf/ (commit it; a test fails when the two disagree).
 params: setup

@@ -7,8 +7,10 @@ import torch
 from hydra import compose, initialize_config_dir
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
+from omegaconf import OmegaConf
 
 import marstrav.config
+from marstrav.models.variants import variant_config
 from marstrav.models.costmap_net import CostmapNet
 from marstrav.models.loss import CostmapLoss
 
@@ -28,9 +30,11 @@ TINY_ENCODER = [
 
 
 def compose_config(variant, *overrides):
+    """The variant's network config (conf/model with its conf/variants delta) and the loss."""
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        return compose(overrides=[f"+model={variant}", "+image_encoder=random", "+paths=default", "+bev=default",
-                                  "+loss=default", *overrides])
+        cfg = compose(overrides=["+model=default", "+variants=default", "+image_encoder=random", "+paths=default",
+                                 "+bev=default", "+loss=default", *overrides])
+    return OmegaConf.merge(cfg, {"model": variant_config(cfg, variant)})
 
 
 def build(variant="full", *overrides):
