@@ -30,11 +30,23 @@ TERRAIN = "rocky"
 def overrides(root: Path) -> list[str]:
     data = root / "data"
     group = [] if "dataset" in compose(["experiment=smoke"]) else ["+dataset=default"]
-    return ["experiment=smoke", f"only={TERRAIN}", "~terrains.plains", "odometry.source=ground_truth", *group,
-            f"paths.data={data}", f"paths.terrain={data}/terrain", f"paths.bags={data}/bags",
-            f"paths.odometry={data}/odometry", f"paths.labels={data}/labels", f"paths.dataset={data}/dataset",
-            f"paths.reports={root}/reports", f"paths.figures={root}/reports/figures",
-            f"tracking.uri=sqlite:///{root}/mlflow.db", f"tracking.artifact_root={root}/mlartifacts"]
+    return [
+        "experiment=smoke",
+        f"only={TERRAIN}",
+        "~terrains.plains",
+        "odometry.source=ground_truth",
+        *group,
+        f"paths.data={data}",
+        f"paths.terrain={data}/terrain",
+        f"paths.bags={data}/bags",
+        f"paths.odometry={data}/odometry",
+        f"paths.labels={data}/labels",
+        f"paths.dataset={data}/dataset",
+        f"paths.reports={root}/reports",
+        f"paths.figures={root}/reports/figures",
+        f"tracking.uri=sqlite:///{root}/mlflow.db",
+        f"tracking.artifact_root={root}/mlartifacts",
+    ]
 
 
 def simulate(cfg) -> None:
@@ -48,18 +60,24 @@ def simulate(cfg) -> None:
 
 def ground_truth_inputs(cfg) -> None:
     """The odometry stage's ground-truth TUM files, then the labels stage on them."""
-    from marstrav.io.manifest import ok_segments
-    from marstrav.labels.stage import run_labels_stage
     from hydra.utils import instantiate
 
     from marstrav.config_types import to_typed
+    from marstrav.io.manifest import ok_segments
+    from marstrav.labels.stage import run_labels_stage
     from marstrav.odometry import OdometryConfig, ground_truth_trajectory, write_tum
 
     layout = Layout.from_cfg(cfg.paths)
     for segment in ok_segments(layout.manifest(TERRAIN)):
         tum = layout.odometry_poses(TERRAIN, "ground_truth", segment.route_id)
-        write_tum(tum, ground_truth_trajectory(layout.bag(TERRAIN, segment.bag), instantiate(cfg.topics),
-                                               to_typed(cfg.odometry, OdometryConfig, "odometry")))
+        write_tum(
+            tum,
+            ground_truth_trajectory(
+                layout.bag(TERRAIN, segment.bag),
+                instantiate(cfg.topics),
+                to_typed(cfg.odometry, OdometryConfig, "odometry"),
+            ),
+        )
     run_labels_stage(cfg)
 
 
@@ -73,9 +91,14 @@ def bench_build(cfg, repeats: int) -> dict:
         best_s = min(best_s, time.perf_counter() - started)
     frames = summary["frames"]["total"]
     points = frames * summary["points_per_frame"]["mean"]
-    return {"seconds": round(best_s, 3), "frames": frames, "frames_per_s": round(frames / best_s, 2),
-            "points_per_s": round(points / best_s, 0), "ms_per_frame": round(1e3 * best_s / frames, 2),
-            "summary": summary}
+    return {
+        "seconds": round(best_s, 3),
+        "frames": frames,
+        "frames_per_s": round(frames / best_s, 2),
+        "points_per_s": round(points / best_s, 0),
+        "ms_per_frame": round(1e3 * best_s / frames, 2),
+        "summary": summary,
+    }
 
 
 def bench_bag_open(cfg) -> dict:
@@ -111,17 +134,30 @@ def main() -> None:
     without_opens_s = max(result["seconds"] - opens_s, 0.0)
     result["ms_per_frame_without_bag_opens"] = round(1e3 * without_opens_s / result["frames"], 2)
 
-    print(f"dataset build: {result['frames_per_s']:.1f} frames/s ({result['frames']} frames in "
-          f"{result['seconds']:.2f} s, {result['ms_per_frame']:.1f} ms/frame, {result['points_per_s']:,.0f} points/s)")
-    print(f"  of which opening bags: {opening['seconds_per_open']:.3f} s per open, 5 per bag, {opening['bags']} bags; "
-          f"{result['ms_per_frame_without_bag_opens']:.1f} ms/frame without")
-    write_json(args.out, {
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__},
-        "input": {"experiment": "smoke", "terrain": TERRAIN, "poses": "ground_truth", "repeats": args.repeats,
-                  "lidar_stride": int(cfg.dataset.lidar_stride), "image_hw": list(cfg.dataset.image_hw or [])},
-        "build": result,
-        "bag_open": opening,
-    })
+    print(
+        f"dataset build: {result['frames_per_s']:.1f} frames/s ({result['frames']} frames in "
+        f"{result['seconds']:.2f} s, {result['ms_per_frame']:.1f} ms/frame, {result['points_per_s']:,.0f} points/s)"
+    )
+    print(
+        f"  of which opening bags: {opening['seconds_per_open']:.3f} s per open, 5 per bag, {opening['bags']} bags; "
+        f"{result['ms_per_frame_without_bag_opens']:.1f} ms/frame without"
+    )
+    write_json(
+        args.out,
+        {
+            "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__},
+            "input": {
+                "experiment": "smoke",
+                "terrain": TERRAIN,
+                "poses": "ground_truth",
+                "repeats": args.repeats,
+                "lidar_stride": int(cfg.dataset.lidar_stride),
+                "image_hw": list(cfg.dataset.image_hw or []),
+            },
+            "build": result,
+            "bag_open": opening,
+        },
+    )
     print(f"wrote {args.out}")
 
 

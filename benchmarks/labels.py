@@ -67,7 +67,9 @@ def bench_tc(stream, repeats):
 
 def bench_bgk(cells, resolution_m, repeats):
     cfg = typed_config("labels.bgk", resolution_m=resolution_m)
-    seconds, tc_map = best_time(lambda: interpolate_tc_grid(cells.ix, cells.iy, cells.tc_raw, cells.cell_size_m, cfg), repeats)
+    seconds, tc_map = best_time(
+        lambda: interpolate_tc_grid(cells.ix, cells.iy, cells.tc_raw, cells.cell_size_m, cfg), repeats
+    )
     nodes = int(np.prod(tc_map.geometry.shape))
     labelled = int(tc_map.mask.sum())
     return {
@@ -114,7 +116,9 @@ def main() -> None:
     stream = synthetic_stream(args.samples)
     tc = bench_tc(stream, args.repeats)
     for domain, r in tc.items():
-        print(f"TC ({domain}): {r['samples_per_s']:,.0f} IMU samples/s ({args.samples:,} samples -> {r['cells']:,} cells in {r['seconds']:.3f} s)")
+        print(
+            f"TC ({domain}): {r['samples_per_s']:,.0f} IMU samples/s ({args.samples:,} samples -> {r['cells']:,} cells in {r['seconds']:.3f} s)"
+        )
     cells = cell_costs(*stream, typed_config("labels"))
     bgk, maps = [], {}
     for resolution_m in (0.05, 0.01):  # default, paper
@@ -129,13 +133,21 @@ def main() -> None:
         print(f"BEV crop ({sampling}, 0.05 m map -> {r['bev_shape']}): {r['frames_per_s']:,.0f} frames/s")
     del maps
 
-    write_json(args.out, {
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__},
-        "synthetic": {"samples": args.samples, "imu_rate_hz": IMU_RATE_HZ, "speed_mps": SPEED_MPS, "repeats": args.repeats},
-        "tc": tc,
-        "bgk": bgk,
-        "bev_crop": bev,
-    })
+    write_json(
+        args.out,
+        {
+            "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__},
+            "synthetic": {
+                "samples": args.samples,
+                "imu_rate_hz": IMU_RATE_HZ,
+                "speed_mps": SPEED_MPS,
+                "repeats": args.repeats,
+            },
+            "tc": tc,
+            "bgk": bgk,
+            "bev_crop": bev,
+        },
+    )
     print(f"wrote {args.out}")
 
 

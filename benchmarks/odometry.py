@@ -66,8 +66,9 @@ def bench_config(bag: Path, scans, config: OdometryConfig, repeats: int) -> dict
     n = len(scans)
     register_s, _ = best_time(lambda: register_all(scans, config), repeats)
     total_s, poses = best_time(lambda: kiss_icp_trajectory(bag, TOPICS, config), repeats)
-    metrics = trajectory_metrics(poses, ground_truth_trajectory(bag, TOPICS, config),
-                                 typed_config("odometry.metrics", segment_length_m=2.0))
+    metrics = trajectory_metrics(
+        poses, ground_truth_trajectory(bag, TOPICS, config), typed_config("odometry.metrics", segment_length_m=2.0)
+    )
     return {
         "max_range_m": config.max_range_m,
         "voxel_size_m": kiss_config(config).mapping.voxel_size,
@@ -102,20 +103,23 @@ def main() -> None:
                 f"ATE {100 * m['ate_rmse_m']:.1f} cm, drift {m['final_drift_pct']:.2f} % of {m['distance_m']:.2f} m"
             )
 
-    write_json(args.out, {
-        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__},
-        "synthetic": {
-            "scans": len(scans),
-            "points_per_scan": points,
-            "rays_per_scan": PATTERN.n_azimuth * PATTERN.n_elevation,
-            "range_noise_m": PATTERN.range_noise_m,
-            "speed_mps": drive.speed_mps,
-            "yaw_rate_radps": drive.yaw_rate_radps,
-            "duration_s": drive.duration_s,
-            "repeats": args.repeats,
+    write_json(
+        args.out,
+        {
+            "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__},
+            "synthetic": {
+                "scans": len(scans),
+                "points_per_scan": points,
+                "rays_per_scan": PATTERN.n_azimuth * PATTERN.n_elevation,
+                "range_noise_m": PATTERN.range_noise_m,
+                "speed_mps": drive.speed_mps,
+                "yaw_rate_radps": drive.yaw_rate_radps,
+                "duration_s": drive.duration_s,
+                "repeats": args.repeats,
+            },
+            "configs": results,
         },
-        "configs": results,
-    })
+    )
     print(f"wrote {args.out}")
 
 

@@ -101,13 +101,19 @@ def bench_lidar(world, rover, data, poses, cfg, seed: int) -> dict:
         for caster in (lidar.raycaster, mujoco_rays):
             start = cpu_s()
             for k in range(0, scan.rays_cast, slice_n):
-                caster.cast(data, origin, dirs[k:k + slice_n])
+                caster.cast(data, origin, dirs[k : k + slice_n])
             cast_s[caster is mujoco_rays] += cpu_s() - start
     bare_s, mujoco_s = cast_s
-    return {"points_per_s": cfg.points_per_s, "rays_per_slice": int(round(cfg.points_per_s * cfg.slice_s)),
-            "ray_backend": cfg.ray_backend, "rays": rays, "hit_fraction": hits / rays,
-            "lidar_rays_per_s": rays / lidar_s, "backend_rays_per_s": rays / bare_s,
-            "mujoco_multiray_rays_per_s": rays / mujoco_s}
+    return {
+        "points_per_s": cfg.points_per_s,
+        "rays_per_slice": int(round(cfg.points_per_s * cfg.slice_s)),
+        "ray_backend": cfg.ray_backend,
+        "rays": rays,
+        "hit_fraction": hits / rays,
+        "lidar_rays_per_s": rays / lidar_s,
+        "backend_rays_per_s": rays / bare_s,
+        "mujoco_multiray_rays_per_s": rays / mujoco_s,
+    }
 
 
 def drive_path(pose, length_m: float = 12.0) -> np.ndarray:
@@ -117,15 +123,20 @@ def drive_path(pose, length_m: float = 12.0) -> np.ndarray:
 
 def bench_physics(world, rover, data, pose, steps: int) -> dict:
     rover.place(data, *pose)
-    follower = PurePursuit(drive_path(pose, length_m=steps * world.model.opt.timestep * 0.6 + 2.0), rover.cfg.controller)
+    follower = PurePursuit(
+        drive_path(pose, length_m=steps * world.model.opt.timestep * 0.6 + 2.0), rover.cfg.controller
+    )
     start = cpu_s()
     for _ in range(steps):
         command = follower.command(*rover.pose_xy_yaw(data))
         rover.drive(data, command.speed_mps, command.yaw_rate_rps)
         mujoco.mj_step(world.model, data)
     elapsed = cpu_s() - start
-    return {"steps_per_s": steps / elapsed, "timestep_s": world.model.opt.timestep,
-            "physics_real_time_factor": steps * world.model.opt.timestep / elapsed}
+    return {
+        "steps_per_s": steps / elapsed,
+        "timestep_s": world.model.opt.timestep,
+        "physics_real_time_factor": steps * world.model.opt.timestep / elapsed,
+    }
 
 
 def bench_camera(world, rover, data, pose, cfg, frames: int) -> dict:
@@ -168,8 +179,13 @@ def bench_collection(world, rover, data, pose, sensors: SensorsConfig, sim_s: fl
         elapsed = cpu_s() - start
     finally:
         suite.close()
-    return {"sim_s": sim_s, "cpu_s": elapsed, "real_time_factor": sim_s / elapsed, "samples": counts,
-            "distance_m": float(np.hypot(*(np.array(rover.pose_xy_yaw(data)[:2]) - pose[:2])))}
+    return {
+        "sim_s": sim_s,
+        "cpu_s": elapsed,
+        "real_time_factor": sim_s / elapsed,
+        "samples": counts,
+        "distance_m": float(np.hypot(*(np.array(rover.pose_xy_yaw(data)[:2]) - pose[:2]))),
+    }
 
 
 def main() -> None:
@@ -196,46 +212,70 @@ def main() -> None:
     physics = bench_physics(world, rover, data, poses[0], steps=2000)
     paper_camera = dataclasses.replace(sensors.camera, width_px=1280, height_px=720)
     result = {
-        "terrain": {"name": terrain.name, "grid": list(terrain.shape), "resolution_m": terrain.resolution_m,
-                    "extent_m": list(terrain.extent_m), "large_rocks": int(len(terrain.rocks)),
-                    "build_cpu_s": terrain_s},
-        "world": {"build_cpu_s": build_s, "ngeom": int(world.model.ngeom),
-                  "ray_mesh_triangles": int(world.model.nmeshface)},
+        "terrain": {
+            "name": terrain.name,
+            "grid": list(terrain.shape),
+            "resolution_m": terrain.resolution_m,
+            "extent_m": list(terrain.extent_m),
+            "large_rocks": int(len(terrain.rocks)),
+            "build_cpu_s": terrain_s,
+        },
+        "world": {
+            "build_cpu_s": build_s,
+            "ngeom": int(world.model.ngeom),
+            "ray_mesh_triangles": int(world.model.nmeshface),
+        },
         "lidar_default": bench_lidar(world, rover, data, poses, sensors.lidar, args.seed),
         "lidar_mujoco_backend": bench_lidar(world, rover, data, poses, mujoco_lidar, args.seed),
         "physics": physics,
         "camera_default": bench_camera(world, rover, data, poses[1 % len(poses)], sensors.camera, frames=20),
         "camera_paper_scale": bench_camera(world, rover, data, poses[1 % len(poses)], paper_camera, frames=3),
         "collection_default_rates": bench_collection(world, rover, data, poses[0], sensors, args.sim_s, args.seed),
-        "machine": {"python": platform.python_version(), "mujoco": mujoco.__version__,
-                    "cpu_count": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-                    "timing": "process CPU seconds, LP_NUM_THREADS=1"},
+        "machine": {
+            "python": platform.python_version(),
+            "mujoco": mujoco.__version__,
+            "cpu_count": os.cpu_count(),
+            "processor": platform.processor() or platform.machine(),
+            "timing": "process CPU seconds, LP_NUM_THREADS=1",
+        },
         "wall_s": None,
     }
     rays = result["lidar_default"]["lidar_rays_per_s"]
     rtf = result["collection_default_rates"]["real_time_factor"]
-    result["targets"] = {"lidar_rays_per_s": TARGET_RAYS_PER_S, "lidar_met": rays >= TARGET_RAYS_PER_S,
-                         "real_time_factor": TARGET_REAL_TIME_FACTOR, "real_time_factor_met": rtf >= TARGET_REAL_TIME_FACTOR}
+    result["targets"] = {
+        "lidar_rays_per_s": TARGET_RAYS_PER_S,
+        "lidar_met": rays >= TARGET_RAYS_PER_S,
+        "real_time_factor": TARGET_REAL_TIME_FACTOR,
+        "real_time_factor_met": rtf >= TARGET_REAL_TIME_FACTOR,
+    }
     result["wall_s"] = time.perf_counter() - wall
     write_json(args.out, result)
 
-    print(f"terrain {terrain.name}: {terrain.shape[0]}x{terrain.shape[1]} at {terrain.resolution_m} m, "
-          f"{len(terrain.rocks)} large rocks; world built in {build_s:.1f} s CPU")
+    print(
+        f"terrain {terrain.name}: {terrain.shape[0]}x{terrain.shape[1]} at {terrain.resolution_m} m, "
+        f"{len(terrain.rocks)} large rocks; world built in {build_s:.1f} s CPU"
+    )
     for key in ("lidar_default", "lidar_mujoco_backend"):
         r = result[key]
-        print(f"LiDAR {key} ({r['ray_backend']}, {r['points_per_s']:,.0f} points/s): {r['lidar_rays_per_s']:,.0f} "
-              f"rays/s through the sensor, {r['backend_rays_per_s']:,.0f} bare backend, "
-              f"{r['mujoco_multiray_rays_per_s']:,.0f} bare mj_multiRay ({r['rays_per_slice']} rays/slice, "
-              f"{100 * r['hit_fraction']:.0f} % hits)")
+        print(
+            f"LiDAR {key} ({r['ray_backend']}, {r['points_per_s']:,.0f} points/s): {r['lidar_rays_per_s']:,.0f} "
+            f"rays/s through the sensor, {r['backend_rays_per_s']:,.0f} bare backend, "
+            f"{r['mujoco_multiray_rays_per_s']:,.0f} bare mj_multiRay ({r['rays_per_slice']} rays/slice, "
+            f"{100 * r['hit_fraction']:.0f} % hits)"
+        )
     print(f"physics: {physics['steps_per_s']:,.0f} steps/s ({physics['physics_real_time_factor']:.0f}x real time)")
     for key in ("camera_default", "camera_paper_scale"):
         r = result[key]
         print(f"camera {r['width_px']}x{r['height_px']}: {r['frames_per_s']:.1f} frames/s")
     c = result["collection_default_rates"]
-    print(f"whole loop at default rates: {c['real_time_factor']:.2f}x real time ({c['sim_s']:.0f} s simulated "
-          f"in {c['cpu_s']:.1f} s CPU), samples {c['samples']}")
-    print(f"targets: LiDAR >= {TARGET_RAYS_PER_S:,} rays/s {'met' if result['targets']['lidar_met'] else 'MISSED'}, "
-          f"real time >= {TARGET_REAL_TIME_FACTOR}x {'met' if result['targets']['real_time_factor_met'] else 'MISSED'}")
+    print(
+        f"whole loop at default rates: {c['real_time_factor']:.2f}x real time ({c['sim_s']:.0f} s simulated "
+        f"in {c['cpu_s']:.1f} s CPU), samples {c['samples']}"
+    )
+    print(
+        f"targets: LiDAR >= {TARGET_RAYS_PER_S:,} rays/s {'met' if result['targets']['lidar_met'] else 'MISSED'}, "
+        f"real time >= {TARGET_REAL_TIME_FACTOR}x {'met' if result['targets']['real_time_factor_met'] else 'MISSED'}"
+    )
     print(f"wrote {args.out}")
 
 

@@ -75,6 +75,7 @@ def train_step(module: CostmapModule, optimizer, batch):
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
+
     return step
 
 
@@ -139,10 +140,20 @@ def bench_onnx(network, grouped, embedding, reference, runs: int, folder: Path) 
     names = ["point_features", "pillar_of_point", "flat_cell_index", "image_embedding"]
     start = time.perf_counter()
     with torch.no_grad():
-        torch.onnx.export(PillarsToCostmap(network).eval(), inputs, str(path), input_names=names,
-                          output_names=["costmap"], opset_version=18, dynamo=False,
-                          dynamic_axes={"point_features": {0: "points"}, "pillar_of_point": {0: "points"},
-                                        "flat_cell_index": {0: "pillars"}})
+        torch.onnx.export(
+            PillarsToCostmap(network).eval(),
+            inputs,
+            str(path),
+            input_names=names,
+            output_names=["costmap"],
+            opset_version=18,
+            dynamo=False,
+            dynamic_axes={
+                "point_features": {0: "points"},
+                "pillar_of_point": {0: "points"},
+                "flat_cell_index": {0: "pillars"},
+            },
+        )
     export_s = time.perf_counter() - start
     options = onnxruntime.SessionOptions()
     options.intra_op_num_threads = torch.get_num_threads()
@@ -150,21 +161,28 @@ def bench_onnx(network, grouped, embedding, reference, runs: int, folder: Path) 
     session = onnxruntime.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
     feeds = {name: tensor.numpy() for name, tensor in zip(names, inputs)}
     costmap = session.run(None, feeds)[0]
-    return {"opset": 18, "export_s": export_s, "file_mb": path.stat().st_size / 2**20,
-            "max_abs_diff_vs_torch": float(np.abs(costmap - reference.numpy()).max()),
-            "onnxruntime_ms": 1e3 * best_s(lambda: session.run(None, feeds), runs),
-            "onnxruntime_version": onnxruntime.__version__}
+    return {
+        "opset": 18,
+        "export_s": export_s,
+        "file_mb": path.stat().st_size / 2**20,
+        "max_abs_diff_vs_torch": float(np.abs(costmap - reference.numpy()).max()),
+        "onnxruntime_ms": 1e3 * best_s(lambda: session.run(None, feeds), runs),
+        "onnxruntime_version": onnxruntime.__version__,
+    }
 
 
-ENCODER_CHOICES = {"dinov2_s14_pkg_112px": ["image_encoder=dinov2_s14_pkg"],
-                   "dinov2_s14_pkg_224px": ["image_encoder=dinov2_s14_pkg", "image_encoder.image_size_px=224"],
-                   "random_dinov3_s16_112px": ["image_encoder=random"]}
+ENCODER_CHOICES = {
+    "dinov2_s14_pkg_112px": ["image_encoder=dinov2_s14_pkg"],
+    "dinov2_s14_pkg_224px": ["image_encoder=dinov2_s14_pkg", "image_encoder.image_size_px=224"],
+    "random_dinov3_s16_112px": ["image_encoder=random"],
+}
 
 
 def bench_encoders(runs: int, cache_dir: Path) -> dict:
     """ms per image of each frozen encoder, batch 1 and batch 4 (the training batch)."""
-    from marstrav.models.costmap_net import build_image_encoder
     from omegaconf import OmegaConf
+
+    from marstrav.models.costmap_net import build_image_encoder
 
     out = {}
     for name, overrides in ENCODER_CHOICES.items():
@@ -172,9 +190,12 @@ def bench_encoders(runs: int, cache_dir: Path) -> dict:
         encoder = build_image_encoder(OmegaConf.to_container(cfg.image_encoder, resolve=True))
         with torch.no_grad():
             images = torch.rand(4, 3, *IMAGE_HW, generator=torch.Generator().manual_seed(0))
-            out[name] = {"image_size_px": encoder.image_size_px, "pretrained": encoder.pretrained,
-                         "batch1_ms_per_image": 1e3 * best_s(lambda: encoder(images[:1]), runs),
-                         "batch4_ms_per_image": 1e3 * best_s(lambda: encoder(images), runs) / 4}
+            out[name] = {
+                "image_size_px": encoder.image_size_px,
+                "pretrained": encoder.pretrained,
+                "batch1_ms_per_image": 1e3 * best_s(lambda: encoder(images[:1]), runs),
+                "batch4_ms_per_image": 1e3 * best_s(lambda: encoder(images), runs) / 4,
+            }
         print(name, out[name], flush=True)
     return out
 
@@ -186,29 +207,42 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    report = {"machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "torch_threads": args.threads,
-                          "load_average_1m": os.getloadavg()[0], "torch": torch.__version__,
-                          "device": "cpu"},
-              "inputs": {"points_per_frame": POINTS_PER_FRAME, "image_hw": list(IMAGE_HW)}, "configs": {}}
+    report = {
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "torch_threads": args.threads,
+            "load_average_1m": os.getloadavg()[0],
+            "torch": torch.__version__,
+            "device": "cpu",
+        },
+        "inputs": {"points_per_frame": POINTS_PER_FRAME, "image_hw": list(IMAGE_HW)},
+        "configs": {},
+    }
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for name, overrides in CONFIGS.items():
             cfg = training_config([*overrides, f"paths.encoders={tmp}/encoders"])
             dataset = tmp / "dataset"
             if not dataset.exists():
-                report["inputs"]["bev_shape"] = [round((cfg.bev.x_max_m - cfg.bev.x_min_m) / cfg.bev.cell_size_m),
-                                                 round((cfg.bev.y_max_m - cfg.bev.y_min_m) / cfg.bev.cell_size_m)]
+                report["inputs"]["bev_shape"] = [
+                    round((cfg.bev.x_max_m - cfg.bev.x_min_m) / cfg.bev.cell_size_m),
+                    round((cfg.bev.y_max_m - cfg.bev.y_min_m) / cfg.bev.cell_size_m),
+                ]
                 grid = {k: cfg.bev[k] for k in ("x_min_m", "x_max_m", "y_min_m", "y_max_m", "cell_size_m")}
-                make_synthetic_dataset(dataset, n_frames=16, grid=grid, image_hw=IMAGE_HW,
-                                       points_per_frame=POINTS_PER_FRAME)
+                make_synthetic_dataset(
+                    dataset, n_frames=16, grid=grid, image_hw=IMAGE_HW, points_per_frame=POINTS_PER_FRAME
+                )
             torch.manual_seed(0)
             network = instantiate(variant_config(cfg, "full"))
             module = CostmapModule(network, instantiate(cfg.loss), instantiate(cfg.train.optimizer))
             batch = batch_of(dataset, cfg, cfg.train.batch_size)
-            entry = {"backbone_depth": cfg.model.backbone_depth,
-                     "parameters_m": sum(p.numel() for p in network.parameters()) / 1e6,
-                     "trainable_parameters_m": sum(p.numel() for p in network.parameters() if p.requires_grad) / 1e6,
-                     "train": bench_training(module, cfg, batch, args.steps)}
+            entry = {
+                "backbone_depth": cfg.model.backbone_depth,
+                "parameters_m": sum(p.numel() for p in network.parameters()) / 1e6,
+                "trainable_parameters_m": sum(p.numel() for p in network.parameters() if p.requires_grad) / 1e6,
+                "train": bench_training(module, cfg, batch, args.steps),
+            }
             folder = tmp / name
             folder.mkdir()
             entry["inference_batch1"] = bench_inference(network, batch, args.runs, folder)

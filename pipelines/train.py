@@ -37,8 +37,13 @@ def main(cfg: DictConfig) -> None:
     duration_s = round(time.perf_counter() - started, 2)
     state = run_paths(cfg).run_state
     write_json(state, {**read_run_state(state), "duration_s": duration_s})
-    log.info("train %s: best val/mae %s at step %s of %s", cfg.variant, metrics["best_val_mae"], metrics["best_step"],
-             metrics["global_step"])
+    log.info(
+        "train %s: best val/mae %s at step %s of %s",
+        cfg.variant,
+        metrics["best_val_mae"],
+        metrics["best_step"],
+        metrics["global_step"],
+    )
 
 
 if __name__ == "__main__":

@@ -34,8 +34,14 @@ def _project_copy(root: Path, timeout_s: float = 600):
         else:
             shutil.copy(source, target)
     (root / ".gitignore").write_text("/data/\nmlflow.db*\nmlartifacts/\n")
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-               GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t", GIT_COMMITTER_NAME="t", GIT_COMMITTER_EMAIL="t@t")
+    env = dict(
+        os.environ,
+        PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+        GIT_AUTHOR_NAME="t",
+        GIT_AUTHOR_EMAIL="t@t",
+        GIT_COMMITTER_NAME="t",
+        GIT_COMMITTER_EMAIL="t@t",
+    )
     env.pop("MLFLOW_TRACKING_URI", None)  # the copy's stages use its own store (tracking.uri)
 
     def run(*args):

@@ -135,8 +135,20 @@ def write_normalizer(path, lo=3.0, hi=43.0):
 
 def label(bag, out, *extra, normalizer=None):
     # Linear positions between the poses: the hand-worked cells assume them.
-    argv = ["label", str(bag), "--out", str(out), "--imu-topic", IMU_TOPIC, "--odom-topic", ODOM_TOPIC, "--poses", "odom",
-            "--config-override", "labels.pose_smoothing.bandwidth_s=0"]
+    argv = [
+        "label",
+        str(bag),
+        "--out",
+        str(out),
+        "--imu-topic",
+        IMU_TOPIC,
+        "--odom-topic",
+        ODOM_TOPIC,
+        "--poses",
+        "odom",
+        "--config-override",
+        "labels.pose_smoothing.bandwidth_s=0",
+    ]
     if normalizer is not None:
         argv += ["--normalizer", str(normalizer)]
     return main(argv + list(extra))
@@ -228,8 +240,11 @@ def test_nan_and_out_of_order_samples_are_counted_and_skipped(tmp_path, capsys):
 def test_impossible_imu_readings_are_counted_and_left_out(tmp_path, capsys):
     # A finite 1e300 (which made tc_raw inf) and a flipped exponent bit (3.5 -> 230,471 m/s^2),
     # 50 ms after samples 2 and 6: used, they would change cells 0 and 1.
-    extra = [(50_000_000, 2, (1e300, 0.0, 0.0), (0.0, 0.0, 0.0)), (50_000_000, 6, (0.0, 0.0, 230_471.0), (0.0, 0.0, 0.0)),
-             (70_000_000, 6, (0.0, 0.0, 3.0), (0.0, 40.0, 0.0))]  # 40 rad/s: beyond 2000 deg/s
+    extra = [
+        (50_000_000, 2, (1e300, 0.0, 0.0), (0.0, 0.0, 0.0)),
+        (50_000_000, 6, (0.0, 0.0, 230_471.0), (0.0, 0.0, 0.0)),
+        (70_000_000, 6, (0.0, 0.0, 3.0), (0.0, 40.0, 0.0)),
+    ]  # 40 rad/s: beyond 2000 deg/s
     norm = write_normalizer(tmp_path / "norm.json")
     out = tmp_path / "out"
     assert label(write_route_bag(tmp_path / "spiky", extra_imu=extra), out, normalizer=norm) == 0
@@ -242,8 +257,16 @@ def test_impossible_imu_readings_are_counted_and_left_out(tmp_path, capsys):
 def test_with_the_limits_off_the_impossible_reading_reaches_the_label(tmp_path):
     extra = [(50_000_000, 2, (1e300, 0.0, 0.0), (0.0, 0.0, 0.0))]
     out = tmp_path / "out"
-    assert label(write_route_bag(tmp_path / "spiky", extra_imu=extra), out, "--config-override",
-                 "labels.max_abs_accel_mps2=null", normalizer=write_normalizer(tmp_path / "norm.json")) == 0
+    assert (
+        label(
+            write_route_bag(tmp_path / "spiky", extra_imu=extra),
+            out,
+            "--config-override",
+            "labels.max_abs_accel_mps2=null",
+            normalizer=write_normalizer(tmp_path / "norm.json"),
+        )
+        == 0
+    )
     assert float(read_cells(out)[0]["tc_raw"]) > 1e300
 
 
@@ -256,7 +279,9 @@ def test_imu_samples_in_a_long_odometry_gap_get_no_label(tmp_path, caplog):
     norm = write_normalizer(tmp_path / "norm.json")
     out = tmp_path / "out"
     assert label(bag, out, normalizer=norm) == 0
-    assert f"{bag}: 1 odometry gaps longer than 0.50 s (longest 0.56 s); 6 IMU samples in them get no label" in caplog.text
+    assert (
+        f"{bag}: 1 odometry gaps longer than 0.50 s (longest 0.56 s); 6 IMU samples in them get no label" in caplog.text
+    )
     cells = read_cells(out)
     assert [float(c["x"]) for c in cells] == pytest.approx([0.1, 0.5])
     assert [float(c["tc_raw"]) for c in cells] == pytest.approx([3.2, 5.0 + 2.0 / 3.0], rel=1e-9)
@@ -271,14 +296,17 @@ def test_imu_samples_in_a_long_odometry_gap_get_no_label(tmp_path, caplog):
     assert [float(c["tc_raw"]) for c in read_cells(bridged)] == pytest.approx(EXPECTED_TC_RAW, rel=1e-9)
 
 
-@pytest.mark.parametrize(("override", "expected"), [
-    ("labels.diff_across_cells=nope", "labels.diff_across_cells: Value 'nope' is not a valid bool (type str)"),
-    ("labels.include_gravity=maybe", "labels.include_gravity: Value 'maybe' is not a valid bool (type str)"),
-    ("labels.cell_size_m=abc", "labels.cell_size_m: Value 'abc' of type 'str' could not be converted to Float"),
-    ("labels.weights.w2=heavy", "labels.weights.w2: Value 'heavy' of type 'str' could not be converted to Float"),
-    ("+labels.bgk.radus_m=1", "labels.bgk.radus_m: Key 'radus_m' not in 'BGKConfig'"),
-    ("labels.max_pose_gap_s=-1", "labels.max_pose_gap_s: must be > 0 or null, got -1.0"),
-])
+@pytest.mark.parametrize(
+    ("override", "expected"),
+    [
+        ("labels.diff_across_cells=nope", "labels.diff_across_cells: Value 'nope' is not a valid bool (type str)"),
+        ("labels.include_gravity=maybe", "labels.include_gravity: Value 'maybe' is not a valid bool (type str)"),
+        ("labels.cell_size_m=abc", "labels.cell_size_m: Value 'abc' of type 'str' could not be converted to Float"),
+        ("labels.weights.w2=heavy", "labels.weights.w2: Value 'heavy' of type 'str' could not be converted to Float"),
+        ("+labels.bgk.radus_m=1", "labels.bgk.radus_m: Key 'radus_m' not in 'BGKConfig'"),
+        ("labels.max_pose_gap_s=-1", "labels.max_pose_gap_s: must be > 0 or null, got -1.0"),
+    ],
+)
 def test_a_config_value_of_the_wrong_type_is_a_one_line_error_naming_the_key(tmp_path, capsys, override, expected):
     out = tmp_path / "out"
     assert label(write_route_bag(tmp_path / "user_bag"), out, "--config-override", override) == 2
@@ -363,7 +391,15 @@ def test_the_command_line_help_lists_the_label_options(capsys):
         main(["label", "--help"])
     assert exit_.value.code == 0
     text = capsys.readouterr().out
-    for option in ("--out", "--imu-topic", "--lidar-topic", "--odom-topic", "--poses", "--normalizer", "--config-override"):
+    for option in (
+        "--out",
+        "--imu-topic",
+        "--lidar-topic",
+        "--odom-topic",
+        "--poses",
+        "--normalizer",
+        "--config-override",
+    ):
         assert option in text
 
 
@@ -386,19 +422,56 @@ def test_a_regular_install_labels_a_bag_with_its_packaged_configs(tmp_path):
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(repo / name, source / name)
     target = tmp_path / "site"
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), str(source)], check=True, capture_output=True, timeout=600)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(target),
+            str(source),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
     conf = target / "marstrav" / "conf"
     assert (conf / "config.yaml").is_file() and not conf.is_symlink()
     assert (conf / "image_encoder" / "dinov2_s14_pkg.yaml").is_file()  # nested groups too
     bag = write_route_bag(tmp_path / "user_bag")
     norm = write_normalizer(tmp_path / "norm.json")
-    script = ("import sys, marstrav; from marstrav.cli import main; "
-              "assert marstrav.__file__.startswith(sys.argv[1]), marstrav.__file__; sys.exit(main(sys.argv[2:]))")
-    argv = ["label", str(bag), "--out", str(tmp_path / "out"), "--imu-topic", IMU_TOPIC, "--odom-topic", ODOM_TOPIC,
-            "--poses", "odom", "--normalizer", str(norm), "--config-override", "labels.pose_smoothing.bandwidth_s=0"]
-    done = subprocess.run([sys.executable, "-c", script, str(target), *argv], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=600, env={**os.environ, "PYTHONPATH": str(target)})
+    script = (
+        "import sys, marstrav; from marstrav.cli import main; "
+        "assert marstrav.__file__.startswith(sys.argv[1]), marstrav.__file__; sys.exit(main(sys.argv[2:]))"
+    )
+    argv = [
+        "label",
+        str(bag),
+        "--out",
+        str(tmp_path / "out"),
+        "--imu-topic",
+        IMU_TOPIC,
+        "--odom-topic",
+        ODOM_TOPIC,
+        "--poses",
+        "odom",
+        "--normalizer",
+        str(norm),
+        "--config-override",
+        "labels.pose_smoothing.bandwidth_s=0",
+    ]
+    done = subprocess.run(
+        [sys.executable, "-c", script, str(target), *argv],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env={**os.environ, "PYTHONPATH": str(target)},
+    )
     assert done.returncode == 0, done.stderr[-2000:]
     assert [float(c["tc_raw"]) for c in read_cells(tmp_path / "out")] == pytest.approx(EXPECTED_TC_RAW, rel=1e-9)
 
@@ -411,7 +484,10 @@ def test_a_directory_in_the_way_of_one_output_leaves_the_others_as_they_were(tmp
     (out / "tc_map.png").unlink()
     (out / "tc_map.png").mkdir()  # a rename onto it cannot succeed
     assert label(bag, out, "--config-override", "labels.weights.w3=0", normalizer=norm) == 2
-    assert one_line_error(capsys) == f"error: {out / 'tc_map.png'}: is a directory, so the output of that name cannot be written"
+    assert (
+        one_line_error(capsys)
+        == f"error: {out / 'tc_map.png'}: is a directory, so the output of that name cannot be written"
+    )
     after = sorted(p.name for p in out.iterdir())
     assert after == ["label_report.json", "tc_cells.csv", "tc_map.png"]  # no temporary or backup files
     assert (out / "tc_cells.csv").read_bytes() == before["tc_cells.csv"]  # the old run's, not the new one's

@@ -65,8 +65,12 @@ def test_stage_scripts_load_config_only_through_stage_main():
     for script in (REPO_ROOT / "pipelines").glob("*.py"):
         source = script.read_text()
         tree = ast.parse(source)
-        imported = {alias.name for node in ast.walk(tree) if isinstance(node, (ast.Import, ast.ImportFrom))
-                    for alias in node.names}
+        imported = {
+            alias.name
+            for node in ast.walk(tree)
+            if isinstance(node, (ast.Import, ast.ImportFrom))
+            for alias in node.names
+        }
         assert "stage_main" in imported, f"{script.name} must use marstrav.config.stage_main"
         assert "argparse" not in imported and "sys.argv" not in source, script.name
         assert "params.yaml" not in source, f"{script.name} reads params.yaml by hand"

@@ -13,15 +13,17 @@ from hydra.errors import HydraException
 from omegaconf import OmegaConf
 
 from marstrav.config import CONF_DIR, REPO_ROOT, composition_error_line, validated
-from marstrav.errors import ConfigError, InputError
 from marstrav.configs.labels import BGKConfig
+from marstrav.errors import ConfigError, InputError
 from marstrav.schema import register
 from marstrav.testing.config import typed_config
 
 TYPO_EXPERIMENT = "# @package _global_\nlabels:\n  bgk:\n    radus_m: 1.0\n"
-BAD_VALUES = [("labels.include_gravity=maybe", "labels.include_gravity", "not a valid bool"),
-              ("labels.bgk.radius_m=abc", "labels.bgk.radius_m", "could not be converted to Float"),
-              ("+labels.bgk.radus_m=1", "labels.bgk.radus_m", "not in 'BGKConfig'")]
+BAD_VALUES = [
+    ("labels.include_gravity=maybe", "labels.include_gravity", "not a valid bool"),
+    ("labels.bgk.radius_m=abc", "labels.bgk.radius_m", "could not be converted to Float"),
+    ("+labels.bgk.radus_m=1", "labels.bgk.radus_m", "not in 'BGKConfig'"),
+]
 
 
 def _run(*args, cwd=REPO_ROOT):
@@ -35,8 +37,10 @@ def test_a_misspelt_key_in_a_conf_yaml_file_fails_composition_in_one_line(tmp_pa
     with initialize_config_dir(str(tmp_path / "conf"), version_base=None):
         with pytest.raises(HydraException) as caught:
             hydra_compose(config_name="config", overrides=["experiment=typo"])
-    assert composition_error_line(caught.value) == \
-        "conf/experiment/typo.yaml: labels.bgk.radus_m: Key 'radus_m' not in 'BGKConfig'"
+    assert (
+        composition_error_line(caught.value)
+        == "conf/experiment/typo.yaml: labels.bgk.radus_m: Key 'radus_m' not in 'BGKConfig'"
+    )
 
 
 @pytest.mark.parametrize("override, key, cause", BAD_VALUES)
@@ -67,10 +71,12 @@ def test_yaml_booleans_no_and_off_are_false_as_in_yaml_files():
 def test_a_hand_edited_params_yaml_is_checked_at_stage_start():
     params = OmegaConf.load(REPO_ROOT / "params.yaml")
     assert validated(params, "params.yaml").labels.bgk.radius_m == 1.0
-    for key, value, cause in [("labels.bgk.radus_m", 1.0, "labels.bgk.radus_m: Key 'radus_m' not in 'BGKConfig'"),
-                              ("sim.timestep_s", "abc", "sim.timestep_s: Value 'abc' of type 'str' could not be converted to Float"),
-                              ("labels.bgk.radius_m", -1.0, "labels.bgk.radius_m: must be > 0, got -1.0"),
-                              ("sim.contact.friction", [1.0, 0.5], "sim.contact.friction: needs 3 values, got 2: [1.0, 0.5]")]:
+    for key, value, cause in [
+        ("labels.bgk.radus_m", 1.0, "labels.bgk.radus_m: Key 'radus_m' not in 'BGKConfig'"),
+        ("sim.timestep_s", "abc", "sim.timestep_s: Value 'abc' of type 'str' could not be converted to Float"),
+        ("labels.bgk.radius_m", -1.0, "labels.bgk.radius_m: must be > 0, got -1.0"),
+        ("sim.contact.friction", [1.0, 0.5], "sim.contact.friction: needs 3 values, got 2: [1.0, 0.5]"),
+    ]:
         edited = OmegaConf.load(REPO_ROOT / "params.yaml")
         OmegaConf.update(edited, key, value, force_add=True)
         with pytest.raises(InputError) as caught:

@@ -21,21 +21,28 @@ def _package(root: Path, files: dict[str, str]) -> Path:
 
 
 def test_deps_follow_imports_through_modules_and_inside_functions(tmp_path):
-    repo = _package(tmp_path, {
-        "marstrav/__init__.py": "",
-        "marstrav/config.py": "",
-        "marstrav/io/__init__.py": "",
-        "marstrav/io/bags.py": "from .messages import x\n",  # relative, one level
-        "marstrav/io/messages.py": "x = 1\n",
-        "marstrav/odometry/__init__.py": "",
-        "marstrav/odometry/kiss.py": "def f():\n    from marstrav.io.bags import x\n",  # lazy import
-        "marstrav/unused/__init__.py": "",
-    })
+    repo = _package(
+        tmp_path,
+        {
+            "marstrav/__init__.py": "",
+            "marstrav/config.py": "",
+            "marstrav/io/__init__.py": "",
+            "marstrav/io/bags.py": "from .messages import x\n",  # relative, one level
+            "marstrav/io/messages.py": "x = 1\n",
+            "marstrav/odometry/__init__.py": "",
+            "marstrav/odometry/kiss.py": "def f():\n    from marstrav.io.bags import x\n",  # lazy import
+            "marstrav/unused/__init__.py": "",
+        },
+    )
     script = tmp_path / "pipelines" / "odometry.py"
     script.parent.mkdir()
     script.write_text("import numpy\nfrom marstrav import config\nfrom marstrav.odometry import kiss\n")
-    assert source_deps(script, repo) == ["src/marstrav/__init__.py", "src/marstrav/config.py", "src/marstrav/io",
-                                         "src/marstrav/odometry"]
+    assert source_deps(script, repo) == [
+        "src/marstrav/__init__.py",
+        "src/marstrav/config.py",
+        "src/marstrav/io",
+        "src/marstrav/odometry",
+    ]
 
 
 def test_dvc_yaml_lists_exactly_the_source_each_stage_imports():
@@ -43,13 +50,15 @@ def test_dvc_yaml_lists_exactly_the_source_each_stage_imports():
     for stage, script in stage_scripts(REPO_ROOT / "dvc.yaml").items():
         listed = sorted(d for d in stages[stage].get("do", stages[stage])["deps"] if d.startswith("src/"))
         assert listed == source_deps(REPO_ROOT / script), (
-            f"dvc.yaml stage {stage}: src deps differ from its imports; run python -m marstrav.pipeline_deps --write")
+            f"dvc.yaml stage {stage}: src deps differ from its imports; run python -m marstrav.pipeline_deps --write"
+        )
 
 
 def test_rewriting_keeps_other_lines_and_replaces_src_deps():
     text = "stages:\n  odometry:\n    deps:\n      - pipelines/odometry.py\n      - src/old\n      - data/bags\n"
     assert with_source_deps(text, {"odometry": ["src/marstrav/io"]}) == (
-        "stages:\n  odometry:\n    deps:\n      - pipelines/odometry.py\n      - src/marstrav/io\n      - data/bags\n")
+        "stages:\n  odometry:\n    deps:\n      - pipelines/odometry.py\n      - src/marstrav/io\n      - data/bags\n"
+    )
 
 
 def _dvc(repo: Path, *args: str) -> str:

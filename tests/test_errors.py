@@ -2,8 +2,8 @@
 
 import pickle
 
-from joblib import Parallel, delayed
 import pytest
+from joblib import Parallel, delayed
 
 from marstrav.errors import InputError
 from marstrav.io.messages import BagError

@@ -54,9 +54,11 @@ def test_the_import_graph_has_no_cycles():
 
 
 def test_no_stage_package_imports_reporting():
-    offenders = {name: sorted(d for d in deps if d.startswith("marstrav.reporting"))
-                 for name, deps in _graph().items()
-                 if name.split(".")[1:2] and name.split(".")[1] in BELOW_REPORTING}
+    offenders = {
+        name: sorted(d for d in deps if d.startswith("marstrav.reporting"))
+        for name, deps in _graph().items()
+        if name.split(".")[1:2] and name.split(".")[1] in BELOW_REPORTING
+    }
     assert {k: v for k, v in offenders.items() if v} == {}
 
 

@@ -89,12 +89,24 @@ def test_the_layouts_stage_outputs_are_declared_in_dvc_yaml(default_cfg):
     named += [layout.figure(f"{kind}_{t}") for t in default_cfg.terrains for kind in ("terrain", "routes", "sim")]
     named += [layout.metrics(s) for s in ("odometry", "labels", "dataset", "label_quality", "ablation", "evaluate")]
     named += [layout.report(s) for s in ("terrain", "odometry", "labels", "label_quality")]
-    named += [layout.figure("label_quality"), layout.figure("odometry"), layout.odometry, layout.labels, layout.dataset, layout.encoders]
+    named += [
+        layout.figure("label_quality"),
+        layout.figure("odometry"),
+        layout.odometry,
+        layout.labels,
+        layout.dataset,
+        layout.encoders,
+    ]
     named += [layout.model_dir(v) for v in default_cfg.variants]
     named += [layout.curves_plot(v) for v in default_cfg.variants]
     named += [layout.metrics(f"train_{v}") for v in default_cfg.variants]
-    named += [layout.ablation_table("md"), layout.ablation_table("csv"), layout.report("summary"),
-              layout.eval_predictions.parent, layout.terrain_dir(next(iter(default_cfg.terrains)))]
+    named += [
+        layout.ablation_table("md"),
+        layout.ablation_table("csv"),
+        layout.report("summary"),
+        layout.eval_predictions.parent,
+        layout.terrain_dir(next(iter(default_cfg.terrains))),
+    ]
     assert sorted(str(p) for p in named if str(p) not in declared) == []
 
 

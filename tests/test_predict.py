@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from marstrav.models.variants import variant_config
 from marstrav.cli import main
 from marstrav.io.bags import BagWriter, Topics
+from marstrav.models.variants import variant_config
 
 S = 1_000_000_000
 T0_NS = 1_700_000_000 * S
@@ -36,11 +36,21 @@ R_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 GRID = {"x_min_m": -2.0, "x_max_m": 10.0, "y_min_m": -4.0, "y_max_m": 4.0, "cell_size_m": 0.2}
 NX, NY = 60, 40
 TINY = [f"model.{k}=16" for k in ("pillar_channels", "fpn_channels", "film_hidden_channels", "head_channels")]
-TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_encoder.num_hidden_layers=2",
-                "image_encoder.num_attention_heads=2", "image_encoder.intermediate_size=64",
-                "image_encoder.image_size_px=32"]
-OVERRIDES = ["experiment=smoke", *[f"bev.{k}={v}" for k, v in GRID.items()], *TINY, *TINY_ENCODER,
-             f"dataset.image_hw=[{IMAGE_HW[0]},{IMAGE_HW[1]}]"]
+TINY_ENCODER = [
+    "image_encoder=random",
+    "image_encoder.hidden_size=32",
+    "image_encoder.num_hidden_layers=2",
+    "image_encoder.num_attention_heads=2",
+    "image_encoder.intermediate_size=64",
+    "image_encoder.image_size_px=32",
+]
+OVERRIDES = [
+    "experiment=smoke",
+    *[f"bev.{k}={v}" for k, v in GRID.items()],
+    *TINY,
+    *TINY_ENCODER,
+    f"dataset.image_hw=[{IMAGE_HW[0]},{IMAGE_HW[1]}]",
+]
 
 
 def _rigid(xyz, R=np.eye(3)) -> np.ndarray:
@@ -68,8 +78,10 @@ def _ground_hits(T_world_sensor, directions, max_range_m):
 
 
 def paint_rgb(x_m, y_m) -> np.ndarray:
-    return np.stack([0.5 + 0.4 * np.sin(2 * np.pi * x_m / 4.0), 0.5 + 0.4 * np.sin(2 * np.pi * y_m / 3.0),
-                     np.full_like(x_m, 0.3)], axis=-1)
+    return np.stack(
+        [0.5 + 0.4 * np.sin(2 * np.pi * x_m / 4.0), 0.5 + 0.4 * np.sin(2 * np.pi * y_m / 3.0), np.full_like(x_m, 0.3)],
+        axis=-1,
+    )
 
 
 def lidar_scan(t0_s: float, rng):
@@ -77,8 +89,9 @@ def lidar_scan(t0_s: float, rng):
     for j in range(SLICES):
         t_s = t0_s + j / (LIDAR_HZ * SLICES)
         azimuth, elevation = rng.uniform(0, 2 * np.pi, RAYS_PER_SLICE), np.radians(rng.uniform(-52, 7, RAYS_PER_SLICE))
-        directions = np.column_stack([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                                      np.sin(elevation)])
+        directions = np.column_stack(
+            [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+        )
         ranges, hit = _ground_hits(base_pose(t_s) @ T_BASE_LIDAR, directions, MAX_RANGE_M)
         xyz.append(directions[hit] * ranges[hit, None])
         offsets.append(np.full(int(hit.sum()), t_s - t0_s))
@@ -86,9 +99,11 @@ def lidar_scan(t0_s: float, rng):
 
 
 def camera_image(t_s: float) -> np.ndarray:
-    rows, cols = np.mgrid[0:IMAGE_HW[0], 0:IMAGE_HW[1]]
-    rays = np.stack([(cols - CAMERA_K[0, 2]) / CAMERA_K[0, 0], (rows - CAMERA_K[1, 2]) / CAMERA_K[1, 1],
-                     np.ones(rows.shape)], axis=-1).reshape(-1, 3)
+    rows, cols = np.mgrid[0 : IMAGE_HW[0], 0 : IMAGE_HW[1]]
+    rays = np.stack(
+        [(cols - CAMERA_K[0, 2]) / CAMERA_K[0, 0], (rows - CAMERA_K[1, 2]) / CAMERA_K[1, 1], np.ones(rows.shape)],
+        axis=-1,
+    ).reshape(-1, 3)
     T = base_pose(t_s) @ T_BASE_CAMERA_LINK @ _rigid([0, 0, 0], R_LINK_OPTICAL)
     ranges, hit = _ground_hits(T, rays, np.inf)
     ground = T[:3, 3] + (rays * np.where(hit, ranges, 0)[:, None]) @ T[:3, :3].T
@@ -100,25 +115,37 @@ def _tf(parent, child, T):
     return parent, child, T[:3, 3], Rotation.from_matrix(T[:3, :3]).as_quat()
 
 
-def write_drive_bag(path: Path, topics: Topics = TOPICS, odom_span_s=(0.0, (N_SCANS + 1) / LIDAR_HZ),
-                    compressed=False) -> Path:
+def write_drive_bag(
+    path: Path, topics: Topics = TOPICS, odom_span_s=(0.0, (N_SCANS + 1) / LIDAR_HZ), compressed=False
+) -> Path:
     """The drive's bag; odometry at 50 Hz over odom_span_s (default: to 0.1 s past the last scan)."""
     rng = np.random.default_rng(0)
     with BagWriter(path, compressed_images=compressed) as bag:
-        bag.write_tf_static([_tf("base_link", "lidar_link", T_BASE_LIDAR),
-                             _tf("base_link", "camera_link", T_BASE_CAMERA_LINK),
-                             _tf("camera_link", "camera_optical", _rigid([0, 0, 0], R_LINK_OPTICAL))])
+        bag.write_tf_static(
+            [
+                _tf("base_link", "lidar_link", T_BASE_LIDAR),
+                _tf("base_link", "camera_link", T_BASE_CAMERA_LINK),
+                _tf("camera_link", "camera_optical", _rigid([0, 0, 0], R_LINK_OPTICAL)),
+            ]
+        )
         for k in range(N_SCANS):
             stamp = T0_NS + k * S // 10
             xyz, offsets = lidar_scan(k / LIDAR_HZ, rng)
             bag.write_pointcloud(topics.lidar, stamp, "lidar_link", xyz, np.ones(len(xyz)), offsets)
-            bag.write_camera_info(topics.camera_info, stamp, "camera_optical", IMAGE_HW[1], IMAGE_HW[0], CAMERA_K,
-                                  np.zeros(5))
+            bag.write_camera_info(
+                topics.camera_info, stamp, "camera_optical", IMAGE_HW[1], IMAGE_HW[0], CAMERA_K, np.zeros(5)
+            )
             bag.write_image(topics.camera, stamp, "camera_optical", camera_image(k / LIDAR_HZ))
         for k in range(int(round(odom_span_s[0] * 50)), int(round(odom_span_s[1] * 50)) + 1):
             T = base_pose(k / 50)
-            bag.write_odometry(topics.odometry, T0_NS + k * S // 50, "odom", "base_link", T[:3, 3],
-                               Rotation.from_matrix(T[:3, :3]).as_quat())
+            bag.write_odometry(
+                topics.odometry,
+                T0_NS + k * S // 50,
+                "odom",
+                "base_link",
+                T[:3, 3],
+                Rotation.from_matrix(T[:3, :3]).as_quat(),
+            )
     return path
 
 
@@ -141,8 +168,9 @@ def save_checkpoint(cfg, variant: str, path: Path, head_gain: float = 30.0) -> P
 
 
 def predict(bag, model, out, *options, overrides=OVERRIDES) -> int:
-    return main(["predict", str(bag), "--model", str(model), "--out", str(out), "--poses", "odom", *options,
-                 "--", *overrides])
+    return main(
+        ["predict", str(bag), "--model", str(model), "--out", str(out), "--poses", "odom", *options, "--", *overrides]
+    )
 
 
 def read_mcap(path: Path) -> dict[str, list]:
@@ -152,7 +180,9 @@ def read_mcap(path: Path) -> dict[str, list]:
 
     topics: dict[str, list] = {}
     with open(path, "rb") as f:
-        for _, channel, message, decoded in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+        for _, channel, message, decoded in make_reader(
+            f, decoder_factories=[DecoderFactory()]
+        ).iter_decoded_messages():
             topics.setdefault(channel.topic, []).append((message.log_time, decoded))
     return topics
 
@@ -227,8 +257,12 @@ def test_costmaps_are_occupancy_grids_on_the_bev_grid_at_the_predicted_scan_stam
         assert (info.width, info.height) == (NX, NY)
         assert info.resolution == pytest.approx(GRID["cell_size_m"])
         assert (info.origin.position.x, info.origin.position.y, info.origin.position.z) == (-2.0, -4.0, 0.0)
-        assert (info.origin.orientation.x, info.origin.orientation.y, info.origin.orientation.z,
-                info.origin.orientation.w) == (0.0, 0.0, 0.0, 1.0)
+        assert (
+            info.origin.orientation.x,
+            info.origin.orientation.y,
+            info.origin.orientation.z,
+            info.origin.orientation.w,
+        ) == (0.0, 0.0, 0.0, 1.0)
         data = np.asarray(msg.data, dtype=np.int64)
         assert len(data) == NX * NY
         assert np.all((data == -1) | ((data >= 0) & (data <= 100)))
@@ -236,8 +270,12 @@ def test_costmaps_are_occupancy_grids_on_the_bev_grid_at_the_predicted_scan_stam
     report = json.loads((out / "predict_report.json").read_text())
     assert report["costmaps"] == 3 and report["variant"] == "full" and report["options"]["every"] == 2
     assert (out / "costmaps.png").stat().st_size > 20_000
-    assert sorted(p.name for p in out.iterdir()) == ["costmaps.mcap", "costmaps.png", "metadata.yaml",
-                                                    "predict_report.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "costmaps.mcap",
+        "costmaps.png",
+        "metadata.yaml",
+        "predict_report.json",
+    ]
 
 
 def test_the_costs_are_the_networks_output_of_the_same_frame(world, predicted):
@@ -256,14 +294,17 @@ def test_the_costs_are_the_networks_output_of_the_same_frame(world, predicted):
     ctx = build_context(cfg, [Segment("t", "r", "r", "test", 0.0, "b", bag, Path("-"))], TOPICS)
     poses, rig = read_odometry(bag, ODOM_TOPIC), BagRig(bag, TOPICS, "base_link")
     cloud, image = next(iter_pointclouds(bag, TOPICS.lidar)), next(iter_images(bag, TOPICS.camera))
-    points = frame_points(cloud, poses, rig.extrinsic("lidar_link", TOPICS.lidar), image, rig.camera, ctx, "f",
-                          BuildCounts())
+    points = frame_points(
+        cloud, poses, rig.extrinsic("lidar_link", TOPICS.lidar), image, rig.camera, ctx, "f", BuildCounts()
+    )
     rgb = stored_image(image.rgb, ctx.image_hw).astype(np.float32) / 255.0
     network = load_network_weights(instantiate(variant_config(cfg, "full")), model).eval()
     with torch.no_grad():
-        p = network(torch.from_numpy(np.ascontiguousarray(points[None, :, :6])),
-                    torch.ones(1, len(points), dtype=torch.bool),
-                    image=torch.from_numpy(rgb).permute(2, 0, 1)[None])[0].numpy()
+        p = network(
+            torch.from_numpy(np.ascontiguousarray(points[None, :, :6])),
+            torch.ones(1, len(points), dtype=torch.bool),
+            image=torch.from_numpy(rgb).permute(2, 0, 1)[None],
+        )[0].numpy()
     assert p.shape == (NX, NY)
     grid = topics["/costmap"][0][1]
     rows = np.asarray(grid.data, dtype=np.int64).reshape(grid.info.height, grid.info.width)  # [y row, x col]
@@ -280,9 +321,16 @@ def test_only_observed_marks_cells_without_points_unknown_where_the_points_lie(w
     grid = read_mcap(tmp_path / "out/costmaps.mcap")["/costmap"][0][1]
     ctx = build_context(cfg, [Segment("t", "r", "r", "test", 0.0, "b", bag, Path("-"))], TOPICS)
     rig = BagRig(bag, TOPICS, "base_link")
-    points = frame_points(next(iter_pointclouds(bag, TOPICS.lidar)), read_odometry(bag, ODOM_TOPIC),
-                          rig.extrinsic("lidar_link", TOPICS.lidar), next(iter_images(bag, TOPICS.camera)),
-                          rig.camera, ctx, "f", BuildCounts())
+    points = frame_points(
+        next(iter_pointclouds(bag, TOPICS.lidar)),
+        read_odometry(bag, ODOM_TOPIC),
+        rig.extrinsic("lidar_link", TOPICS.lidar),
+        next(iter_images(bag, TOPICS.camera)),
+        rig.camera,
+        ctx,
+        "f",
+        BuildCounts(),
+    )
     info = grid.info
     # in the points' float32, as the pillars bin them
     col = np.floor((points[:, 0] - np.float32(info.origin.position.x)) / np.float32(info.resolution)).astype(int)
@@ -331,13 +379,32 @@ def test_the_predicted_scans_and_the_static_transforms_are_copied(world, predict
 
 def test_renamed_topics_work_with_the_topic_options(world, tmp_path):
     _, cfg, _, model = world
-    renamed = Topics(lidar="/ouster/points", camera="/front/image/compressed", camera_info="/front/camera_info",
-                     odometry="/rover/odom")
+    renamed = Topics(
+        lidar="/ouster/points",
+        camera="/front/image/compressed",
+        camera_info="/front/camera_info",
+        odometry="/rover/odom",
+    )
     bag = write_drive_bag(tmp_path / "renamed", renamed, compressed=True)
     out = tmp_path / "out"
-    assert predict(bag, model, out, "--lidar-topic", renamed.lidar, "--camera-topic", renamed.camera,
-                   "--camera-info-topic", renamed.camera_info, "--odom-topic", renamed.odometry,
-                   "--every", "3") == 0
+    assert (
+        predict(
+            bag,
+            model,
+            out,
+            "--lidar-topic",
+            renamed.lidar,
+            "--camera-topic",
+            renamed.camera,
+            "--camera-info-topic",
+            renamed.camera_info,
+            "--odom-topic",
+            renamed.odometry,
+            "--every",
+            "3",
+        )
+        == 0
+    )
     topics = read_mcap(out / "costmaps.mcap")
     stamps = [T0_NS + k * S // 10 for k in (0, 3, 6)]
     assert [t for t, _ in topics["/costmap"]] == stamps
@@ -351,21 +418,36 @@ def test_a_registered_mlflow_model_predicts_what_its_checkpoint_does(world, pred
     import torch
     from hydra.utils import instantiate
 
+    from marstrav.models.checkpoint import load_network_weights
     from marstrav.models.mlflow_model import log_costmap_model
     from marstrav.tracking import stage_run
-    from marstrav.models.checkpoint import load_network_weights
 
     _, cfg, bag, model = world
     store = [f"tracking.uri=sqlite:///{tmp_path}/mlflow.db", f"tracking.artifact_root={tmp_path}/mlartifacts"]
     logged = cfg.copy()
     logged.tracking.uri, logged.tracking.artifact_root = store[0].split("=", 1)[1], store[1].split("=", 1)[1]
     with stage_run(logged, "train", run_name="train@full"):
-        log_costmap_model(load_network_weights(instantiate(variant_config(cfg, "full")), model), variant_config(cfg, "full"),
-                          torch.load(model, weights_only=True), "full")
+        log_costmap_model(
+            load_network_weights(instantiate(variant_config(cfg, "full")), model),
+            variant_config(cfg, "full"),
+            torch.load(model, weights_only=True),
+            "full",
+        )
     out = tmp_path / "out"
     # the config names another network width: the model brings its own
-    assert predict(bag, "models:/marstrav-costmap@full", out, "--every", "2", "--max-frames", "3",
-                   overrides=[*OVERRIDES, *store, "model.head_channels=8"]) == 0
+    assert (
+        predict(
+            bag,
+            "models:/marstrav-costmap@full",
+            out,
+            "--every",
+            "2",
+            "--max-frames",
+            "3",
+            overrides=[*OVERRIDES, *store, "model.head_channels=8"],
+        )
+        == 0
+    )
     expected, got = predicted[1]["/costmap"], read_mcap(out / "costmaps.mcap")["/costmap"]
     assert [t for t, _ in got] == [t for t, _ in expected] == PREDICTED_STAMPS
     for (_, a), (_, b) in zip(got, expected):
@@ -386,13 +468,18 @@ def _bad_inputs(root: Path, cfg, bag: Path, model: Path) -> dict:
         "missing bag": ([root / "nowhere", model], f"error: {root / 'nowhere'}: no such bag"),
         "missing checkpoint": ([bag, root / "none.ckpt"], f"error: {root / 'none.ckpt'}: checkpoint does not exist"),
         "unreadable checkpoint": ([bag, garbage], f"error: {garbage}: cannot read the checkpoint"),
-        "incompatible checkpoint": ([bag, other, "--variant", "full"],
-                                    f"error: {other}: does not fit the 'full' network"),
-        "no mlflow store": ([bag, "models:/marstrav-costmap@full", "--config-override",
-                             f"tracking.uri=sqlite:///{root}/none.db"],
-                            f"error: models:/marstrav-costmap@full: no MLflow store at sqlite:///{root}/none.db"),
-        "missing topic": ([bag, model, "--lidar-topic", "/ouster/points"],
-                          f"error: {bag}: no messages on /ouster/points (lidar: set --lidar-topic)"),
+        "incompatible checkpoint": (
+            [bag, other, "--variant", "full"],
+            f"error: {other}: does not fit the 'full' network",
+        ),
+        "no mlflow store": (
+            [bag, "models:/marstrav-costmap@full", "--config-override", f"tracking.uri=sqlite:///{root}/none.db"],
+            f"error: models:/marstrav-costmap@full: no MLflow store at sqlite:///{root}/none.db",
+        ),
+        "missing topic": (
+            [bag, model, "--lidar-topic", "/ouster/points"],
+            f"error: {bag}: no messages on /ouster/points (lidar: set --lidar-topic)",
+        ),
         "too few frames": ([late, model], f"error: {late}: too few frames: none of {N_SCANS} LiDAR scans"),
     }
 
@@ -413,7 +500,20 @@ def test_the_command_line_help_lists_the_predict_options(capsys):
         main(["predict", "--help"])
     assert exit_.value.code == 0
     text = " ".join(capsys.readouterr().out.split())
-    for option in ("--model", "--out", "--variant", "--lidar-topic", "--camera-topic", "--camera-info-topic",
-                   "--imu-topic", "--odom-topic", "--poses", "--every", "--max-frames", "--only-observed",
-                   "--config-override", "MLflow model URIs"):
+    for option in (
+        "--model",
+        "--out",
+        "--variant",
+        "--lidar-topic",
+        "--camera-topic",
+        "--camera-info-topic",
+        "--imu-topic",
+        "--odom-topic",
+        "--poses",
+        "--every",
+        "--max-frames",
+        "--only-observed",
+        "--config-override",
+        "MLflow model URIs",
+    ):
         assert option in text

@@ -52,5 +52,7 @@ def test_the_scan_sees_lazy_imports_across_packages_and_between_stages(tmp_path)
     for name, text in files.items():
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text(text)
-    assert stage_import_violations(tmp_path) == ["marstrav.data.build -> marstrav.labels.stage",
-                                                 "marstrav.labels.quality_stage -> marstrav.labels.stage"]
+    assert stage_import_violations(tmp_path) == [
+        "marstrav.data.build -> marstrav.labels.stage",
+        "marstrav.labels.quality_stage -> marstrav.labels.stage",
+    ]

@@ -5,19 +5,24 @@ import sys
 import mlflow
 from omegaconf import OmegaConf
 
-from marstrav.tracking import (artifact_location, flatten, git_commit, repro_id, stage_run, stage_run_name,
-                               tracking_uri)
+from marstrav.tracking import artifact_location, flatten, git_commit, repro_id, stage_run, stage_run_name, tracking_uri
 
 
 def test_flatten_gives_dotted_string_params():
-    assert flatten(OmegaConf.create({"a": {"b": 1, "c": [1, 2]}, "d": "x"})) == {
-        "a.b": "1", "a.c": "[1, 2]", "d": "x"}
+    assert flatten(OmegaConf.create({"a": {"b": 1, "c": [1, 2]}, "d": "x"})) == {"a.b": "1", "a.c": "[1, 2]", "d": "x"}
 
 
 def test_stage_run_is_tagged_with_commit_and_stage(tmp_path):
-    cfg = OmegaConf.create({"experiment_name": "smoke", "tracking": {
-        "uri": f"sqlite:///{tmp_path}/mlflow.db", "artifact_root": str(tmp_path / "art"),
-        "experiment": "test"}})
+    cfg = OmegaConf.create(
+        {
+            "experiment_name": "smoke",
+            "tracking": {
+                "uri": f"sqlite:///{tmp_path}/mlflow.db",
+                "artifact_root": str(tmp_path / "art"),
+                "experiment": "test",
+            },
+        }
+    )
     with stage_run(cfg, "terrain", params={"terrain": {"k": 0.07}}) as run:
         mlflow.log_metric("rms_slope_deg", 2.5)
     client = mlflow.tracking.MlflowClient(cfg.tracking.uri)
@@ -73,19 +78,35 @@ def test_repro_id_follows_the_source_state_and_the_environment(tmp_path, monkeyp
 
 
 def _config(tmp_path, **extra):
-    return OmegaConf.create({"experiment_name": "smoke", **extra, "tracking": {
-        "uri": f"sqlite:///{tmp_path}/config.db", "artifact_root": str(tmp_path / "art"), "experiment": "test"}})
+    return OmegaConf.create(
+        {
+            "experiment_name": "smoke",
+            **extra,
+            "tracking": {
+                "uri": f"sqlite:///{tmp_path}/config.db",
+                "artifact_root": str(tmp_path / "art"),
+                "experiment": "test",
+            },
+        }
+    )
 
 
 def test_mlflow_tracking_uri_wins_over_the_config(tmp_path):
     """In a stage's own process, as DVC starts it: the variable set, the config naming another store."""
-    script = ("import sys; from omegaconf import OmegaConf; from marstrav.tracking import stage_run, tracking_uri\n"
-              "cfg = OmegaConf.create({'tracking': {'uri': sys.argv[1], 'artifact_root': sys.argv[2], "
-              "'experiment': 'test'}})\n"
-              "with stage_run(cfg, 'labels') as run: print(tracking_uri(cfg), run.info.run_id)\n")
+    script = (
+        "import sys; from omegaconf import OmegaConf; from marstrav.tracking import stage_run, tracking_uri\n"
+        "cfg = OmegaConf.create({'tracking': {'uri': sys.argv[1], 'artifact_root': sys.argv[2], "
+        "'experiment': 'test'}})\n"
+        "with stage_run(cfg, 'labels') as run: print(tracking_uri(cfg), run.info.run_id)\n"
+    )
     config_uri, env_uri = f"sqlite:///{tmp_path}/config.db", f"sqlite:///{tmp_path}/env.db"
-    result = subprocess.run([sys.executable, "-c", script, config_uri, str(tmp_path / "art")], capture_output=True,
-                            text=True, check=True, env={**os.environ, "MLFLOW_TRACKING_URI": env_uri})
+    result = subprocess.run(
+        [sys.executable, "-c", script, config_uri, str(tmp_path / "art")],
+        capture_output=True,
+        text=True,
+        check=True,
+        env={**os.environ, "MLFLOW_TRACKING_URI": env_uri},
+    )
     uri, run_id = result.stdout.split()[-2:]
     assert uri == env_uri and not (tmp_path / "config.db").exists()
     assert mlflow.MlflowClient(env_uri).get_run(run_id).info.status == "FINISHED"
@@ -115,8 +136,10 @@ def test_per_item_runs_are_named_stage_at_item_and_share_the_repro_id(tmp_path, 
 def test_ui_url_opens_the_runs_table_of_the_experiment(tmp_path, capsys):
     from marstrav.tracking import main, runs_url
 
-    assert runs_url("http://127.0.0.1:5000/", "7") == \
-        "http://127.0.0.1:5000/#/experiments/7/runs?workflowType=machine_learning"
+    assert (
+        runs_url("http://127.0.0.1:5000/", "7")
+        == "http://127.0.0.1:5000/#/experiments/7/runs?workflowType=machine_learning"
+    )
     uri = f"sqlite:///{tmp_path}/mlflow.db"
     main(["ui-url", "--tracking-uri", uri, "--experiment", "marstrav"])  # no store yet: none is created
     assert "no experiment 'marstrav'" in capsys.readouterr().out
@@ -124,4 +147,5 @@ def test_ui_url_opens_the_runs_table_of_the_experiment(tmp_path, capsys):
     experiment_id = mlflow.MlflowClient(tracking_uri=uri).create_experiment("marstrav")
     main(["ui-url", "--tracking-uri", uri, "--experiment", "marstrav", "--server-url", "http://host:5000"])
     assert capsys.readouterr().out.strip() == (
-        f"runs of 'marstrav': http://host:5000/#/experiments/{experiment_id}/runs?workflowType=machine_learning")
+        f"runs of 'marstrav': http://host:5000/#/experiments/{experiment_id}/runs?workflowType=machine_learning"
+    )

@@ -34,8 +34,10 @@ def cell_features(frame, grid: dict) -> tuple[np.ndarray, np.ndarray]:
     count = np.bincount(flat, minlength=nx * ny).astype(float)
     coloured = points[:, 6] > 0.5
     n_coloured = np.bincount(flat[coloured], minlength=nx * ny).astype(float)
-    layers = [count] + [np.bincount(flat[coloured], points[coloured, c], minlength=nx * ny) / np.maximum(n_coloured, 1)
-                        for c in (3, 4, 5)]
+    layers = [count] + [
+        np.bincount(flat[coloured], points[coloured, c], minlength=nx * ny) / np.maximum(n_coloured, 1)
+        for c in (3, 4, 5)
+    ]
     z_mean = np.bincount(flat, points[:, 2], minlength=nx * ny) / np.maximum(count, 1)
     z_sq = np.bincount(flat, points[:, 2] ** 2, minlength=nx * ny) / np.maximum(count, 1)
     layers.append(np.sqrt(np.maximum(z_sq - z_mean**2, 0)))
@@ -44,8 +46,9 @@ def cell_features(frame, grid: dict) -> tuple[np.ndarray, np.ndarray]:
     windows = [cells]
     for width in (3, 7):
         weight = ndimage.uniform_filter(has, width) + 1e-6
-        windows.append(np.stack([ndimage.uniform_filter(cells[..., k] * has, width) / weight
-                                 for k in range(cells.shape[-1])], -1))
+        windows.append(
+            np.stack([ndimage.uniform_filter(cells[..., k] * has, width) / weight for k in range(cells.shape[-1])], -1)
+        )
     return np.concatenate(windows, -1)[mask], label[mask]
 
 
@@ -65,12 +68,19 @@ def main() -> None:
     x_train, y_train = split_cells(args.dataset, "train", args.every)
     x_val, y_val = split_cells(args.dataset, "val", args.every)
     pick = np.random.default_rng(0).choice(len(y_train), min(len(y_train), 300_000), replace=False)
-    model = HistGradientBoostingRegressor(loss="absolute_error", max_iter=200, learning_rate=0.05, max_leaf_nodes=15,
-                                          min_samples_leaf=200, random_state=0).fit(x_train[pick], y_train[pick])
+    model = HistGradientBoostingRegressor(
+        loss="absolute_error", max_iter=200, learning_rate=0.05, max_leaf_nodes=15, min_samples_leaf=200, random_state=0
+    ).fit(x_train[pick], y_train[pick])
     probe = float(np.mean(np.abs(np.clip(model.predict(x_val), 0, 1) - y_val)))
     constant = float(np.mean(np.abs(y_val - y_train.mean())))
-    result = {"val_probe_mae": probe, "val_constant_mae": constant, "ratio": probe / constant,
-              "n_train_cells": int(len(y_train)), "n_val_cells": int(len(y_val)), "every": args.every}
+    result = {
+        "val_probe_mae": probe,
+        "val_constant_mae": constant,
+        "ratio": probe / constant,
+        "n_train_cells": int(len(y_train)),
+        "n_val_cells": int(len(y_val)),
+        "every": args.every,
+    }
     print(f"validation MAE: probe {probe:.4f}, training-mean constant {constant:.4f}, ratio {probe / constant:.3f}")
     write_json(args.out, result)
 

@@ -21,11 +21,11 @@ import numpy as np
 from hydra.utils import instantiate
 
 from marstrav.config import compose
+from marstrav.config_types import to_typed
 from marstrav.io.manifest import read_manifest
 from marstrav.layout import Layout
 from marstrav.odometry import OdometryConfig, trajectory_metrics
 from marstrav.odometry.kiss import ground_truth_trajectory, kiss_icp_trajectory
-from marstrav.config_types import to_typed
 
 
 def training_bags(cfg, per_terrain: int) -> list[Path]:
@@ -58,9 +58,12 @@ def main() -> None:
             metrics = trajectory_metrics(estimate, ground_truth_trajectory(bag, topics, config), config.metrics)
             ate.append(metrics.ate_rmse_m)
             drift.append(metrics.final_drift_pct if metrics.final_drift_pct is not None else np.nan)
-        row = {"ms_per_scan": round(1e3 * seconds / scans, 1), "ate_rmse_m": round(float(np.mean(ate)), 3),
-               "final_drift_pct_mean": round(float(np.nanmean(drift)), 2),
-               "final_drift_pct_max": round(float(np.nanmax(drift)), 2)}
+        row = {
+            "ms_per_scan": round(1e3 * seconds / scans, 1),
+            "ate_rmse_m": round(float(np.mean(ate)), 3),
+            "final_drift_pct_mean": round(float(np.nanmean(drift)), 2),
+            "final_drift_pct_max": round(float(np.nanmax(drift)), 2),
+        }
         result["voxels"][str(voxel)] = row
         print(f"voxel {voxel} m: {row}")
     out = Layout.from_cfg(cfg.paths).benchmark("odometry_voxel.json")

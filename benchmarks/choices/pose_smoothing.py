@@ -27,15 +27,21 @@ IMU_PERIOD_NS = 5_000_000
 def training_routes(cfg) -> list[tuple[str, str]]:
     out, layout = [], Layout.from_cfg(cfg.paths)
     for terrain in cfg.terrains:
-        out += [(terrain, s.route_id) for s in read_manifest(layout.manifest(terrain)).ok_segments() if s.split == "train"]
+        out += [
+            (terrain, s.route_id) for s in read_manifest(layout.manifest(terrain)).ok_segments() if s.split == "train"
+        ]
     return out
 
 
 def step_errors(cfg, terrain: str, route: str, bandwidths) -> dict:
     estimate = stored_poses(cfg, terrain, route, "kiss_icp")
     truth = stored_poses(cfg, terrain, route, "ground_truth")
-    at = np.arange(max(estimate.stamp_ns[0], truth.stamp_ns[0]), min(estimate.stamp_ns[-1], truth.stamp_ns[-1]),
-                   IMU_PERIOD_NS, dtype=np.int64)
+    at = np.arange(
+        max(estimate.stamp_ns[0], truth.stamp_ns[0]),
+        min(estimate.stamp_ns[-1], truth.stamp_ns[-1]),
+        IMU_PERIOD_NS,
+        dtype=np.int64,
+    )
     ds_true = np.linalg.norm(np.diff(positions_at(truth, at), axis=0), axis=1)
     out = {}
     for bandwidth in bandwidths:
@@ -55,10 +61,14 @@ def main() -> None:
     for bandwidth in args.bandwidths:
         errors = np.concatenate([r[bandwidth][0] for r in per_route])
         ratio = float(np.mean([r[bandwidth][1] for r in per_route]))
-        result["bandwidths"][str(bandwidth)] = {"step_error_mm": round(1e3 * float(errors.mean()), 3),
-                                                "path_length_ratio": round(ratio, 3)}
-        print(f"bandwidth {bandwidth:4.2f} s: |ds error| {1e3 * errors.mean():.3f} mm per sample, "
-              f"path / true {ratio:.3f}  ({len(routes)} training routes)")
+        result["bandwidths"][str(bandwidth)] = {
+            "step_error_mm": round(1e3 * float(errors.mean()), 3),
+            "path_length_ratio": round(ratio, 3),
+        }
+        print(
+            f"bandwidth {bandwidth:4.2f} s: |ds error| {1e3 * errors.mean():.3f} mm per sample, "
+            f"path / true {ratio:.3f}  ({len(routes)} training routes)"
+        )
     out = Layout.from_cfg(cfg.paths).benchmark("pose_smoothing.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")

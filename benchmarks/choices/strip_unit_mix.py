@@ -52,8 +52,13 @@ def main() -> None:
             result[terrain][side] = shares
             l1 = sum(abs(shares["test"][u] - shares["training"][u]) for u in TERRAIN_UNITS)
             mark = "  <- configured" if side == routes.regions.test_side else ""
-            print(f"{terrain:>8} {side:>5}: training " + " ".join(f"{u} {shares['training'][u]:.2f}" for u in TERRAIN_UNITS)
-                  + " | test " + " ".join(f"{u} {shares['test'][u]:.2f}" for u in TERRAIN_UNITS) + f" | L1 {l1:.2f}{mark}")
+            print(
+                f"{terrain:>8} {side:>5}: training "
+                + " ".join(f"{u} {shares['training'][u]:.2f}" for u in TERRAIN_UNITS)
+                + " | test "
+                + " ".join(f"{u} {shares['test'][u]:.2f}" for u in TERRAIN_UNITS)
+                + f" | L1 {l1:.2f}{mark}"
+            )
     write_json("reports/benchmarks/strip_unit_mix.json", result)
 
 

@@ -56,19 +56,28 @@ def workspace(seed: int, variant: str) -> Path:
 
 def stage(home: Path, script: str, *overrides: str) -> None:
     env = {**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{home / 'mlflow.db'}"}
-    subprocess.run([sys.executable, str(ROOT / "pipelines" / script), *HYDRA, *overrides], cwd=home, env=env,
-                   check=True)
+    subprocess.run(
+        [sys.executable, str(ROOT / "pipelines" / script), *HYDRA, *overrides], cwd=home, env=env, check=True
+    )
 
 
 def summary(home: Path, variant: str) -> dict:
     rows = json.loads((home / LAYOUT.metrics("ablation")).read_text())["rows"]
     train = json.loads((home / LAYOUT.metrics(f"train_{variant}")).read_text())
     mae = rows[variant]["mae"]
-    return {"mae": mae, "to_constant": mae / rows["constant"]["mae"],
-            "best_val_mae": train["best_val_mae"], "best_step": train["best_step"],
-            **{f"{base}_minus_{variant}": {"delta_mae": rows[base]["mae"] - mae,
-                                           "delta_mae_ci": rows[base]["delta_mae_ci"] if variant == "full" else None}
-               for base in ("constant", "geometric")}}
+    return {
+        "mae": mae,
+        "to_constant": mae / rows["constant"]["mae"],
+        "best_val_mae": train["best_val_mae"],
+        "best_step": train["best_step"],
+        **{
+            f"{base}_minus_{variant}": {
+                "delta_mae": rows[base]["mae"] - mae,
+                "delta_mae_ci": rows[base]["delta_mae_ci"] if variant == "full" else None,
+            }
+            for base in ("constant", "geometric")
+        },
+    }
 
 
 def main() -> None:

@@ -49,13 +49,15 @@ def strip(rms_m: list[float], correlation_m: float, seed: int = 0) -> tuple[np.n
 def drive(z: np.ndarray, speed_mps: float) -> tuple[np.ndarray, ...]:
     """IMU stamps, base positions, specific force and rate of one straight drive."""
     length = z.shape[1] * RES_M
-    world, rover = build_rover_world(terrain_from_elevation("strip", z.astype(np.float32), RES_M), WorldConfig(),
-                                     RoverConfig(), SensorsConfig())
+    world, rover = build_rover_world(
+        terrain_from_elevation("strip", z.astype(np.float32), RES_M), WorldConfig(), RoverConfig(), SensorsConfig()
+    )
     data = mujoco.MjData(world.model)
     start, end = -length / 2 + 1.5, length / 2 - 1.5
     rover.place(data, start, 0.0, 0.0)
-    follower = PurePursuit(np.array([[start, 0.0], [end, 0.0]]),
-                           dataclasses.replace(RoverConfig().controller, speed_mps=speed_mps))
+    follower = PurePursuit(
+        np.array([[start, 0.0], [end, 0.0]]), dataclasses.replace(RoverConfig().controller, speed_mps=speed_mps)
+    )
     imu = Imu(world, SensorsConfig().imu, np.random.default_rng(0))
     every = int(round(1.0 / SensorsConfig().imu.rate_hz / world.model.opt.timestep))
     t, p, a, w = [], [], [], []
@@ -93,9 +95,11 @@ def main() -> None:
                 values = getattr(cells, name)[inner]
                 row[f"{name}_mean"], row[f"{name}_std"] = float(values.mean()), float(values.std())
             rows.append(row)
-            print(f"{speed:.1f} m/s, {rms * 100:.1f} cm RMS: jerk RMS {row['jerk_rms_mean']:7.1f} "
-                  f"(sd {row['jerk_rms_std']:6.1f}), accel RMS {row['accel_rms_mps2_mean']:.3f}, "
-                  f"theta_cum {row['angular_radps_mean']:.3f}  [{row['n_cells']} cells]")
+            print(
+                f"{speed:.1f} m/s, {rms * 100:.1f} cm RMS: jerk RMS {row['jerk_rms_mean']:7.1f} "
+                f"(sd {row['jerk_rms_std']:6.1f}), accel RMS {row['accel_rms_mps2_mean']:.3f}, "
+                f"theta_cum {row['angular_radps_mean']:.3f}  [{row['n_cells']} cells]"
+            )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = args.out.with_suffix(".json.tmp")
     tmp.write_text(json.dumps({"correlation_m": args.correlation_m, "rows": rows}, indent=2) + "\n")

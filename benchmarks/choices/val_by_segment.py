@@ -21,12 +21,12 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from marstrav.training import stage
-from marstrav.models.checkpoint import load_network_weights
-from marstrav.training.module import CostmapModule
 from marstrav.data.shards import ShardedDataset
 from marstrav.io.files import write_json
 from marstrav.layout import Layout
+from marstrav.models.checkpoint import load_network_weights
+from marstrav.training import stage
+from marstrav.training.module import CostmapModule
 
 
 def label_means(dataset_dir: Path) -> dict:
@@ -62,11 +62,25 @@ def errors_by_segment(cfg, checkpoint: Path) -> dict:
             mask = batch.mask[row].numpy()
             label, guess = batch.label[row].numpy()[mask], predicted[row][mask]
             for key in ("all", meta.terrain, f"{meta.terrain}/{meta.base_route_id}@{meta.speed_mps:.2f}mps"):
-                sums[key] += [np.abs(guess - label).sum(), np.abs(constant - label).sum(), mask.sum(),
-                              (guess - label).sum()]
-    return {"constant": constant, "groups": {
-        key: {"mae": model / n, "constant_mae": const / n, "ratio": model / const, "mean_error": signed / n,
-              "cells": int(n)} for key, (model, const, n, signed) in sorted(sums.items())}}
+                sums[key] += [
+                    np.abs(guess - label).sum(),
+                    np.abs(constant - label).sum(),
+                    mask.sum(),
+                    (guess - label).sum(),
+                ]
+    return {
+        "constant": constant,
+        "groups": {
+            key: {
+                "mae": model / n,
+                "constant_mae": const / n,
+                "ratio": model / const,
+                "mean_error": signed / n,
+                "cells": int(n),
+            }
+            for key, (model, const, n, signed) in sorted(sums.items())
+        },
+    }
 
 
 def main() -> None:
@@ -79,12 +93,18 @@ def main() -> None:
     cfg = OmegaConf.load(args.config)
     cfg.variant = args.variant
     checkpoint = args.checkpoint or Layout.from_cfg(cfg.paths).best_checkpoint(args.variant)
-    result = {"variant": args.variant, "checkpoint": str(checkpoint), **errors_by_segment(cfg, checkpoint),
-              "label_means": label_means(Path(cfg.paths.dataset))}
+    result = {
+        "variant": args.variant,
+        "checkpoint": str(checkpoint),
+        **errors_by_segment(cfg, checkpoint),
+        "label_means": label_means(Path(cfg.paths.dataset)),
+    }
     print(f"validation, {args.variant} ({checkpoint}); constant = training mean {result['constant']:.4f}")
     for key, g in result["groups"].items():
-        print(f"  {key:34s} cells {g['cells']:6d}  MAE {g['mae']:.4f}  constant {g['constant_mae']:.4f}  "
-              f"ratio {g['ratio']:.3f}  mean error {g['mean_error']:+.4f}")
+        print(
+            f"  {key:34s} cells {g['cells']:6d}  MAE {g['mae']:.4f}  constant {g['constant_mae']:.4f}  "
+            f"ratio {g['ratio']:.3f}  mean error {g['mean_error']:+.4f}"
+        )
     print("mean label by split / terrain / speed")
     for key, m in result["label_means"].items():
         print(f"  {key:28s} {m['mean_label']:.3f} ({m['cells']} cells)")

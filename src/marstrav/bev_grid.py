@@ -35,8 +35,11 @@ class BevGrid:
     def __post_init__(self) -> None:
         if self.cell_size_m <= 0:
             raise ConfigError("bev.cell_size_m", f"must be > 0, got {self.cell_size_m}")
-        for lo, hi, axis in ((self.x_min_m, self.x_max_m, "x"), (self.y_min_m, self.y_max_m, "y"),
-                             (self.z_min_m, self.z_max_m, "z")):
+        for lo, hi, axis in (
+            (self.x_min_m, self.x_max_m, "x"),
+            (self.y_min_m, self.y_max_m, "y"),
+            (self.z_min_m, self.z_max_m, "z"),
+        ):
             if not hi > lo:
                 raise ConfigError(f"bev.{axis}_max_m", f"({hi}) must exceed {axis}_min_m ({lo})")
         self._cells_along(self.x_max_m - self.x_min_m, "x")
@@ -45,8 +48,9 @@ class BevGrid:
     def _cells_along(self, extent_m: float, axis: str) -> int:
         cells = extent_m / self.cell_size_m
         if abs(cells - round(cells)) > 1e-6:
-            raise ConfigError("bev.cell_size_m", f"the {axis} extent {extent_m} m is not a whole number of "
-                              f"{self.cell_size_m} m cells")
+            raise ConfigError(
+                "bev.cell_size_m", f"the {axis} extent {extent_m} m is not a whole number of {self.cell_size_m} m cells"
+            )
         return int(round(cells))
 
     @property
@@ -93,6 +97,9 @@ def grid_mismatch(network: BevGrid, dataset: Mapping[str, float]) -> str | None:
     """None when the network's grid has the x-y extent and cell size of a dataset's
     (`bev_grid` of its index.json), else which fields differ: a network of another grid
     would read the dataset's label cells misaligned."""
-    differ = [f"{k} {getattr(network, k)} vs {dataset[k]}" for k in PLANE_FIELDS
-              if abs(float(getattr(network, k)) - float(dataset[k])) > 1e-9]
+    differ = [
+        f"{k} {getattr(network, k)} vs {dataset[k]}"
+        for k in PLANE_FIELDS
+        if abs(float(getattr(network, k)) - float(dataset[k])) > 1e-9
+    ]
     return None if not differ else "the network's BEV grid (model.grid) is not the dataset's: " + ", ".join(differ)

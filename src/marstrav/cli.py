@@ -82,8 +82,13 @@ def _topics(cfg, args):
     from hydra.utils import instantiate
 
     topics = instantiate(cfg.topics)
-    given = {"imu": args.imu_topic, "lidar": args.lidar_topic, "odometry": args.odom_topic,
-             "camera": getattr(args, "camera_topic", None), "camera_info": getattr(args, "camera_info_topic", None)}
+    given = {
+        "imu": args.imu_topic,
+        "lidar": args.lidar_topic,
+        "odometry": args.odom_topic,
+        "camera": getattr(args, "camera_topic", None),
+        "camera_info": getattr(args, "camera_info_topic", None),
+    }
     return dataclasses.replace(topics, **{k: v for k, v in given.items() if v is not None})
 
 
@@ -106,8 +111,10 @@ def _poses(bag: Path, topics, cfg, source: str):
     try:
         from marstrav.odometry import trajectory_for_labels
     except ImportError as err:
-        raise InputError("--poses kiss_icp", f"KISS-ICP odometry is not available ({_one_line(err)}); "
-                         "use --poses odom with --odom-topic") from None
+        raise InputError(
+            "--poses kiss_icp",
+            f"KISS-ICP odometry is not available ({_one_line(err)}); use --poses odom with --odom-topic",
+        ) from None
     # The odometry group (frames, KISS-ICP settings) with the source this option chose.
     odometry_cfg = {**(cfg.get("odometry") or {}), "source": "kiss_icp"}
     try:
@@ -145,8 +152,11 @@ def _normalizer(args, cfg, cells):
     stored = default_normalizer_path(cfg)
     if stored.exists():
         return _load_normalizer(stored), str(stored)
-    print(f"warning: no stored TC normaliser at {stored}; fitting one on this bag's {len(cells)} cells, "
-          "so tc is relative to this bag only (pass --normalizer for the training scale)", file=sys.stderr)
+    print(
+        f"warning: no stored TC normaliser at {stored}; fitting one on this bag's {len(cells)} cells, "
+        "so tc is relative to this bag only (pass --normalizer for the training scale)",
+        file=sys.stderr,
+    )
     try:
         return TCNormalizer.fit(cells.tc_raw, tuple(cfg.labels.normalize.percentiles)), "fitted on this bag"
     except ValueError as err:
@@ -260,15 +270,33 @@ def _add_label_command(commands) -> None:
     p.add_argument("bag", type=Path, metavar="BAG", help="rosbag2 directory (or the .mcap file inside it)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
     p.add_argument("--imu-topic", metavar="T", help="sensor_msgs/Imu topic (default: conf/topics imu)")
-    p.add_argument("--lidar-topic", metavar="T", help="PointCloud2 topic for --poses kiss_icp (default: conf/topics lidar)")
-    p.add_argument("--odom-topic", metavar="T", help="nav_msgs/Odometry topic for --poses odom (default: conf/topics odometry)")
-    p.add_argument("--poses", choices=("kiss_icp", "odom"), default="kiss_icp",
-                   help="trajectory: KISS-ICP over the LiDAR (default) or the odometry topic")
-    p.add_argument("--normalizer", type=Path, metavar="PATH",
-                   help="TC normaliser JSON of the training routes (default: the labels stage's "
-                        "<paths.labels>/tc_normalizer.json if it exists, else fitted on this bag with a warning)")
-    p.add_argument("--config-override", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
-                   help="Hydra override of the project config, e.g. labels.eps_m=0.001 labels.include_gravity=false")
+    p.add_argument(
+        "--lidar-topic", metavar="T", help="PointCloud2 topic for --poses kiss_icp (default: conf/topics lidar)"
+    )
+    p.add_argument(
+        "--odom-topic", metavar="T", help="nav_msgs/Odometry topic for --poses odom (default: conf/topics odometry)"
+    )
+    p.add_argument(
+        "--poses",
+        choices=("kiss_icp", "odom"),
+        default="kiss_icp",
+        help="trajectory: KISS-ICP over the LiDAR (default) or the odometry topic",
+    )
+    p.add_argument(
+        "--normalizer",
+        type=Path,
+        metavar="PATH",
+        help="TC normaliser JSON of the training routes (default: the labels stage's "
+        "<paths.labels>/tc_normalizer.json if it exists, else fitted on this bag with a warning)",
+    )
+    p.add_argument(
+        "--config-override",
+        action="extend",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="Hydra override of the project config, e.g. labels.eps_m=0.001 labels.include_gravity=false",
+    )
     p.set_defaults(run=run_label)
 
 
@@ -305,8 +333,13 @@ def _predict_outputs(args, prediction, network, variant, model, poses, topics, o
         "first_stamp_ns": stamps[0],
         "last_stamp_ns": stamps[-1],
         "mean_cost": round(prediction.mean_cost, 3) if prediction.cost_cells else None,  # known cells, 0..100
-        "scans": {"on_topic": prediction.n_scans, "read": counts.scans, "strided_out": counts.strided_out,
-                  "skipped_pose_not_covered": counts.skipped_pose, "skipped_no_camera_frame": counts.skipped_camera},
+        "scans": {
+            "on_topic": prediction.n_scans,
+            "read": counts.scans,
+            "strided_out": counts.strided_out,
+            "skipped_pose_not_covered": counts.skipped_pose,
+            "skipped_no_camera_frame": counts.skipped_camera,
+        },
     }
     title = f"{args.bag.name}: {variant} ({model.uri or model.path.name}), {len(stamps)} costmaps"
     return {
@@ -322,10 +355,18 @@ def run_predict(args) -> int:
     OUT/predict_report.json."""
     import tempfile
 
-    from marstrav.predict import (ModelSource, PredictOptions, check_bag_topics, checkpoint_path,
-                                  checkpoint_variant, is_mlflow_uri, load_costmap_network, mlflow_model,
-                                  predict_bag)
     from marstrav.models.variants import variant_names
+    from marstrav.predict import (
+        ModelSource,
+        PredictOptions,
+        check_bag_topics,
+        checkpoint_path,
+        checkpoint_variant,
+        is_mlflow_uri,
+        load_costmap_network,
+        mlflow_model,
+        predict_bag,
+    )
 
     options = PredictOptions(every=args.every, max_frames=args.max_frames, only_observed=args.only_observed)
     checkpoint = None if is_mlflow_uri(args.model) else checkpoint_path(args.model)
@@ -333,8 +374,12 @@ def run_predict(args) -> int:
     cfg = _compose(overrides)
     topics = _topics(cfg, args)
     bag = _bag_folder(args.bag)
-    needs = {"lidar": "--lidar-topic", "camera": "--camera-topic", "camera_info": "--camera-info-topic",
-             "tf_static": "topics.tf_static=T"}
+    needs = {
+        "lidar": "--lidar-topic",
+        "camera": "--camera-topic",
+        "camera_info": "--camera-info-topic",
+        "tf_static": "topics.tf_static=T",
+    }
     if args.poses == "odom":
         needs["odometry"] = "--odom-topic"
     n_scans = check_bag_topics(bag, topics, needs)
@@ -343,16 +388,21 @@ def run_predict(args) -> int:
         variant = checkpoint_variant(model.path, variant_names(cfg), args.variant, model.variant)
         network = load_costmap_network(cfg, model.path, variant, model.network_config)
     if network.image_encoder_pretrained is False:
-        print(f"warning: the {variant} network's image encoder is a random init (image_encoder="
-              f"{network.image_encoder.name}): its image features carry no pretrained semantics", file=sys.stderr)
+        print(
+            f"warning: the {variant} network's image encoder is a random init (image_encoder="
+            f"{network.image_encoder.name}): its image features carry no pretrained semantics",
+            file=sys.stderr,
+        )
     poses = _poses(bag, topics, cfg, args.poses)
     scratch_root = args.out.parent if args.out.parent.is_dir() else None  # same disk as OUT: moves are renames
     with tempfile.TemporaryDirectory(prefix=f".{args.out.name}.predict-", dir=scratch_root) as scratch:
         prediction = predict_bag(bag, network, poses, cfg, topics, options, Path(scratch), n_scans)
         writers = _predict_outputs(args, prediction, network, variant, model, poses, topics, options, overrides)
         _write_outputs(args.out, writers)
-    print(f"{args.bag}: {len(prediction.stamps_ns)} costmaps from {prediction.n_scans} scans "
-          f"({variant}, every {options.every}), mean cost {prediction.mean_cost:.1f}")
+    print(
+        f"{args.bag}: {len(prediction.stamps_ns)} costmaps from {prediction.n_scans} scans "
+        f"({variant}, every {options.every}), mean cost {prediction.mean_cost:.1f}"
+    )
     print(f"wrote {', '.join(str(args.out / name) for name in writers)}")
     return 0
 
@@ -369,29 +419,53 @@ def _add_predict_command(commands) -> None:
         "`marstrav predict BAG --model CKPT --out OUT -- experiment=smoke`.",
     )
     p.add_argument("bag", type=Path, metavar="BAG", help="rosbag2 directory (or the .mcap file inside it)")
-    p.add_argument("--model", required=True, metavar="CKPT",
-                   help="a training checkpoint (e.g. data/models/full/checkpoints/best.ckpt) or one of the "
-                        "MLflow model URIs models:/marstrav-costmap@<variant>, runs:/<run id>/model (from the "
-                        "store of MLFLOW_TRACKING_URI, else tracking.uri)")
+    p.add_argument(
+        "--model",
+        required=True,
+        metavar="CKPT",
+        help="a training checkpoint (e.g. data/models/full/checkpoints/best.ckpt) or one of the "
+        "MLflow model URIs models:/marstrav-costmap@<variant>, runs:/<run id>/model (from the "
+        "store of MLFLOW_TRACKING_URI, else tracking.uri)",
+    )
     p.add_argument("--out", type=Path, required=True, metavar="OUT", help="output directory")
-    p.add_argument("--variant", metavar="NAME",
-                   help="the variant (variants.<NAME>) the checkpoint was trained as (default: the variant an MLflow model "
-                        "was logged as, else the <variant> folder of data/models/<variant>/checkpoints/, "
-                        "else full)")
+    p.add_argument(
+        "--variant",
+        metavar="NAME",
+        help="the variant (variants.<NAME>) the checkpoint was trained as (default: the variant an MLflow model "
+        "was logged as, else the <variant> folder of data/models/<variant>/checkpoints/, "
+        "else full)",
+    )
     p.add_argument("--lidar-topic", metavar="T", help="PointCloud2 topic (default: conf/topics lidar)")
     p.add_argument("--camera-topic", metavar="T", help="Image or CompressedImage topic (default: conf/topics camera)")
     p.add_argument("--camera-info-topic", metavar="T", help="CameraInfo topic (default: conf/topics camera_info)")
-    p.add_argument("--imu-topic", metavar="T", help="sensor_msgs/Imu topic for --poses kiss_icp (default: conf/topics imu)")
-    p.add_argument("--odom-topic", metavar="T", help="nav_msgs/Odometry topic for --poses odom (default: conf/topics odometry)")
-    p.add_argument("--poses", choices=("kiss_icp", "odom"), default="kiss_icp",
-                   help="odometry for deskewing and sweep accumulation, and for /tf: KISS-ICP over the LiDAR "
-                        "(default) or the odometry topic")
+    p.add_argument(
+        "--imu-topic", metavar="T", help="sensor_msgs/Imu topic for --poses kiss_icp (default: conf/topics imu)"
+    )
+    p.add_argument(
+        "--odom-topic", metavar="T", help="nav_msgs/Odometry topic for --poses odom (default: conf/topics odometry)"
+    )
+    p.add_argument(
+        "--poses",
+        choices=("kiss_icp", "odom"),
+        default="kiss_icp",
+        help="odometry for deskewing and sweep accumulation, and for /tf: KISS-ICP over the LiDAR "
+        "(default) or the odometry topic",
+    )
     p.add_argument("--every", type=int, default=1, metavar="N", help="predict every N-th LiDAR scan (default 1)")
     p.add_argument("--max-frames", type=int, metavar="N", help="stop after N predicted frames")
-    p.add_argument("--only-observed", action="store_true",
-                   help="cells holding no input point are unknown (-1) instead of the network's cost")
-    p.add_argument("--config-override", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
-                   help="Hydra override of the project config (the same as after --)")
+    p.add_argument(
+        "--only-observed",
+        action="store_true",
+        help="cells holding no input point are unknown (-1) instead of the network's cost",
+    )
+    p.add_argument(
+        "--config-override",
+        action="extend",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="Hydra override of the project config (the same as after --)",
+    )
     p.set_defaults(run=run_predict, overrides=[])
 
 
@@ -412,7 +486,7 @@ def _split_overrides(argv: list[str]) -> tuple[list[str], list[str]]:
     if "--" not in argv:
         return argv, []
     cut = argv.index("--")
-    return argv[:cut], argv[cut + 1:]
+    return argv[:cut], argv[cut + 1 :]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,8 +15,8 @@ import logging
 import signal
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from omegaconf import DictConfig
 
@@ -71,8 +71,7 @@ def stage_main(task: Callable[[DictConfig], object]) -> Callable[[], None]:
             return task(validated(cfg, _config_source()))
         except KeyboardInterrupt as err:
             signum = err.signum if isinstance(err, Interrupted) else signal.SIGINT
-            print(f"error: stopped by {signal.Signals(signum).name}; run the stage again to resume",
-                  file=sys.stderr)
+            print(f"error: stopped by {signal.Signals(signum).name}; run the stage again to resume", file=sys.stderr)
             sys.exit(128 + int(signum))
         except Exception as err:  # noqa: BLE001 - only InputError (maybe wrapped) is ours
             cause = err if isinstance(err, InputError) else err.__cause__
@@ -158,8 +157,9 @@ def validated(cfg: DictConfig, source: str = "config") -> DictConfig:
         # as OmegaConf's to_object cannot follow an absolute interpolation inside a nested
         # dataclass's list (labels.gravity_world_mps2 -> sim.gravity_mps2); the stage keeps
         # its config's interpolations as Hydra gave them
-        OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(MarstravConfig),
-                                            OmegaConf.to_container(cfg, resolve=True)))
+        OmegaConf.to_object(
+            OmegaConf.merge(OmegaConf.structured(MarstravConfig), OmegaConf.to_container(cfg, resolve=True))
+        )
     except OmegaConfBaseException as err:
         key, cause = key_and_cause(err)
         raise ConfigError(key, cause, source) from None

@@ -22,8 +22,7 @@ def _tuple_lengths(cls: type) -> dict[str, int | None]:
     """Field name -> length of its tuple annotation (None: ``tuple[X, ...]``)."""
     lengths = {}
     for name, hint in typing.get_type_hints(cls).items():
-        options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) \
-            else (hint,)
+        options = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
         for option in options:
             if typing.get_origin(option) is tuple:
                 args = typing.get_args(option)
@@ -62,8 +61,11 @@ def key_and_cause(err: BaseException, prefix: str = "") -> tuple[str, str]:
     key = getattr(cause, "full_key", None)
     if not key:
         key = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("full_key:")), None)
-        lines = [line for line in lines if line and not line.startswith(("In '", "full_key:", "object_type=",
-                                                                          "reference_type="))] or lines
+        lines = [
+            line
+            for line in lines
+            if line and not line.startswith(("In '", "full_key:", "object_type=", "reference_type="))
+        ] or lines
     return ".".join(k for k in (prefix, str(key) if key else "") if k), lines[0] if lines else type(cause).__name__
 
 

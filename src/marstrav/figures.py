@@ -1,9 +1,9 @@
 """Figures as PNG files, one way for every stage: headless pyplot, atomic write, same bytes.
 
-    plt = pyplot()
-    fig, ax = plt.subplots(...)
-    ...
-    save_png(fig, path, dpi=110)
+plt = pyplot()
+fig, ax = plt.subplots(...)
+...
+save_png(fig, path, dpi=110)
 """
 
 from __future__ import annotations

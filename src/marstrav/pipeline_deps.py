@@ -112,8 +112,11 @@ def with_source_deps(text: str, deps: dict[str, list[str]]) -> str:
 def main(argv: list[str] | None = None) -> None:
     import argparse
 
-    parser = argparse.ArgumentParser(prog="python -m marstrav.pipeline_deps", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        prog="python -m marstrav.pipeline_deps",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     parser.add_argument("--write", action="store_true", help="rewrite the src/ deps of dvc.yaml")
     args = parser.parse_args(argv)
     dvc_yaml = REPO_ROOT / "dvc.yaml"

@@ -15,9 +15,9 @@ from __future__ import annotations
 import hashlib
 import os
 import subprocess
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -66,8 +66,11 @@ def repro_id(repo: Path = REPO_ROOT, paths: tuple[str, ...] = SOURCE_PATHS) -> s
         return given
     digest = hashlib.sha256()
     try:
-        for args in (("rev-parse", "HEAD"), ("status", "--porcelain", "--", *paths),
-                     ("diff", "HEAD", "--binary", "--", *paths)):
+        for args in (
+            ("rev-parse", "HEAD"),
+            ("status", "--porcelain", "--", *paths),
+            ("diff", "HEAD", "--binary", "--", *paths),
+        ):
             digest.update(_git(repo, *args).encode())
     except (OSError, subprocess.CalledProcessError):
         digest.update(b"no git")
@@ -97,8 +100,14 @@ def stage_run_name(cfg: DictConfig, stage: str, item: str | None = None) -> str:
 def run_tags(cfg: DictConfig, stage: str) -> dict[str, str]:
     """The tags every run carries: stage, git commit and dirtiness, experiment, repro id."""
     sha, dirty = git_commit()
-    return {"marstrav.stage": stage, "mlflow.source.git.commit": sha, "git_commit": sha, "git_dirty": str(dirty),
-            "experiment_config": str(cfg.get("experiment_name", "unknown")), REPRO_ID_TAG: repro_id()}
+    return {
+        "marstrav.stage": stage,
+        "mlflow.source.git.commit": sha,
+        "git_commit": sha,
+        "git_dirty": str(dirty),
+        "experiment_config": str(cfg.get("experiment_name", "unknown")),
+        REPRO_ID_TAG: repro_id(),
+    }
 
 
 def flatten(node: object, prefix: str = "") -> dict[str, str]:
@@ -122,7 +131,7 @@ def _sqlite_store_lock(uri: str) -> Iterator[None]:
         return
     import fcntl
 
-    db_path = Path(uri[len("sqlite:///"):])
+    db_path = Path(uri[len("sqlite:///") :])
     db_path.parent.mkdir(parents=True, exist_ok=True)
     with open(db_path.with_name(db_path.name + ".lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
@@ -143,8 +152,13 @@ def _experiment_id(cfg: DictConfig) -> str:
 
 
 @contextmanager
-def stage_run(cfg: DictConfig, stage: str, params: DictConfig | dict | None = None,
-              run_name: str | None = None, tags: dict[str, str] | None = None) -> Iterator[object]:
+def stage_run(
+    cfg: DictConfig,
+    stage: str,
+    params: DictConfig | dict | None = None,
+    run_name: str | None = None,
+    tags: dict[str, str] | None = None,
+) -> Iterator[object]:
     """Open an MLflow run named `stage@only` (or `stage`), with `run_tags`.
 
     `params` (a config subtree) is logged flattened; the whole composed config goes in
@@ -155,8 +169,9 @@ def stage_run(cfg: DictConfig, stage: str, params: DictConfig | dict | None = No
 
     mlflow.set_tracking_uri(tracking_uri(cfg))
     all_tags = {**run_tags(cfg, stage), **(tags or {})}
-    with mlflow.start_run(experiment_id=_experiment_id(cfg),
-                          run_name=run_name or stage_run_name(cfg, stage), tags=all_tags) as run:
+    with mlflow.start_run(
+        experiment_id=_experiment_id(cfg), run_name=run_name or stage_run_name(cfg, stage), tags=all_tags
+    ) as run:
         try:
             if params is not None:
                 mlflow.log_params(flatten(params))
@@ -183,7 +198,7 @@ def runs_url(server_url: str, experiment_id: str | None) -> str:
 def experiment_id_in(uri: str, experiment: str) -> str | None:
     """The id of `experiment` in the store at `uri`; None when the store or experiment is
     missing (a SQLite file that does not exist is not created)."""
-    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///"):]).is_file():
+    if uri.startswith("sqlite:///") and not Path(uri[len("sqlite:///") :]).is_file():
         return None
     import mlflow
 
@@ -204,8 +219,10 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     experiment_id = experiment_id_in(args.tracking_uri, args.experiment)
     if experiment_id is None:
-        print(f"no experiment '{args.experiment}' in {args.tracking_uri} yet (run `make repro`); "
-              f"experiments: {runs_url(args.server_url, None)}")
+        print(
+            f"no experiment '{args.experiment}' in {args.tracking_uri} yet (run `make repro`); "
+            f"experiments: {runs_url(args.server_url, None)}"
+        )
     else:
         print(f"runs of '{args.experiment}': {runs_url(args.server_url, experiment_id)}")
 

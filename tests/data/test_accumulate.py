@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-
 from dataclasses import replace
 
 import numpy as np
@@ -11,13 +10,13 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from marstrav.bev_grid import BevGrid
+from marstrav.config_types import to_typed
 from marstrav.data.accumulate import AccumulateConfig, Odometer, Sweep, SweepHistory, voxel_merge
 from marstrav.data.build import BuildContext, BuildCounts, accumulated_points, scan_sweep
 from marstrav.data.colour import Camera
 from marstrav.data.shards import FrameMeta
 from marstrav.errors import InputError
 from marstrav.io.bags import CameraFrame, PointCloud, PoseSeries, Topics
-from marstrav.config_types import to_typed
 from marstrav.testing.config import typed_config
 
 S = 1_000_000_000
@@ -30,15 +29,15 @@ T_BASE_LIDAR[:3, 3] = [0.25, 0.0, 0.45]
 R_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 T_BASE_OPTICAL = np.eye(4)
 T_BASE_OPTICAL[:3, :3] = R_LINK_OPTICAL
-CAMERA = Camera(np.array([[100.0, 0.0, 2.0], [0.0, 100.0, 1.0], [0.0, 0.0, 1.0]]), np.zeros(5), "plumb_bob", 5, 3,
-                T_BASE_OPTICAL)
+CAMERA = Camera(
+    np.array([[100.0, 0.0, 2.0], [0.0, 100.0, 1.0], [0.0, 0.0, 1.0]]), np.zeros(5), "plumb_bob", 5, 3, T_BASE_OPTICAL
+)
 
 
 def _turning_poses() -> PoseSeries:
     """At t0 the base is at the world origin facing +x; 1 s later at (1, 0, 0) facing +y (yaw 90 deg)."""
     quat = Rotation.from_euler("z", [[0.0], [90.0]], degrees=True).as_quat()
-    return PoseSeries(np.array([T0, T0 + S]), np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), quat, "odom",
-                      "base_link")
+    return PoseSeries(np.array([T0, T0 + S]), np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), quat, "odom", "base_link")
 
 
 # One scan per frame: no history, no voxels (the dataset's config before accumulation).
@@ -46,10 +45,16 @@ SINGLE_SCAN = AccumulateConfig(window_m=0.0, scan_spacing_m=0.1, voxel_m=0.1, od
 
 
 def _context(**accumulate) -> BuildContext:
-    config = typed_config("dataset", out_dir="d", metrics_path="m", lidar_stride=1,
-                          accumulate=dataclasses.replace(SINGLE_SCAN, **accumulate))
-    return BuildContext(config=config, grid=GRID, topics=Topics(), sampling="nearest", fill_value=0.0, seed=0,
-                        image_hw=(3, 5))
+    config = typed_config(
+        "dataset",
+        out_dir="d",
+        metrics_path="m",
+        lidar_stride=1,
+        accumulate=dataclasses.replace(SINGLE_SCAN, **accumulate),
+    )
+    return BuildContext(
+        config=config, grid=GRID, topics=Topics(), sampling="nearest", fill_value=0.0, seed=0, image_hw=(3, 5)
+    )
 
 
 def _image(stamp_ns: int, value: int) -> CameraFrame:
@@ -60,8 +65,9 @@ def test_a_past_scan_lands_where_the_poses_put_it():
     poses, ctx = _turning_poses(), _context(window_m=5.0, voxel_m=0.1)
     # The past scan, stamped t0: a point cast at t0 and one at t0 + 0.5 s, when the base was at
     # (0.5, 0, 0) with yaw 45 deg (linear position, Slerp rotation).
-    past_cloud = PointCloud(T0, "lidar_link", np.array([[2.75, 0.0, -0.45], [0.75, 0.0, -0.45]], np.float32),
-                            None, np.array([0.0, 0.5]))
+    past_cloud = PointCloud(
+        T0, "lidar_link", np.array([[2.75, 0.0, -0.45], [0.75, 0.0, -0.45]], np.float32), None, np.array([0.0, 0.5])
+    )
     past = scan_sweep(past_cloud, poses, T_BASE_LIDAR, _image(T0, 51), CAMERA, ctx, odometer_m=0.0)
     # In the base at t0 (= world): the first point 3 m ahead; the second at its own base
     # (1, 0, 0), i.e. world (0.5 + cos 45, sin 45, 0).
@@ -103,8 +109,17 @@ def test_voxel_merge_keeps_the_scan_whole_and_the_newest_past_point_of_each_empt
     # both kept. Rows 2-6: past points newest first. Row 2 falls in (0, 0, 0) too: dropped.
     # Rows 3 and 4 share voxel (2, 0, 0): the newer, 3, stays. Row 5 is alone in (2, 0, 1).
     # Row 6 shares (-1, 0, 0) with nobody newer: stays.
-    xyz = np.array([[0.1, 0.1, 0.1], [0.4, 0.4, 0.4], [0.2, 0.3, 0.2],
-                    [1.1, 0.2, 0.0], [1.4, 0.4, 0.3], [1.1, 0.2, 0.6], [-0.1, 0.2, 0.0]])
+    xyz = np.array(
+        [
+            [0.1, 0.1, 0.1],
+            [0.4, 0.4, 0.4],
+            [0.2, 0.3, 0.2],
+            [1.1, 0.2, 0.0],
+            [1.4, 0.4, 0.3],
+            [1.1, 0.2, 0.6],
+            [-0.1, 0.2, 0.0],
+        ]
+    )
     np.testing.assert_array_equal(voxel_merge(xyz, 2, 0.5, (0.0, 0.0, 0.0)), [0, 1, 3, 5, 6])
     # Counted from x = 0.25 the voxels split differently: rows 3 (x 1.1) and 4 (x 1.4) fall in
     # voxels 1 and 2 and both stay; rows 2 and 6 (x 0.2, -0.1) now share row 0's voxel -1: gone.
@@ -132,8 +147,13 @@ def test_history_keeps_scans_by_spacing_and_window():
 
 def test_odometer_is_the_path_length_along_the_poses():
     # Base at (0,0), (3,0), (3,4) at t = 0, 1, 2 s: 3 m then 4 m.
-    poses = PoseSeries(T0 + np.array([0, S, 2 * S]), np.array([[0.0, 0, 0], [3.0, 0, 0], [3.0, 4.0, 0]]),
-                       np.tile([0.0, 0, 0, 1], (3, 1)), "odom", "base_link")
+    poses = PoseSeries(
+        T0 + np.array([0, S, 2 * S]),
+        np.array([[0.0, 0, 0], [3.0, 0, 0], [3.0, 4.0, 0]]),
+        np.tile([0.0, 0, 0, 1], (3, 1)),
+        "odom",
+        "base_link",
+    )
     odometer = Odometer(poses)
     assert [odometer.at(T0 + t) for t in (0, S // 2, S, 3 * S // 2, 2 * S)] == pytest.approx([0, 1.5, 3, 5, 7])
 
@@ -143,8 +163,13 @@ def test_odometer_on_the_smoothed_path_ignores_zigzag_jitter():
     # polyline is 200 * sqrt(0.05^2 + 0.04^2) = 12.81 m long, the drive 10 m.
     t = np.arange(201)
     y = 0.02 * np.where(t % 2 == 0, 1.0, -1.0)
-    poses = PoseSeries(T0 + t * (S // 10), np.column_stack([0.05 * t, y, np.zeros(201)]),
-                       np.tile([0.0, 0, 0, 1], (201, 1)), "odom", "base_link")
+    poses = PoseSeries(
+        T0 + t * (S // 10),
+        np.column_stack([0.05 * t, y, np.zeros(201)]),
+        np.tile([0.0, 0, 0, 1], (201, 1)),
+        "odom",
+        "base_link",
+    )
     assert Odometer(poses).at(T0 + 20 * S) == pytest.approx(200 * np.hypot(0.05, 0.04), rel=1e-6)
     assert Odometer(poses, bandwidth_s=2.0).at(T0 + 20 * S) == pytest.approx(10.0, rel=0.01)
 
@@ -156,7 +181,9 @@ def test_accumulate_config_refuses_typos_and_bad_values():
     with pytest.raises(InputError, match=r"^conf/: dataset\.accumulate\.scan_spacing_m: must be > 0, got 0\.0$"):
         typed_config("dataset", "dataset.accumulate.scan_spacing_m=0")
     config = typed_config("dataset", "dataset.accumulate.window_m=3", "dataset.accumulate.voxel_m=null")
-    assert config.accumulate == AccumulateConfig(window_m=3.0, scan_spacing_m=0.1, voxel_m=None, odometer_bandwidth_s=2.0)
+    assert config.accumulate == AccumulateConfig(
+        window_m=3.0, scan_spacing_m=0.1, voxel_m=None, odometer_bandwidth_s=2.0
+    )
 
 
 def test_observed_fraction_of_hand_made_frames():
@@ -179,5 +206,10 @@ def test_observed_fraction_of_hand_made_frames():
     val_points[:, :3] = [[0.5, 0.5, 0.0], [1.5, 0.5, 0.0]]
     counts.count_frame(replace(meta, frame_id="t/r/000001", split="val"), val_points, val_mask, grid)
     assert counts.summary()["observed_fraction"] == {
-        "total": round(4 / 8, 6), "train": round(2 / 6, 6), "val": 1.0, "test": 0.0,
-        "behind_x_lt_0m": round(1 / 3, 6), "ahead_0_to_2m": round(3 / 4, 6)}
+        "total": round(4 / 8, 6),
+        "train": round(2 / 6, 6),
+        "val": 1.0,
+        "test": 0.0,
+        "behind_x_lt_0m": round(1 / 3, 6),
+        "ahead_0_to_2m": round(3 / 4, 6),
+    }

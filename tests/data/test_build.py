@@ -24,6 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from marstrav.bev_grid import BevGrid
 from marstrav.config import REPO_ROOT, compose
+from marstrav.config_types import to_typed
 from marstrav.data.build import DatasetConfig, build_dataset, run_dataset_stage
 from marstrav.data.colour import Camera, TimeNearest, point_colours, stored_image
 from marstrav.data.frames import (
@@ -39,7 +40,6 @@ from marstrav.io.bags import BagWriter, CameraFrame, PoseSeries, Topics
 from marstrav.labels.bev import bev_label
 from marstrav.labels.bgk import TCMap, interpolate_tc_grid
 from marstrav.odometry import write_tum
-from marstrav.config_types import to_typed
 from marstrav.testing.config import typed_config
 
 S = 1_000_000_000
@@ -64,7 +64,7 @@ def _pitch_down(deg: float) -> np.ndarray:
 # A 5 x 3 px camera at the base origin looking along base x: fx = fy = 100 px, principal
 # point on pixel (row 1, col 2), the centre pixel. Every pixel has its own colour.
 HAND_K = np.array([[100.0, 0.0, 2.0], [0.0, 100.0, 1.0], [0.0, 0.0, 1.0]])
-HAND_RGB = (np.arange(15 * 3, dtype=np.uint8).reshape(3, 5, 3) * 5 + 10)
+HAND_RGB = np.arange(15 * 3, dtype=np.uint8).reshape(3, 5, 3) * 5 + 10
 HAND_CAMERA = Camera(HAND_K, np.zeros(5), "plumb_bob", 5, 3, _rigid([0.0, 0.0, 0.0], R_LINK_OPTICAL))
 
 
@@ -174,8 +174,9 @@ def test_deskew_applies_the_lidar_rotation():
 
 def test_inside_grid_box_is_half_open_on_every_axis():
     grid = BevGrid(x_min_m=-2.0, x_max_m=18.0, y_min_m=-10.0, y_max_m=10.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2)
-    points = np.array([[-2.0, 0, 0], [18.0, 0, 0], [0, -10.0, 0], [0, 10.0, 0], [0, 0, -3.0], [0, 0, 3.0],
-                       [17.99, 9.99, 2.99]])
+    points = np.array(
+        [[-2.0, 0, 0], [18.0, 0, 0], [0, -10.0, 0], [0, 10.0, 0], [0, 0, -3.0], [0, 0, 3.0], [17.99, 9.99, 2.99]]
+    )
     np.testing.assert_array_equal(inside_grid_box(points, grid), [1, 0, 1, 0, 1, 0, 1])
 
 
@@ -217,8 +218,10 @@ CAMERA_K = np.array([[160.0, 0.0, 159.5], [0.0, 160.0, 119.5], [0.0, 0.0, 1.0]])
 def paint_rgb(x_m, y_m) -> np.ndarray:
     """The ground's colour in [0, 1]: smooth (8 m and 6 m wavelengths), distinct in r and g."""
     x_m, y_m = np.asarray(x_m, float), np.asarray(y_m, float)
-    return np.stack([0.5 + 0.4 * np.sin(2 * np.pi * x_m / 8.0), 0.5 + 0.4 * np.sin(2 * np.pi * y_m / 6.0),
-                     np.full_like(x_m, 0.3)], axis=-1)
+    return np.stack(
+        [0.5 + 0.4 * np.sin(2 * np.pi * x_m / 8.0), 0.5 + 0.4 * np.sin(2 * np.pi * y_m / 6.0), np.full_like(x_m, 0.3)],
+        axis=-1,
+    )
 
 
 def base_pose(t_s: float, start_xy=(0.0, 0.0)) -> np.ndarray:
@@ -245,8 +248,9 @@ def lidar_scan(t0_s: float, rng, start_xy):
         t_s = t0_s + j / (LIDAR_HZ * SLICES)
         azimuth = rng.uniform(0, 2 * np.pi, RAYS_PER_SLICE)
         elevation = np.radians(rng.uniform(-52.0, 7.0, RAYS_PER_SLICE))
-        directions = np.column_stack([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                                      np.sin(elevation)])
+        directions = np.column_stack(
+            [np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth), np.sin(elevation)]
+        )
         T_world_lidar = base_pose(t_s, start_xy) @ T_BASE_LIDAR
         ranges, hit = _ground_hits(T_world_lidar, directions, MAX_RANGE_M)
         local = directions[hit] * ranges[hit, None]
@@ -258,9 +262,11 @@ def lidar_scan(t0_s: float, rng, start_xy):
 
 def camera_image(t_s: float, start_xy) -> np.ndarray:
     """The painted ground rendered through CAMERA_K from the camera pose at t (sky: black)."""
-    rows, cols = np.mgrid[0:IMAGE_HW[0], 0:IMAGE_HW[1]]
-    rays = np.stack([(cols - CAMERA_K[0, 2]) / CAMERA_K[0, 0], (rows - CAMERA_K[1, 2]) / CAMERA_K[1, 1],
-                     np.ones(rows.shape)], axis=-1).reshape(-1, 3)
+    rows, cols = np.mgrid[0 : IMAGE_HW[0], 0 : IMAGE_HW[1]]
+    rays = np.stack(
+        [(cols - CAMERA_K[0, 2]) / CAMERA_K[0, 0], (rows - CAMERA_K[1, 2]) / CAMERA_K[1, 1], np.ones(rows.shape)],
+        axis=-1,
+    ).reshape(-1, 3)
     T_world_optical = base_pose(t_s, start_xy) @ T_BASE_OPTICAL
     ranges, hit = _ground_hits(T_world_optical, rays, np.inf)
     ground = T_world_optical[:3, 3] + (rays * np.where(hit, ranges, 0)[:, None]) @ T_world_optical[:3, :3].T
@@ -277,9 +283,13 @@ def write_painted_bag(path: Path, duration_s: float, start_xy, seed: int, with_c
     rng = np.random.default_rng(seed)
     truth = {}
     with BagWriter(path) as bag:
-        bag.write_tf_static([_tf_entry("base_link", "lidar_link", T_BASE_LIDAR),
-                             _tf_entry("base_link", "camera_link", T_BASE_CAMERA_LINK),
-                             _tf_entry("camera_link", "camera_optical", _rigid([0, 0, 0], R_LINK_OPTICAL))])
+        bag.write_tf_static(
+            [
+                _tf_entry("base_link", "lidar_link", T_BASE_LIDAR),
+                _tf_entry("base_link", "camera_link", T_BASE_CAMERA_LINK),
+                _tf_entry("camera_link", "camera_optical", _rigid([0, 0, 0], R_LINK_OPTICAL)),
+            ]
+        )
         for k in range(int(round(duration_s * LIDAR_HZ))):
             t0_s = k / LIDAR_HZ
             stamp = EPOCH_NS + int(round(t0_s * S))
@@ -288,8 +298,9 @@ def write_painted_bag(path: Path, duration_s: float, start_xy, seed: int, with_c
             truth[stamp] = world
         for k in range(int(round(duration_s * CAMERA_HZ))):
             stamp = EPOCH_NS + int(round(k / CAMERA_HZ * S))
-            bag.write_camera_info(TOPICS.camera_info, stamp, "camera_optical", IMAGE_HW[1], IMAGE_HW[0], CAMERA_K,
-                                  np.zeros(5))
+            bag.write_camera_info(
+                TOPICS.camera_info, stamp, "camera_optical", IMAGE_HW[1], IMAGE_HW[0], CAMERA_K, np.zeros(5)
+            )
             if with_camera:
                 bag.write_image(TOPICS.camera, stamp, "camera_optical", camera_image(k / CAMERA_HZ, start_xy))
     return truth
@@ -316,15 +327,26 @@ def synthetic_tc_map(start_xy) -> TCMap:
 
 # (route, split, duration_s, start_xy, poses start_s): the val route's poses start late,
 # so its first scans are outside pose coverage.
-ROUTES = [("rocky-seg0000", "train", 2.0, (0.0, 0.0), 0.0), ("rocky-seg0001", "val", 1.5, (30.0, 5.0), 0.55),
-          ("rocky-test00-2.00mps", "test", 1.5, (-20.0, 40.0), 0.0)]
+ROUTES = [
+    ("rocky-seg0000", "train", 2.0, (0.0, 0.0), 0.0),
+    ("rocky-seg0001", "val", 1.5, (30.0, 5.0), 0.55),
+    ("rocky-test00-2.00mps", "test", 1.5, (-20.0, 40.0), 0.0),
+]
 FAILED_ROUTE = "rocky-seg0002"
 
 
 def _manifest_entry(route, split, bag, status="ok"):
-    return {"terrain": "rocky", "route_id": route, "base_route_id": route.rsplit("-", 1)[0] if split == "test"
-            else route, "split": split, "speed_mps": SPEED_MPS, "length_m": 3.0, "bag": bag, "status": status,
-            "reason": None if status == "ok" else "stuck"}
+    return {
+        "terrain": "rocky",
+        "route_id": route,
+        "base_route_id": route.rsplit("-", 1)[0] if split == "test" else route,
+        "split": split,
+        "speed_mps": SPEED_MPS,
+        "length_m": 3.0,
+        "bag": bag,
+        "status": status,
+        "reason": None if status == "ok" else "stuck",
+    }
 
 
 def write_world(root: Path) -> dict:
@@ -350,13 +372,24 @@ def _dataset_group() -> list[str]:
 
 def overrides(root: Path, *extra: str) -> list[str]:
     data = root / "data"
-    return ["experiment=smoke", "only=rocky", "odometry.source=ground_truth", *_dataset_group(),
-            f"paths.data={data}", f"paths.bags={data}/bags", f"paths.odometry={data}/odometry",
-            f"paths.labels={data}/labels", f"paths.dataset={data}/dataset", f"paths.reports={root}/reports",
-            f"paths.figures={root}/reports/figures", f"tracking.uri=sqlite:///{root}/mlflow.db",
-            f"tracking.artifact_root={root}/mlartifacts", "dataset.image_hw=[60,80]",
-            *([] if any(e.startswith("dataset.lidar_stride=") for e in extra) else ["dataset.lidar_stride=1"]),
-            *extra]
+    return [
+        "experiment=smoke",
+        "only=rocky",
+        "odometry.source=ground_truth",
+        *_dataset_group(),
+        f"paths.data={data}",
+        f"paths.bags={data}/bags",
+        f"paths.odometry={data}/odometry",
+        f"paths.labels={data}/labels",
+        f"paths.dataset={data}/dataset",
+        f"paths.reports={root}/reports",
+        f"paths.figures={root}/reports/figures",
+        f"tracking.uri=sqlite:///{root}/mlflow.db",
+        f"tracking.artifact_root={root}/mlartifacts",
+        "dataset.image_hw=[60,80]",
+        *([] if any(e.startswith("dataset.lidar_stride=") for e in extra) else ["dataset.lidar_stride=1"]),
+        *extra,
+    ]
 
 
 # Single-scan frames, as before accumulation: the tests below check one scan's numbers.
@@ -399,8 +432,9 @@ def test_every_ok_segment_gives_its_frames_with_the_manifests_split(world):
         expected = int(round(duration_s * LIDAR_HZ)) - int(np.ceil(first_s * LIDAR_HZ))
         assert len(by_route[route]) == expected
         assert [f.meta.stamp_ns for f in by_route[route]] == sorted(truth[route])[-expected:]
-        assert all(f.meta.terrain == "rocky" and f.meta.bag == route and f.meta.speed_mps == SPEED_MPS
-                   for f in by_route[route])
+        assert all(
+            f.meta.terrain == "rocky" and f.meta.bag == route and f.meta.speed_mps == SPEED_MPS for f in by_route[route]
+        )
     assert summary["frames"] == {"train": 20, "val": 9, "test": 15, "total": 44}
     assert summary["scans"]["skipped_pose_not_covered"] == 6 and summary["scans"]["skipped_no_camera_frame"] == 0
     assert summary["segments"] == {"ok": 3, "without_frames": 0}
@@ -464,8 +498,9 @@ def test_labels_are_the_bev_crop_of_the_map_at_the_frame_pose(world):
         t_s = (frame.meta.stamp_ns - EPOCH_NS) / S
         np.testing.assert_allclose(frame.pose[:3], base_pose(t_s, start_xy)[:3, 3], atol=1e-4)
         tc_map = TCMap.load_npz(Path(cfg.paths.labels) / "rocky" / frame.meta.route_id / "tc_map.npz")
-        label, mask = bev_label(tc_map, pose_xy_yaw(frame.pose), grid, cfg.labels.crop.sampling,
-                                cfg.labels.crop.fill_value)
+        label, mask = bev_label(
+            tc_map, pose_xy_yaw(frame.pose), grid, cfg.labels.crop.sampling, cfg.labels.crop.fill_value
+        )
         np.testing.assert_array_equal(frame.label, label)
         np.testing.assert_array_equal(frame.mask, mask)
         assert np.all((frame.label[frame.mask] >= 0) & (frame.label[frame.mask] <= 1))
@@ -474,16 +509,26 @@ def test_labels_are_the_bev_crop_of_the_map_at_the_frame_pose(world):
 
 
 def _tree_bytes(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def test_same_inputs_give_byte_identical_shards(world, tmp_path):
     root, cfg, _, _ = world
     # window_m = 0 is the single-scan dataset whatever the other accumulate keys say.
-    again = compose(overrides(root, SINGLE_SCAN, "dataset.accumulate.voxel_m=1.0",
-                              "dataset.accumulate.scan_spacing_m=0.01", f"dataset.out_dir={tmp_path}/again",
-                              f"dataset.metrics_path={tmp_path}/m.json"))
+    again = compose(
+        overrides(
+            root,
+            SINGLE_SCAN,
+            "dataset.accumulate.voxel_m=1.0",
+            "dataset.accumulate.scan_spacing_m=0.01",
+            f"dataset.out_dir={tmp_path}/again",
+            f"dataset.metrics_path={tmp_path}/m.json",
+        )
+    )
     summary = build_dataset(again)
     first, second = _tree_bytes(Path(cfg.dataset.out_dir)), _tree_bytes(tmp_path / "again")
     assert first == second and "index.json" in first and len(first) > 5
@@ -495,16 +540,30 @@ def test_same_inputs_give_byte_identical_shards(world, tmp_path):
 def test_one_and_two_jobs_give_the_same_shards_and_summary(world, tmp_path):
     root, cfg, _, summary = world
     assert int(cfg.collect.n_jobs) == 2  # the module's build read its segments in two processes
-    serial = compose(overrides(root, SINGLE_SCAN, "collect.n_jobs=1", f"dataset.out_dir={tmp_path}/serial",
-                               f"dataset.metrics_path={tmp_path}/m.json"))
+    serial = compose(
+        overrides(
+            root,
+            SINGLE_SCAN,
+            "collect.n_jobs=1",
+            f"dataset.out_dir={tmp_path}/serial",
+            f"dataset.metrics_path={tmp_path}/m.json",
+        )
+    )
     assert build_dataset(serial) == {k: v for k, v in summary.items() if k not in ("duration_s", "frames_per_s")}
     assert _tree_bytes(Path(cfg.dataset.out_dir)) == _tree_bytes(tmp_path / "serial")
 
 
 def test_stride_and_point_cap(world, tmp_path):
     root, _, _, _ = world
-    cfg = compose(overrides(root, "dataset.lidar_stride=3", "dataset.max_points_per_frame=200",
-                            f"dataset.out_dir={tmp_path}/d", f"dataset.metrics_path={tmp_path}/m.json"))
+    cfg = compose(
+        overrides(
+            root,
+            "dataset.lidar_stride=3",
+            "dataset.max_points_per_frame=200",
+            f"dataset.out_dir={tmp_path}/d",
+            f"dataset.metrics_path={tmp_path}/m.json",
+        )
+    )
     summary = build_dataset(cfg)
     # scans 0, 3, 6, ... of each bag: 7 of 20, 5 of 15 (minus 0 and 3: before the val poses), 5 of 15
     assert summary["frames"] == {"train": 7, "val": 3, "test": 5, "total": 15}
@@ -521,8 +580,14 @@ WINDOW_M, PAST_SCANS = 0.9, 4
 def accumulated(world):
     root = world[0]
     out = root / "accumulated"
-    cfg = compose(overrides(root, f"dataset.accumulate.window_m={WINDOW_M}", f"dataset.out_dir={out}/dataset",
-                            f"dataset.metrics_path={out}/dataset.json"))
+    cfg = compose(
+        overrides(
+            root,
+            f"dataset.accumulate.window_m={WINDOW_M}",
+            f"dataset.out_dir={out}/dataset",
+            f"dataset.metrics_path={out}/dataset.json",
+        )
+    )
     return cfg, build_dataset(cfg)
 
 
@@ -538,11 +603,10 @@ def test_accumulated_frames_hold_their_scan_and_past_points_on_true_ray_hits(wor
     for frame_id, frame in _by_id(cfg).items():
         own = single[frame_id].points
         # The frame's own scan stays as the single-scan dataset has it, first.
-        np.testing.assert_array_equal(frame.points[:len(own)], own)
+        np.testing.assert_array_equal(frame.points[: len(own)], own)
         scans = truth[frame.meta.route_id]
-        past = [stamp for stamp in scans
-                if 0 < frame.meta.stamp_ns - stamp <= PAST_SCANS * S / LIDAR_HZ + S // 100]
-        past_xyz = _world_points(frame)[len(own):]
+        past = [stamp for stamp in scans if 0 < frame.meta.stamp_ns - stamp <= PAST_SCANS * S / LIDAR_HZ + S // 100]
+        past_xyz = _world_points(frame)[len(own) :]
         n_past += len(past_xyz)
         if len(past_xyz):
             distance_m, _ = cKDTree(np.concatenate([scans[t] for t in past])).query(past_xyz)
@@ -556,10 +620,10 @@ def test_past_points_keep_the_paint_their_own_camera_frame_saw(world, accumulate
     single = _by_id(world[1])
     errors, valid = [], []
     for frame_id, frame in _by_id(accumulated[0]).items():
-        past = frame.points[len(single[frame_id].points):]
+        past = frame.points[len(single[frame_id].points) :]
         ok = past[:, 6] == 1.0
         assert np.all(past[~ok, 3:6] == 0.0)
-        world_xy = _world_points(frame)[len(single[frame_id].points):][ok, :2]
+        world_xy = _world_points(frame)[len(single[frame_id].points) :][ok, :2]
         errors.append(np.abs(past[ok, 3:5] - paint_rgb(world_xy[:, 0], world_xy[:, 1])[:, :2]))
         valid.append(ok)
     errors, valid = np.concatenate(errors), np.concatenate(valid)
@@ -576,8 +640,15 @@ def test_every_frame_merges_the_scans_of_its_window(accumulated):
 
 
 def test_strided_out_scans_still_serve_as_past_scans(world, tmp_path):
-    cfg = compose(overrides(world[0], f"dataset.accumulate.window_m={WINDOW_M}", "dataset.lidar_stride=2",
-                            f"dataset.out_dir={tmp_path}/d", f"dataset.metrics_path={tmp_path}/m.json"))
+    cfg = compose(
+        overrides(
+            world[0],
+            f"dataset.accumulate.window_m={WINDOW_M}",
+            "dataset.lidar_stride=2",
+            f"dataset.out_dir={tmp_path}/d",
+            f"dataset.metrics_path={tmp_path}/m.json",
+        )
+    )
     summary = build_dataset(cfg)
     # Frames at scans 0, 2, 4, ...: train 10 frames 0+2+8*4 = 34, val 5 (scans 6-14) 0+2+3*4 = 14,
     # test 8 0+2+6*4 = 26: 74 / 23. Without the strided-out scans it would be 2 past scans at most.
@@ -591,8 +662,10 @@ def test_observed_fraction_is_the_share_of_labelled_cells_with_a_point(world, ac
     cfg, summary = accumulated
     grid = to_typed(cfg.bev, BevGrid, "bev")
     behind = grid.centres_x_m() < 0
-    for frames_cfg, fractions in ((single_cfg, single_summary["observed_fraction"]),
-                                  (cfg, summary["observed_fraction"])):
+    for frames_cfg, fractions in (
+        (single_cfg, single_summary["observed_fraction"]),
+        (cfg, summary["observed_fraction"]),
+    ):
         seen, labelled, seen_behind, labelled_behind = 0, 0, 0, 0
         for frame in _frames(frames_cfg)[1]:
             hit = frame.mask & observed_cells(frame.points, grid)
@@ -607,13 +680,23 @@ def test_observed_fraction_is_the_share_of_labelled_cells_with_a_point(world, ac
 
 def test_accumulated_builds_are_byte_identical_and_record_their_window(world, accumulated, tmp_path):
     cfg, _ = accumulated
-    again = compose(overrides(world[0], f"dataset.accumulate.window_m={WINDOW_M}", f"dataset.out_dir={tmp_path}/a",
-                              f"dataset.metrics_path={tmp_path}/m.json"))
+    again = compose(
+        overrides(
+            world[0],
+            f"dataset.accumulate.window_m={WINDOW_M}",
+            f"dataset.out_dir={tmp_path}/a",
+            f"dataset.metrics_path={tmp_path}/m.json",
+        )
+    )
     build_dataset(again)
     assert _tree_bytes(Path(cfg.dataset.out_dir)) == _tree_bytes(tmp_path / "a")
     metadata = json.loads((tmp_path / "a/index.json").read_text())["metadata"]["dataset"]
-    assert metadata["accumulate"] == {"window_m": WINDOW_M, "scan_spacing_m": 0.1, "voxel_m": 0.1,
-                                      "odometer_bandwidth_s": 2.0}
+    assert metadata["accumulate"] == {
+        "window_m": WINDOW_M,
+        "scan_spacing_m": 0.1,
+        "voxel_m": 0.1,
+        "odometer_bandwidth_s": 2.0,
+    }
 
 
 # ---- bad inputs --------------------------------------------------------------------------------
@@ -643,8 +726,13 @@ def test_a_manifest_without_an_ok_segment_is_an_input_error(world, tmp_path):
     _assert_nothing_written(root)
 
 
-@pytest.mark.parametrize("missing, cause", [("odometry/rocky/ground_truth/rocky-seg0001.tum", "cannot read TUM"),
-                                            ("labels/rocky/rocky-seg0001/tc_map.npz", "missing TC map")])
+@pytest.mark.parametrize(
+    "missing, cause",
+    [
+        ("odometry/rocky/ground_truth/rocky-seg0001.tum", "cannot read TUM"),
+        ("labels/rocky/rocky-seg0001/tc_map.npz", "missing TC map"),
+    ],
+)
 def test_a_missing_pose_or_label_file_is_an_input_error(world, tmp_path, missing, cause):
     root = _broken_copy(world, tmp_path)
     (root / "data" / missing).unlink()
@@ -668,8 +756,13 @@ def test_a_bag_without_camera_frames_is_an_input_error(world, tmp_path):
 def test_the_stage_script_reports_bad_input_in_one_line(world, tmp_path):
     root = _broken_copy(world, tmp_path)
     (root / "data/labels/rocky/rocky-seg0000/tc_map.npz").unlink()
-    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines/dataset.py"), *overrides(root)],
-                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "pipelines/dataset.py"), *overrides(root)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2, result.stderr
     last = result.stderr.strip().splitlines()[-1]
     assert last.startswith("error: ") and "rocky-seg0000/tc_map.npz: missing TC map" in last

@@ -6,10 +6,17 @@ from omegaconf import OmegaConf
 
 from marstrav.bev_grid import BevGrid
 from marstrav.config import CONF_DIR
-from marstrav.evaluation.baselines import (ConstantPredictor, GeometricCostmap, TrainingFrame, geometric_features,
-                                           predict_batch)
+from marstrav.evaluation.baselines import (
+    ConstantPredictor,
+    GeometricCostmap,
+    TrainingFrame,
+    geometric_features,
+    predict_batch,
+)
 
-GRID = BevGrid(x_min_m=0.0, x_max_m=4.0, y_min_m=-2.0, y_max_m=2.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2)  # 20 x 20 cells
+GRID = BevGrid(
+    x_min_m=0.0, x_max_m=4.0, y_min_m=-2.0, y_max_m=2.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2
+)  # 20 x 20 cells
 
 
 def ground(rng, n_points=20000, slope_x=0.0, slope_y=0.0, noise_m=0.0, step_m=0.0, step_x_m=2.0):
@@ -58,8 +65,15 @@ def synthetic_frames(n_frames=6, seed=2):
     rng = np.random.default_rng(seed)
     frames = []
     for _ in range(n_frames):
-        points = ground(rng, n_points=8000, slope_x=rng.uniform(-0.3, 0.3), slope_y=rng.uniform(-0.3, 0.3),
-                        noise_m=rng.uniform(0.0, 0.03), step_m=rng.uniform(0.0, 0.2), step_x_m=rng.uniform(1, 3))
+        points = ground(
+            rng,
+            n_points=8000,
+            slope_x=rng.uniform(-0.3, 0.3),
+            slope_y=rng.uniform(-0.3, 0.3),
+            noise_m=rng.uniform(0.0, 0.03),
+            step_m=rng.uniform(0.0, 0.2),
+            step_x_m=rng.uniform(1, 3),
+        )
         features = geometric_features(points, GRID)
         mask = features.n_points > 0
         label = np.where(mask, 0.05 + features.stacked() @ np.array([0.4, 0.6, 2.0]), 0.0)

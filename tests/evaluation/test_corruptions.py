@@ -4,11 +4,18 @@ import numpy as np
 import pytest
 import torch
 
-from marstrav.evaluation.corruptions import (CORRUPTIONS, Corruption, add_noise, apply_corruption, occlude_image,
-                                             occlusion_mask, sparsify_points)
+from marstrav.config_types import to_typed
+from marstrav.evaluation.corruptions import (
+    CORRUPTIONS,
+    Corruption,
+    add_noise,
+    apply_corruption,
+    occlude_image,
+    occlusion_mask,
+    sparsify_points,
+)
 from marstrav.models.image_encoder import DinoV3ImageEncoder
 from marstrav.testing.config import typed_config
-from marstrav.config_types import to_typed
 
 torch.set_num_threads(2)
 
@@ -19,7 +26,7 @@ def clean_batch(batch=2, n_points=1000, height=60, width=80, seed=0):
     image = 0.2 + 0.6 * torch.rand(batch, 3, height, width, generator=generator)
     points = torch.rand(batch, n_points, 6, generator=generator) * 4.0
     valid = torch.ones(batch, n_points, dtype=torch.bool)
-    valid[1, int(0.6 * n_points):] = False
+    valid[1, int(0.6 * n_points) :] = False
     points[~valid] = 0.0
     return points, valid, image
 
@@ -101,8 +108,9 @@ def test_noise_has_the_configured_sigmas_and_touches_only_xyz():
 
 def test_noisy_pixels_are_clipped_to_the_unit_interval():
     bright = torch.full((1, 3, 50, 50), 0.99)
-    noisy, _ = add_noise(bright, torch.zeros(1, 1, 6), torch.ones(1, 1, dtype=torch.bool), 0.05, 0.0,
-                         np.random.default_rng(5))
+    noisy, _ = add_noise(
+        bright, torch.zeros(1, 1, 6), torch.ones(1, 1, dtype=torch.bool), 0.05, 0.0, np.random.default_rng(5)
+    )
     assert noisy.max() <= 1.0 and noisy.min() >= 0.0 and (noisy < 0.99).any()
 
 
@@ -120,24 +128,31 @@ def test_each_row_changes_its_inputs_and_leaves_the_clean_tensors_alone(name):
 
 
 def test_the_image_embedding_the_model_sees_differs_from_the_clean_one():
-    encoder = DinoV3ImageEncoder(hidden_size=32, num_hidden_layers=2, num_attention_heads=2, intermediate_size=64,
-                                 image_size_px=32).eval()
+    encoder = DinoV3ImageEncoder(
+        hidden_size=32, num_hidden_layers=2, num_attention_heads=2, intermediate_size=64, image_size_px=32
+    ).eval()
     points, valid, image = clean_batch()
     with torch.no_grad():
         clean = encoder(image)
         for name in CORRUPTIONS:
-            inputs = apply_corruption(name, points, valid, image, np.random.default_rng(7), typed_config("eval.corruptions"))
+            inputs = apply_corruption(
+                name, points, valid, image, np.random.default_rng(7), typed_config("eval.corruptions")
+            )
             embedding = encoder(inputs.image)
             assert torch.equal(embedding, clean) != inputs.image_changed, name
 
 
 def test_draws_go_frame_by_frame_so_batching_and_padding_do_not_matter():
     points, valid, image = clean_batch()
-    together = apply_corruption("noisy_inputs", points, valid, image, np.random.default_rng(8), typed_config("eval.corruptions"))
+    together = apply_corruption(
+        "noisy_inputs", points, valid, image, np.random.default_rng(8), typed_config("eval.corruptions")
+    )
     rng = np.random.default_rng(8)
     n_valid_1 = int(valid[1].sum())
     first = apply_corruption("noisy_inputs", points[:1], valid[:1], image[:1], rng, typed_config("eval.corruptions"))
-    second = apply_corruption("noisy_inputs", points[1:, :n_valid_1], valid[1:, :n_valid_1], image[1:], rng, typed_config("eval.corruptions"))
+    second = apply_corruption(
+        "noisy_inputs", points[1:, :n_valid_1], valid[1:, :n_valid_1], image[1:], rng, typed_config("eval.corruptions")
+    )
     assert torch.equal(together.image, torch.cat([first.image, second.image]))
     assert torch.equal(together.points[0], first.points[0])
     assert torch.equal(together.points[1, :n_valid_1], second.points[0])
@@ -148,4 +163,6 @@ def test_unknown_corruption_and_missing_image_are_refused():
     with pytest.raises(ValueError, match="unknown corruption"):
         apply_corruption("blur", points, valid, image, np.random.default_rng(0), typed_config("eval.corruptions"))
     with pytest.raises(ValueError, match="needs the image"):
-        apply_corruption("occluded_image", points, valid, None, np.random.default_rng(0), typed_config("eval.corruptions"))
+        apply_corruption(
+            "occluded_image", points, valid, None, np.random.default_rng(0), typed_config("eval.corruptions")
+        )

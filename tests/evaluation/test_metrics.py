@@ -9,12 +9,21 @@ from omegaconf import OmegaConf
 
 from marstrav.bev_grid import BevGrid
 from marstrav.config import CONF_DIR, compose
-from marstrav.evaluation.metrics import (BootstrapConfig, ErrorAccumulator, ErrorSums, accumulated_route_tc,
-                                         bootstrap_interval, error_sums, observed_masks, paired_bootstrap_delta,
-                                         pooled_error, resample_counts)
-from marstrav.evaluation.stage import RowAccumulators
 from marstrav.config_types import to_typed
+from marstrav.evaluation.metrics import (
+    BootstrapConfig,
+    ErrorAccumulator,
+    ErrorSums,
+    accumulated_route_tc,
+    bootstrap_interval,
+    error_sums,
+    observed_masks,
+    paired_bootstrap_delta,
+    pooled_error,
+    resample_counts,
+)
 from marstrav.evaluation.results import RowResult
+from marstrav.evaluation.stage import RowAccumulators
 from marstrav.testing.config import typed_config
 
 
@@ -75,8 +84,10 @@ def test_observed_cell_metrics_by_hand():
     # Row "worse": frame 1's labelled but unobserved cell (0, 0) errs by 0.3 instead of 0.
     worse = predicted.copy()
     worse[1, 0, 0] = 0.8
-    metas = [SimpleNamespace(base_route_id="a", speed_mps=0.5, terrain="plains"),
-             SimpleNamespace(base_route_id="b", speed_mps=1.0, terrain="plains")]
+    metas = [
+        SimpleNamespace(base_route_id="a", speed_mps=0.5, terrain="plains"),
+        SimpleNamespace(base_route_id="b", speed_mps=1.0, terrain="plains"),
+    ]
     accumulators = RowAccumulators(("full", "worse"))
     for row, values in (("full", predicted), ("worse", worse)):
         accumulators.add(row, values, label, mask, observed, metas, "base_route_id")
@@ -155,8 +166,9 @@ def test_paired_bootstrap_of_identical_rows_is_exactly_zero():
 
 def test_pairing_removes_the_route_to_route_spread():
     reference = routes(12)
-    worse = ErrorSums(reference.keys, reference.sum_abs + 0.01 * reference.n_cells, reference.sum_sq,
-                      reference.n_cells)  # every cell 0.01 worse in |e|
+    worse = ErrorSums(
+        reference.keys, reference.sum_abs + 0.01 * reference.n_cells, reference.sum_sq, reference.n_cells
+    )  # every cell 0.01 worse in |e|
     config = typed_config("eval.bootstrap", n_boot=500)
     delta = paired_bootstrap_delta(worse, reference, config)
     assert delta.mae.value == pytest.approx(0.01)
@@ -177,8 +189,9 @@ def test_resample_counts_draw_n_units_per_resample():
 
 
 def test_eval_config_composes_into_the_bootstrap_config():
-    listed = any("eval" in (e if isinstance(e, str) else str(list(e)))
-                 for e in OmegaConf.load(CONF_DIR / "config.yaml").defaults)
+    listed = any(
+        "eval" in (e if isinstance(e, str) else str(list(e))) for e in OmegaConf.load(CONF_DIR / "config.yaml").defaults
+    )
     cfg = compose([] if listed else ["+eval=default"])
     config = to_typed(cfg.eval.bootstrap, BootstrapConfig, "eval.bootstrap")
     assert (config.n_boot, config.alpha, config.seed) == (1000, 0.05, cfg.seed)

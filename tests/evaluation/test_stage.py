@@ -11,26 +11,30 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from marstrav.layout import Layout
-from marstrav.models.variants import variant_config
 from marstrav.config import REPO_ROOT, compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset
-from marstrav.evaluation.corruptions import apply_corruption
 from marstrav.errors import InputError
-from marstrav.evaluation.stage import (TEST_TIME_ROWS, TRAINED_ROWS, predict_rows,
-                                       run_evaluate_stage)
+from marstrav.evaluation.corruptions import apply_corruption
+from marstrav.evaluation.stage import TEST_TIME_ROWS, TRAINED_ROWS, predict_rows, run_evaluate_stage
 from marstrav.io.files import write_json
 from marstrav.labels.bev import observed_cells
+from marstrav.layout import Layout
+from marstrav.models.variants import variant_config
 from marstrav.testing.config import typed_config
 from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
 torch.set_num_threads(2)
 
 TINY = {"pillar_channels": 8, "fpn_channels": 16, "film_hidden_channels": 16, "head_channels": 16}
-TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_encoder.num_hidden_layers=2",
-                "image_encoder.num_attention_heads=2", "image_encoder.intermediate_size=64",
-                "image_encoder.image_size_px=32"]
+TINY_ENCODER = [
+    "image_encoder=random",
+    "image_encoder.hidden_size=32",
+    "image_encoder.num_hidden_layers=2",
+    "image_encoder.num_attention_heads=2",
+    "image_encoder.intermediate_size=64",
+    "image_encoder.image_size_px=32",
+]
 
 
 def tiny_config(root=None):
@@ -38,8 +42,12 @@ def tiny_config(root=None):
     overrides += [f"model.{k}={v}" for k, v in TINY.items()]
     overrides += TINY_ENCODER
     if root is not None:
-        overrides += [f"paths.data={root}/data", f"paths.reports={root}/reports", f"paths.cache={root}/cache",
-                      "eval.bootstrap.n_boot=200"]
+        overrides += [
+            f"paths.data={root}/data",
+            f"paths.reports={root}/reports",
+            f"paths.cache={root}/cache",
+            "eval.bootstrap.n_boot=200",
+        ]
     return compose(overrides)
 
 
@@ -60,22 +68,30 @@ def one_forward_per_row(batch, networks, corruption, rng):
     """The straightforward computation: every row runs its network's whole forward."""
     full = networks["full"]
     clean = full.encode_image(batch.image) if batch.image_embedding is None else batch.image_embedding
-    out = {"full": full(batch.points, batch.point_valid, image_embedding=clean),
-           "no_color": networks["no_color"](batch.points, batch.point_valid, image_embedding=clean),
-           "no_image_encoder": networks["no_image_encoder"](batch.points, batch.point_valid)}
+    out = {
+        "full": full(batch.points, batch.point_valid, image_embedding=clean),
+        "no_color": networks["no_color"](batch.points, batch.point_valid, image_embedding=clean),
+        "no_image_encoder": networks["no_image_encoder"](batch.points, batch.point_valid),
+    }
     for name in TEST_TIME_ROWS:
         inputs = apply_corruption(name, batch.points, batch.point_valid, batch.image, rng, corruption)
         image = inputs.image if inputs.image_changed else None
-        out[name] = full(inputs.points, inputs.point_valid, image=image,
-                         image_embedding=None if inputs.image_changed else clean)
+        out[name] = full(
+            inputs.points, inputs.point_valid, image=image, image_embedding=None if inputs.image_changed else clean
+        )
     return {k: v.numpy() for k, v in out.items()}
 
 
 @pytest.fixture(scope="module")
 def tiny_test_split(tmp_path_factory):
     # 30 frames: the last 6 are the test split, on two routes (route_id = frame // 4).
-    folder = make_synthetic_dataset(tmp_path_factory.mktemp("eval") / "dataset", n_frames=30, image_hw=(32, 32),
-                                    points_per_frame=600, frames_per_shard=4)
+    folder = make_synthetic_dataset(
+        tmp_path_factory.mktemp("eval") / "dataset",
+        n_frames=30,
+        image_hw=(32, 32),
+        points_per_frame=600,
+        frames_per_shard=4,
+    )
     return ShardedDataset(folder, "test")
 
 
@@ -110,10 +126,11 @@ def evaluate_script():
 
 # What the train stage leaves in data/models/<variant>/checkpoints/run.json: training/stage.py
 # writes the recipe fingerprint and the MLflow run id, pipelines/train.py adds the duration.
-RUN_STATES = {"full": {"fingerprint": "f" * 64, "mlflow_run_id": "run-of-full", "duration_s": 12.5},
-              "no_color": {"fingerprint": "c" * 64, "mlflow_run_id": "run-of-no-color", "duration_s": 20.25},
-              "no_image_encoder": {"fingerprint": "e" * 64, "mlflow_run_id": "run-of-no-image-encoder",
-                                   "duration_s": 7.0}}
+RUN_STATES = {
+    "full": {"fingerprint": "f" * 64, "mlflow_run_id": "run-of-full", "duration_s": 12.5},
+    "no_color": {"fingerprint": "c" * 64, "mlflow_run_id": "run-of-no-color", "duration_s": 20.25},
+    "no_image_encoder": {"fingerprint": "e" * 64, "mlflow_run_id": "run-of-no-image-encoder", "duration_s": 7.0},
+}
 
 
 @pytest.fixture(scope="module")
@@ -128,8 +145,7 @@ def evaluated_twice(tmp_path_factory, tiny_test_split):
     for variant, network in tiny_networks(cfg).items():
         folder = root / "data" / "models" / variant / "checkpoints"
         folder.mkdir(parents=True)
-        torch.save({"state_dict": {f"network.{k}": v for k, v in network.state_dict().items()}},
-                   folder / "best.ckpt")
+        torch.save({"state_dict": {f"network.{k}": v for k, v in network.state_dict().items()}}, folder / "best.ckpt")
         write_json(folder / "run.json", RUN_STATES[variant])
     metrics = root / "reports" / "metrics"
     metrics.mkdir(parents=True)
@@ -139,11 +155,13 @@ def evaluated_twice(tmp_path_factory, tiny_test_split):
     runs = []
     for main in (run_evaluate_stage, evaluate_script().main):
         results = main(cfg)
-        runs.append((results, (metrics / "ablation.json").read_bytes(),
-                     json.loads((metrics / "evaluate.json").read_text())))
+        runs.append(
+            (results, (metrics / "ablation.json").read_bytes(), json.loads((metrics / "evaluate.json").read_text()))
+        )
     client = mlflow.tracking.MlflowClient(cfg.tracking.uri)
-    evaluate_runs = client.search_runs([client.get_experiment_by_name(cfg.tracking.experiment).experiment_id],
-                                       "tags.`marstrav.stage` = 'evaluate'")
+    evaluate_runs = client.search_runs(
+        [client.get_experiment_by_name(cfg.tracking.experiment).experiment_id], "tags.`marstrav.stage` = 'evaluate'"
+    )
     assert len(evaluate_runs) == 1
     return root, runs, evaluate_runs[0]
 
@@ -165,7 +183,11 @@ def test_the_report_gathers_stage_durations_from_metrics_and_run_json(evaluated_
     durations = stage_durations(Layout.from_cfg(tiny_config(root).paths), TRAINED_ROWS)
     # dataset.json's 30.0, run.json's 12.5, 20.25 and 7.0, and evaluate.json's own
     assert {k: v for k, v in durations.items() if k != "evaluate"} == {
-        "dataset": 30.0, "train_full": 12.5, "train_no_color": 20.25, "train_no_image_encoder": 7.0}
+        "dataset": 30.0,
+        "train_full": 12.5,
+        "train_no_color": 20.25,
+        "train_no_image_encoder": 7.0,
+    }
     stored = json.loads((root / "reports" / "metrics" / "evaluate.json").read_text())  # the second run's
     assert durations["evaluate"] == stored["duration_s"] > 0
 
@@ -173,8 +195,10 @@ def test_the_report_gathers_stage_durations_from_metrics_and_run_json(evaluated_
 def test_evaluate_run_is_tagged_with_the_training_runs(evaluated_twice):
     *_, run = evaluated_twice
     assert {k: v for k, v in run.data.tags.items() if k.startswith("model_run.")} == {
-        "model_run.full": "run-of-full", "model_run.no_color": "run-of-no-color",
-        "model_run.no_image_encoder": "run-of-no-image-encoder"}
+        "model_run.full": "run-of-full",
+        "model_run.no_color": "run-of-no-color",
+        "model_run.no_image_encoder": "run-of-no-image-encoder",
+    }
     assert run.info.status == "FINISHED" and "full.mae" in run.data.metrics
 
 
@@ -189,9 +213,14 @@ def test_a_variant_without_run_json_gets_no_tag_and_no_duration(tmp_path):
     assert stage_durations(Layout.from_cfg(cfg.paths), TRAINED_ROWS) == {}
 
 
-@pytest.mark.parametrize("content, cause", [("{not json", "not valid JSON"),
-                                            ('["r1"]', "expected a JSON object, got list"),
-                                            ('{"mlflow_run_id": "r1", "duration_s": "12 s"}', "duration_s is '12 s'")])
+@pytest.mark.parametrize(
+    "content, cause",
+    [
+        ("{not json", "not valid JSON"),
+        ('["r1"]', "expected a JSON object, got list"),
+        ('{"mlflow_run_id": "r1", "duration_s": "12 s"}', "duration_s is '12 s'"),
+    ],
+)
 def test_a_malformed_run_json_is_one_line_naming_the_file(tmp_path, tiny_test_split, content, cause):
     cfg = tiny_config(tmp_path)
     cfg.datamodule.dataset_dir = str(tiny_test_split.folder)

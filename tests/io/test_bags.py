@@ -45,10 +45,7 @@ def _cloud(rng, n=500):
 def _raw_messages(bag):
     """[(topic, msgtype, log_ns, msg)] through rosbags, for checks below the numpy API."""
     with AnyReader([Path(bag)], default_typestore=TYPESTORE) as reader:
-        return [
-            (c.topic, c.msgtype, t, reader.deserialize(raw, c.msgtype))
-            for c, t, raw in reader.messages()
-        ]
+        return [(c.topic, c.msgtype, t, reader.deserialize(raw, c.msgtype)) for c, t, raw in reader.messages()]
 
 
 def _write_hand_built(path, topic, msgtype, msgs):
@@ -72,9 +69,7 @@ def _pointcloud2(stamp_ns, frame_id, points, fields, height=1, row_pad=0):
     width = len(points) // height
     rows = points.view(np.uint8).reshape(height, width * points.itemsize)
     rows = np.hstack([rows, np.full((height, row_pad), 0xAB, np.uint8)])
-    pf = [
-        T["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=1) for n, o, d in fields
-    ]
+    pf = [T["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=1) for n, o, d in fields]
     return T["sensor_msgs/msg/PointCloud2"](
         header=_header(stamp_ns, frame_id),
         height=height,
@@ -107,9 +102,7 @@ def test_pointcloud_round_trip_exact(tmp_path):
     bag = tmp_path / "bag"
     with BagWriter(bag) as w:
         for i, (xyz, intensity, dt) in enumerate(scans):
-            w.write_pointcloud(
-                "/livox/lidar", 5 * S + i * 100_000_000, "lidar_link", xyz, intensity, dt
-            )
+            w.write_pointcloud("/livox/lidar", 5 * S + i * 100_000_000, "lidar_link", xyz, intensity, dt)
     clouds = list(iter_pointclouds(bag))
     assert [c.stamp_ns for c in clouds] == [5 * S, 5 * S + 100_000_000, 5 * S + 200_000_000]
     for cloud, (xyz, intensity, dt) in zip(clouds, scans):
@@ -158,9 +151,7 @@ def test_image_round_trip_raw_and_png_exact_jpeg_close(tmp_path):
             assert np.array_equal(frames[0].rgb, noisy) and np.array_equal(frames[1].rgb, smooth)
         else:  # lossy, but the colours must not be swapped or shifted
             assert np.abs(frames[1].rgb.astype(int) - smooth).mean() < 3
-        assert msgtype == (
-            "sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image"
-        )
+        assert msgtype == ("sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image")
     fmt_field = _raw_messages(tmp_path / "bag_True_jpeg")[0][3].format
     assert fmt_field == "rgb8; jpeg compressed bgr8"
 
@@ -234,9 +225,7 @@ def test_imu_round_trip_and_batch_is_byte_identical_to_single_writes(tmp_path):
         assert np.array_equal(imu.stamp_ns, stamps)
         assert np.array_equal(imu.accel, accel) and np.array_equal(imu.gyro, gyro)
     msg = _raw_messages(batch)[7][3]
-    assert np.array_equal(
-        [msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w], quat[7]
-    )
+    assert np.array_equal([msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w], quat[7])
     assert np.array_equal(msg.linear_acceleration_covariance, np.diag([1e-3, 2e-3, 3e-3]).ravel())
     no_orientation = _raw_messages(tmp_path / "batch_True/bag")[0][3]
     assert no_orientation.orientation_covariance[0] == -1.0  # "no orientation" per sensor_msgs/Imu
@@ -313,7 +302,6 @@ def test_tf_static_chain_composes_to_the_hand_worked_matrix(tmp_path):
         read_extrinsic(tmp_path / "bag", "base_link", "camera_link")
 
 
-
 def test_tf_is_one_stamped_transform_a_message_with_tf2_ros_qos(tmp_path):
     with BagWriter(tmp_path / "bag") as w:
         for i in range(3):
@@ -321,7 +309,11 @@ def test_tf_is_one_stamped_transform_a_message_with_tf2_ros_qos(tmp_path):
         w.write_tf(S, "odom", "base_link", (9.0, 0, 0), (0, 0, 0, 1), topic="/rover/tf")
     messages = _raw_messages(tmp_path / "bag")
     assert [(topic, log_ns) for topic, _, log_ns, _ in messages] == [
-        ("/tf", 0), ("/tf", S // 50), ("/tf", 2 * S // 50), ("/rover/tf", S)]
+        ("/tf", 0),
+        ("/tf", S // 50),
+        ("/tf", 2 * S // 50),
+        ("/rover/tf", S),
+    ]
     (tf,) = messages[1][3].transforms
     assert (tf.header.frame_id, tf.child_frame_id) == ("map", "base_link")
     assert tf.header.stamp.nanosec == S // 50
@@ -331,6 +323,7 @@ def test_tf_is_one_stamped_transform_a_message_with_tf2_ros_qos(tmp_path):
         qos = {c.topic: c.ext.offered_qos_profiles[0] for c in reader.connections}
     # tf2_ros' TransformBroadcaster: keep last 100, reliable, volatile
     assert qos["/tf"].depth == 100 and qos["/tf"].durability.name == "VOLATILE"
+
 
 def test_out_of_order_calls_are_written_in_log_time_order(tmp_path):
     with BagWriter(tmp_path / "bag") as w:
@@ -440,9 +433,7 @@ def test_ouster_layout_t_uint32_ns_organised_padded_with_nan(tmp_path):
     points["intensity"] = np.arange(12, dtype=np.float32)
     points["t"] = np.tile(np.arange(6, dtype=np.uint32) * 16_667_000, 2)  # ns after the stamp
     points["x"][3] = np.nan  # no return
-    msg = _pointcloud2(
-        1_700_000_000 * S + 123, "os_sensor", points, OUSTER_FIELDS, height=2, row_pad=8
-    )
+    msg = _pointcloud2(1_700_000_000 * S + 123, "os_sensor", points, OUSTER_FIELDS, height=2, row_pad=8)
     _write_hand_built(tmp_path / "bag", "/ouster/points", "sensor_msgs/msg/PointCloud2", [msg])
     (cloud,) = iter_pointclouds(tmp_path / "bag", "/ouster/points")
     keep = np.arange(12) != 3

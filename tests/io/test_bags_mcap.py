@@ -92,10 +92,7 @@ def test_types_qos_and_counts(recording):
         "/tf_static": "tf2_msgs/msg/TFMessage",
     }
     assert all(ch.message_encoding == "cdr" for ch in channels.values())
-    counts = {
-        summary.channels[cid].topic: n
-        for cid, n in summary.statistics.channel_message_counts.items()
-    }
+    counts = {summary.channels[cid].topic: n for cid, n in summary.statistics.channel_message_counts.items()}
     assert counts == {IMU: 100, LIDAR: 5, CAMERA: 3, ODOM: 25, "/tf_static": 1}
     (tf_qos,) = yaml.safe_load(channels["/tf_static"].metadata["offered_qos_profiles"])
     assert (tf_qos["durability"], tf_qos["reliability"], tf_qos["history"], tf_qos["depth"]) == (
@@ -123,9 +120,7 @@ def test_file_order_is_log_time_order_and_stamps_match(recording):
 
 def test_decoded_fields_match_what_was_written(recording):
     lidar = _decoded(recording["mcap"], [LIDAR])
-    point_dtype = np.dtype(
-        [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("time", "<f4")]
-    )
+    point_dtype = np.dtype([("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4"), ("time", "<f4")])
     for (_, _, _, dec), (xyz, intensity, dt) in zip(lidar, recording["scans"]):
         assert [(f.name, f.offset, f.datatype) for f in dec.fields] == [
             ("x", 0, 7),
@@ -140,16 +135,9 @@ def test_decoded_fields_match_what_was_written(recording):
         assert np.array_equal(points["intensity"], intensity)
     (_, _, _, image), *_ = _decoded(recording["mcap"], [CAMERA])
     assert (image.encoding, image.height, image.width, image.step) == ("rgb8", 24, 32, 96)
-    assert np.array_equal(
-        np.frombuffer(bytes(image.data), np.uint8).reshape(24, 32, 3), recording["images"][0]
-    )
+    assert np.array_equal(np.frombuffer(bytes(image.data), np.uint8).reshape(24, 32, 3), recording["images"][0])
     imu = _decoded(recording["mcap"], [IMU])
-    got = np.array(
-        [
-            [d.linear_acceleration.x, d.linear_acceleration.y, d.linear_acceleration.z]
-            for *_, d in imu
-        ]
-    )
+    got = np.array([[d.linear_acceleration.x, d.linear_acceleration.y, d.linear_acceleration.z] for *_, d in imu])
     assert np.array_equal(got, recording["accel"]) and imu[0][3].header.frame_id == "imu_link"
     ((*_, tf),) = _decoded(recording["mcap"], ["/tf_static"])
     t = tf.transforms[0]

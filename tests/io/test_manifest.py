@@ -5,18 +5,48 @@ import json
 import pytest
 
 from marstrav.errors import InputError
-from marstrav.io.manifest import (SPLITS, Manifest, Segment, manifest_from_dict, ok_segments, read_manifest,
-                                  write_manifest)
+from marstrav.io.manifest import (
+    SPLITS,
+    Manifest,
+    Segment,
+    manifest_from_dict,
+    ok_segments,
+    read_manifest,
+    write_manifest,
+)
 
 # As the simulate stage writes it (one ok segment, one failed), keys as in data/bags/rocky/manifest.json.
-OK = {"terrain": "rocky", "route_id": "rocky-seg0001", "base_route_id": "rocky-seg0001", "split": "train",
-      "speed_mps": 0.6, "length_m": 4.749938840237731, "status": "ok", "bag": "rocky-seg0001", "reason": None,
-      "unit_coverage": {"bedrock": 0.37105263157894736, "regolith": 0.6289473684210526}, "sim_time_s": 8.26,
-      "distance_m": 4.451, "counts": {"camera": 42, "imu": 1653, "lidar": 82, "odometry": 414}}
-FAILED = {**OK, "route_id": "rocky-seg0002-v0.9", "base_route_id": "rocky-seg0002", "split": "test",
-          "speed_mps": 0.9, "status": "failed", "bag": None, "reason": "tilt 41.2 deg > 35 deg"}
-PAYLOAD = {"terrain": "rocky", "unit_coverage": {"train": {"sand": 0.1}}, "unit_share_drivable": {"test": {}},
-           "segments": [OK, FAILED]}
+OK = {
+    "terrain": "rocky",
+    "route_id": "rocky-seg0001",
+    "base_route_id": "rocky-seg0001",
+    "split": "train",
+    "speed_mps": 0.6,
+    "length_m": 4.749938840237731,
+    "status": "ok",
+    "bag": "rocky-seg0001",
+    "reason": None,
+    "unit_coverage": {"bedrock": 0.37105263157894736, "regolith": 0.6289473684210526},
+    "sim_time_s": 8.26,
+    "distance_m": 4.451,
+    "counts": {"camera": 42, "imu": 1653, "lidar": 82, "odometry": 414},
+}
+FAILED = {
+    **OK,
+    "route_id": "rocky-seg0002-v0.9",
+    "base_route_id": "rocky-seg0002",
+    "split": "test",
+    "speed_mps": 0.9,
+    "status": "failed",
+    "bag": None,
+    "reason": "tilt 41.2 deg > 35 deg",
+}
+PAYLOAD = {
+    "terrain": "rocky",
+    "unit_coverage": {"train": {"sand": 0.1}},
+    "unit_share_drivable": {"test": {}},
+    "segments": [OK, FAILED],
+}
 
 
 def _write(path, payload):
@@ -30,9 +60,18 @@ def test_segments_are_typed_and_in_file_order(tmp_path):
     assert [s.route_id for s in manifest.segments] == ["rocky-seg0001", "rocky-seg0002-v0.9"]
     first, second = manifest.segments
     assert (first.split, first.speed_mps, first.length_m, first.bag, first.ok) == (
-        "train", 0.6, 4.749938840237731, "rocky-seg0001", True)
+        "train",
+        0.6,
+        4.749938840237731,
+        "rocky-seg0001",
+        True,
+    )
     assert (second.base_route_id, second.bag, second.ok, second.reason) == (
-        "rocky-seg0002", None, False, "tilt 41.2 deg > 35 deg")
+        "rocky-seg0002",
+        None,
+        False,
+        "tilt 41.2 deg > 35 deg",
+    )
     assert manifest.ok_segments() == [first]
     assert ok_segments(manifest.path) == [first]
     assert SPLITS == ("train", "val", "test")
@@ -54,19 +93,29 @@ def test_a_users_minimal_manifest_reads_with_defaults(tmp_path):
     assert segment == Segment("mine", "r1", "r1", "val", 1, 3.5, "ok", "r1")
 
 
-@pytest.mark.parametrize("payload, cause", [
-    ("{not json", r"not a readable JSON manifest \(Expecting property name"),
-    ({"terrain": "rocky"}, r"not a manifest: expected an object with a 'segments' list"),
-    ({"segments": ["r1"]}, r"segment 0: expected an object, got str"),
-    ({"segments": [{k: v for k, v in OK.items() if k not in ("split", "bag")}]},
-     r"segment rocky-seg0001: missing split, bag"),
-    ({"segments": [{**OK, "split": "training"}]},
-     r"segment rocky-seg0001: split 'training' is not one of \('train', 'val', 'test'\)"),
-    ({"segments": [{**OK, "status": "done"}]}, r"segment rocky-seg0001: status 'done' is not one of \('ok', 'failed'\)"),
-    ({"segments": [{**OK, "bag": None}]}, r"segment rocky-seg0001 is ok but names no bag"),
-    ({"segments": [{**OK, "speed_mps": "fast"}]}, r"segment rocky-seg0001: speed_mps must be a number, got 'fast'"),
-    ({"segments": [{**OK, "spped_mps": 0.6}]}, r"segment rocky-seg0001: unknown keys \['spped_mps'\]"),
-])
+@pytest.mark.parametrize(
+    "payload, cause",
+    [
+        ("{not json", r"not a readable JSON manifest \(Expecting property name"),
+        ({"terrain": "rocky"}, r"not a manifest: expected an object with a 'segments' list"),
+        ({"segments": ["r1"]}, r"segment 0: expected an object, got str"),
+        (
+            {"segments": [{k: v for k, v in OK.items() if k not in ("split", "bag")}]},
+            r"segment rocky-seg0001: missing split, bag",
+        ),
+        (
+            {"segments": [{**OK, "split": "training"}]},
+            r"segment rocky-seg0001: split 'training' is not one of \('train', 'val', 'test'\)",
+        ),
+        (
+            {"segments": [{**OK, "status": "done"}]},
+            r"segment rocky-seg0001: status 'done' is not one of \('ok', 'failed'\)",
+        ),
+        ({"segments": [{**OK, "bag": None}]}, r"segment rocky-seg0001 is ok but names no bag"),
+        ({"segments": [{**OK, "speed_mps": "fast"}]}, r"segment rocky-seg0001: speed_mps must be a number, got 'fast'"),
+        ({"segments": [{**OK, "spped_mps": 0.6}]}, r"segment rocky-seg0001: unknown keys \['spped_mps'\]"),
+    ],
+)
 def test_a_bad_manifest_is_one_line_naming_the_file(tmp_path, payload, cause):
     path = _write(tmp_path / "rocky" / "manifest.json", payload)
     with pytest.raises(InputError, match=f"^{path}: {cause}") as caught:

@@ -88,7 +88,9 @@ def test_batched_poses_and_config_grid():
     assert grid.centres_x_m()[0] == pytest.approx(-1.9) and grid.centres_y_m()[-1] == pytest.approx(9.9)
     rng = np.random.default_rng(0)
     ix = np.arange(0, 60)
-    tc_map = interpolate_tc_grid(ix, np.zeros_like(ix), rng.uniform(0, 1, 60), 0.2, typed_config("labels.bgk", resolution_m=0.05))
+    tc_map = interpolate_tc_grid(
+        ix, np.zeros_like(ix), rng.uniform(0, 1, 60), 0.2, typed_config("labels.bgk", resolution_m=0.05)
+    )
     poses = np.array([[2.0, 0.1, 0.0], [5.0, 0.1, np.pi], [8.0, 0.3, 0.2]])
     labels, masks = bev_label(tc_map, poses, grid)
     assert labels.shape == masks.shape == (3, 100, 100) and labels.dtype == np.float32
@@ -113,8 +115,18 @@ def test_observed_cells_bins_points_as_the_pillars_do():
     # GRID: 1 m cells, x and y in [-1.5, 1.5), z in [-3, 3). Cell (i, j) holds x in
     # [-1.5 + i, -0.5 + i): (-1.5, -1.5) is cell (0, 0), (1.49, 0.0) is (2, 1),
     # (0.0, 1.2) is (1, 2). Out: x = 1.5 (the box is half open), z = 3.0, and NaN.
-    points = np.array([[-1.5, -1.5, 0.0], [1.49, 0.0, 0.0], [0.0, 1.2, -2.9], [0.1, 1.3, 0.0],
-                       [1.5, 0.0, 0.0], [0.0, 0.0, 3.0], [np.nan, 0.0, 0.0]], dtype=np.float32)
+    points = np.array(
+        [
+            [-1.5, -1.5, 0.0],
+            [1.49, 0.0, 0.0],
+            [0.0, 1.2, -2.9],
+            [0.1, 1.3, 0.0],
+            [1.5, 0.0, 0.0],
+            [0.0, 0.0, 3.0],
+            [np.nan, 0.0, 0.0],
+        ],
+        dtype=np.float32,
+    )
     expected = np.zeros((3, 3), bool)
     expected[0, 0] = expected[2, 1] = expected[1, 2] = True
     np.testing.assert_array_equal(observed_cells(points, GRID), expected)
@@ -129,14 +141,16 @@ def test_observed_cells_are_the_cells_the_pillar_net_makes_pillars_of():
 
     from marstrav.models.pillars import PillarFeatureNet
 
-    grid = BevGrid(x_min_m=-2.0, x_max_m=18.0, y_min_m=-10.0, y_max_m=10.0, z_min_m=-3.0, z_max_m=3.0,
-                   cell_size_m=0.2)
+    grid = BevGrid(x_min_m=-2.0, x_max_m=18.0, y_min_m=-10.0, y_max_m=10.0, z_min_m=-3.0, z_max_m=3.0, cell_size_m=0.2)
     rng = np.random.default_rng(0)
     # Points across and just beyond the box, a quarter of them on cell edges (k * 0.2 m).
     points = rng.uniform([-3, -11, -4], [19, 11, 4], size=(4000, 3)).astype(np.float32)
     points[::4, :2] = (np.round(points[::4, :2] / 0.2) * 0.2).astype(np.float32)
-    cells = PillarFeatureNet(grid, use_color=False).point_features(
-        torch.from_numpy(points)[None], torch.ones(1, len(points), dtype=torch.bool)).flat_cell_index.numpy()
+    cells = (
+        PillarFeatureNet(grid, use_color=False)
+        .point_features(torch.from_numpy(points)[None], torch.ones(1, len(points), dtype=torch.bool))
+        .flat_cell_index.numpy()
+    )
     pillars = np.zeros(grid.num_cells_x * grid.num_cells_y, bool)
     pillars[cells] = True
     observed = observed_cells(points, grid)

@@ -1,9 +1,9 @@
 """Bayesian kernel interpolation (paper, Data Production) against its formula and brute force."""
 
-
 import numpy as np
 import pytest
 
+from marstrav.config_types import to_typed
 from marstrav.labels.bgk import (
     BGKConfig,
     TCMap,
@@ -11,9 +11,7 @@ from marstrav.labels.bgk import (
     interpolate_tc_points,
     sparse_kernel,
 )
-from marstrav.config_types import to_typed
 from marstrav.testing.config import typed_config
-
 
 
 def test_kernel_formula():
@@ -35,7 +33,9 @@ def test_kernel_formula():
 def _brute_force(qx, qy, cx, cy, tc, r):
     """O(N*M) sum K TC / sum K, straight from the paper's equations."""
     d = np.hypot(qx.ravel()[:, None] - cx[None, :], qy.ravel()[:, None] - cy[None, :])
-    kern = np.where(d <= r, (2 + np.cos(2 * np.pi * d / r)) / 3 * (1 - d / r) + np.sin(2 * np.pi * d / r) / (2 * np.pi), 0.0)
+    kern = np.where(
+        d <= r, (2 + np.cos(2 * np.pi * d / r)) / 3 * (1 - d / r) + np.sin(2 * np.pi * d / r) / (2 * np.pi), 0.0
+    )
     kern = np.maximum(kern, 0.0)
     den = kern.sum(1)
     with np.errstate(invalid="ignore", divide="ignore"):

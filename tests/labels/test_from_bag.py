@@ -75,7 +75,9 @@ def test_cells_only_is_the_same_computation(tmp_path):
     rng = np.random.default_rng(3)
     bag = _write_bag(tmp_path / "bag", rng.normal(size=(12, 3)), rng.normal(size=(12, 3)))
     cells = label_cells_from_bag(bag, TOPICS, typed_config("labels", cell_size_m=0.2, eps_m=1e-4), _line_poses())
-    np.testing.assert_array_equal(cells.tc_raw, label_bag(bag, TOPICS, typed_config("labels"), _line_poses()).cells.tc_raw)
+    np.testing.assert_array_equal(
+        cells.tc_raw, label_bag(bag, TOPICS, typed_config("labels"), _line_poses()).cells.tc_raw
+    )
     assert len(cells) == 3 and cells.n_samples.tolist() == [4, 4, 4]
 
 

@@ -11,7 +11,9 @@ from marstrav.labels.quality_stage import to_map_frame
 def _map(origin, values, mask=None, resolution=0.05):
     values = np.asarray(values, dtype=float)
     mask = np.isfinite(values) if mask is None else mask
-    return TCMap(np.where(mask, values, np.nan), mask, mask.astype(float), GridGeometry(origin, resolution, values.shape))
+    return TCMap(
+        np.where(mask, values, np.nan), mask, mask.astype(float), GridGeometry(origin, resolution, values.shape)
+    )
 
 
 def test_cross_drive_errors_by_hand():
@@ -78,7 +80,7 @@ def test_micro_roughness_of_a_checkerboard_is_its_amplitude():
 def test_spearman_of_a_monotone_relation_is_one():
     x = np.linspace(0, 1, 30)
     assert q.spearman_r(x, np.exp(3 * x)) == pytest.approx(1.0)
-    assert q.spearman_r(x, -x**3) == pytest.approx(-1.0)
+    assert q.spearman_r(x, -(x**3)) == pytest.approx(-1.0)
 
 
 def test_oracle_beats_the_constant_when_the_label_follows_the_terrain():

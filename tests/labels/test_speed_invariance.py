@@ -88,7 +88,9 @@ def test_time_domain_correlation_is_the_spatial_terms_with_jerk_times_speed(driv
         samples = imu_on_trajectory(drive.bag, TOPICS, typed_config("labels"), drive.poses)
         labels = labels_by_domain(samples, typed_config("labels"))
         c = labels["spatial"].cells
-        rebuilt[drive.speed_mps] = dataclasses.replace(c, tc_raw=c.accel_rms_mps2 + c.angular_radps + drive.speed_mps * c.jerk_rms)
+        rebuilt[drive.speed_mps] = dataclasses.replace(
+            c, tc_raw=c.accel_rms_mps2 + c.angular_radps + drive.speed_mps * c.jerk_rms
+        )
         np.testing.assert_allclose(labels["time"].cells.tc_raw, rebuilt[drive.speed_mps].tc_raw, rtol=1e-6)
     report = speed_invariance(drives, TOPICS, typed_config("labels"))
     expected = pearson_r(*shared_cell_tc(rebuilt[0.3], rebuilt[0.9]))
@@ -106,9 +108,19 @@ def _cells(ix, iy, tc) -> CellCosts:
     n = len(tc)
     ones = np.ones(n)
     return CellCosts(
-        ix=np.array(ix), iy=np.array(iy), x_m=ones, y_m=ones, tc_raw=np.array(tc, float), accel_rms_mps2=ones,
-        angular_radps=ones, jerk_rms=ones, n_samples=np.full(n, 4), n_pairs=np.full(n, 3),
-        counts=SampleCounts(4 * n, 0, 0, 0, 0, 0, 4 * n), cell_size_m=0.2, domain="spatial",
+        ix=np.array(ix),
+        iy=np.array(iy),
+        x_m=ones,
+        y_m=ones,
+        tc_raw=np.array(tc, float),
+        accel_rms_mps2=ones,
+        angular_radps=ones,
+        jerk_rms=ones,
+        n_samples=np.full(n, 4),
+        n_pairs=np.full(n, 3),
+        counts=SampleCounts(4 * n, 0, 0, 0, 0, 0, 4 * n),
+        cell_size_m=0.2,
+        domain="spatial",
     )
 
 

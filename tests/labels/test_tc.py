@@ -1,9 +1,11 @@
 """The paper's TC formula (Data Production) against numbers worked by hand."""
 
-
 import numpy as np
 import pytest
 
+from marstrav.config_types import to_typed
+from marstrav.configs.labels import LabelsConfig
+from marstrav.errors import ConfigError
 from marstrav.labels.tc import (
     acceleration_rms,
     angular_change_per_distance,
@@ -14,9 +16,6 @@ from marstrav.labels.tc import (
     temporal_jerk_rms,
     traversability_cost,
 )
-from marstrav.config_types import to_typed
-from marstrav.errors import ConfigError
-from marstrav.configs.labels import LabelsConfig
 from marstrav.testing.config import typed_config
 
 TC = typed_config("labels")  # conf/labels: the paper's settings
@@ -265,7 +264,10 @@ def test_spatial_domain_is_speed_invariant_and_time_domain_is_not():
     slow, fast = drive(0.1, typed_config("labels")), drive(0.3, typed_config("labels"))
     np.testing.assert_array_equal(slow.ix, fast.ix)
     np.testing.assert_allclose(fast.jerk_rms, slow.jerk_rms, rtol=0.05)
-    slow_t, fast_t = drive(0.1, typed_config("labels", domain="time")), drive(0.3, typed_config("labels", domain="time"))
+    slow_t, fast_t = (
+        drive(0.1, typed_config("labels", domain="time")),
+        drive(0.3, typed_config("labels", domain="time")),
+    )
     np.testing.assert_allclose(fast_t.jerk_rms / slow_t.jerk_rms, 3.0, rtol=0.05)
 
 
@@ -281,7 +283,12 @@ def test_shape_errors_and_config():
 def test_default_yaml_builds_the_paper_config():
     tc = typed_config("labels")
     assert (tc.cell_size_m, tc.eps_m, tuple(tc.weights), tc.include_gravity, tc.diff_across_cells, tc.domain) == (
-        0.2, 1e-4, (1.0, 1.0, 1.0), True, False, "spatial",
+        0.2,
+        1e-4,
+        (1.0, 1.0, 1.0),
+        True,
+        False,
+        "spatial",
     )
     with pytest.raises(ConfigError, match=r"^labels\.cell_size: Key 'cell_size' not in 'LabelsConfig'$"):
         to_typed({"cell_size": 0.2}, LabelsConfig, "labels")
@@ -306,12 +313,15 @@ def test_readings_beyond_the_imu_limits_are_counted_and_dropped():
     assert unlimited.counts.n_implausible == 0 and not np.isfinite(unlimited.tc_raw).all()
 
 
-@pytest.mark.parametrize(("field", "value", "message"), [
-    ("include_gravity", "maybe", "labels.include_gravity: Value 'maybe' is not a valid bool (type str)"),
-    ("cell_size_m", "abc", "labels.cell_size_m: Value 'abc' of type 'str' could not be converted to Float"),
-    ("eps_m", True, "labels.eps_m: Value 'True' of type 'bool' could not be converted to Float"),
-    ("min_samples", 2.5, "labels.min_samples: Value '2.5' of type 'float' could not be converted to Integer"),
-])
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("include_gravity", "maybe", "labels.include_gravity: Value 'maybe' is not a valid bool (type str)"),
+        ("cell_size_m", "abc", "labels.cell_size_m: Value 'abc' of type 'str' could not be converted to Float"),
+        ("eps_m", True, "labels.eps_m: Value 'True' of type 'bool' could not be converted to Float"),
+        ("min_samples", 2.5, "labels.min_samples: Value '2.5' of type 'float' could not be converted to Integer"),
+    ],
+)
 def test_config_values_of_the_wrong_type_name_the_key(field, value, message):
     # the schema's types (what composition checks); "no"/"off" are YAML's false (test_config_schema)
     with pytest.raises(ValueError) as err:

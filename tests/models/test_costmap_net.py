@@ -10,9 +10,9 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 import marstrav.config
-from marstrav.models.variants import variant_config
 from marstrav.models.costmap_net import CostmapNet
 from marstrav.models.loss import CostmapLoss
+from marstrav.models.variants import variant_config
 
 torch.set_num_threads(2)
 
@@ -32,8 +32,17 @@ TINY_ENCODER = [
 def compose_config(variant, *overrides):
     """The variant's network config (conf/model with its conf/variants delta) and the loss."""
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = compose(overrides=["+model=default", "+variants=default", "+image_encoder=random", "+paths=default",
-                                 "+bev=default", "+loss=default", *overrides])
+        cfg = compose(
+            overrides=[
+                "+model=default",
+                "+variants=default",
+                "+image_encoder=random",
+                "+paths=default",
+                "+bev=default",
+                "+loss=default",
+                *overrides,
+            ]
+        )
     return OmegaConf.merge(cfg, {"model": variant_config(cfg, variant)})
 
 

@@ -58,9 +58,7 @@ def to_official_layout(model):
     for n in range(TINY["num_hidden_layers"]):
         hf_layer, block = f"model.layer.{n}", f"blocks.{n}"
         attention = f"{hf_layer}.attention"
-        official[f"{block}.attn.qkv.weight"] = torch.cat(
-            [hf[f"{attention}.{p}_proj.weight"] for p in "qkv"]
-        )
+        official[f"{block}.attn.qkv.weight"] = torch.cat([hf[f"{attention}.{p}_proj.weight"] for p in "qkv"])
         zero_key_bias = torch.zeros(TINY["hidden_size"])
         official[f"{block}.attn.qkv.bias"] = torch.cat(
             [hf[f"{attention}.q_proj.bias"], zero_key_bias, hf[f"{attention}.v_proj.bias"]]
@@ -137,15 +135,27 @@ def test_unreadable_file_is_refused(tmp_path):
         DinoV3ImageEncoder(weights_path=junk, **TINY)
 
 
-@pytest.mark.parametrize(("name", "damage", "cause"), [
-    ("random.pth", lambda p, good: p.write_bytes(bytes(range(256)) * 8),
-     "cannot read DINOv3 weights: not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)"),
-    ("cut.pth", lambda p, good: p.write_bytes(good[: len(good) // 2]),
-     "cannot read DINOv3 weights: truncated or corrupt (its zip directory is missing)"),
-    ("objects.pth", lambda p, good: torch.save({"callable": print}, p),
-     "cannot read DINOv3 weights: not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)"),
-    ("missing.pth", None, "DINOv3 weights not found: the path does not exist"),
-])
+@pytest.mark.parametrize(
+    ("name", "damage", "cause"),
+    [
+        (
+            "random.pth",
+            lambda p, good: p.write_bytes(bytes(range(256)) * 8),
+            "cannot read DINOv3 weights: not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)",
+        ),
+        (
+            "cut.pth",
+            lambda p, good: p.write_bytes(good[: len(good) // 2]),
+            "cannot read DINOv3 weights: truncated or corrupt (its zip directory is missing)",
+        ),
+        (
+            "objects.pth",
+            lambda p, good: torch.save({"callable": print}, p),
+            "cannot read DINOv3 weights: not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)",
+        ),
+        ("missing.pth", None, "DINOv3 weights not found: the path does not exist"),
+    ],
+)
 def test_bad_weights_are_one_line_input_errors_without_torchs_advice(tmp_path, name, damage, cause):
     good_file = tmp_path / "good.pth"
     torch.save(to_official_layout(tiny_reference()), good_file)

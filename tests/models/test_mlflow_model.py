@@ -15,28 +15,35 @@ import torch
 from hydra.utils import instantiate
 from safetensors import safe_open
 
-from marstrav.models.variants import variant_config
 from marstrav.config import compose
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset
+from marstrav.models.checkpoint import load_network_weights, strip_frozen_encoder
 from marstrav.models.mlflow_model import REGISTERED_MODEL, WEIGHTS_FILE, log_costmap_model
+from marstrav.models.variants import variant_config
 from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 from marstrav.tracking import stage_run
-from marstrav.models.checkpoint import load_network_weights, strip_frozen_encoder
 
 torch.set_num_threads(2)
 
 VARIANTS = ("full", "no_image_encoder")
 TINY = [f"model.{k}=16" for k in ("pillar_channels", "fpn_channels", "film_hidden_channels", "head_channels")]
-TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_encoder.num_hidden_layers=2",
-                "image_encoder.num_attention_heads=2", "image_encoder.intermediate_size=64",
-                "image_encoder.image_size_px=32"]
+TINY_ENCODER = [
+    "image_encoder=random",
+    "image_encoder.hidden_size=32",
+    "image_encoder.num_hidden_layers=2",
+    "image_encoder.num_attention_heads=2",
+    "image_encoder.intermediate_size=64",
+    "image_encoder.image_size_px=32",
+]
 
 
 def trained_checkpoint(network) -> dict:
     """The network's weights as CostmapModule.on_save_checkpoint leaves them in best.ckpt."""
-    checkpoint = {"state_dict": {f"network.{k}": v for k, v in network.state_dict().items()},
-                  "optimizer_states": [{"state": {0: {"exp_avg": torch.ones(3)}}}]}  # must not travel
+    checkpoint = {
+        "state_dict": {f"network.{k}": v for k, v in network.state_dict().items()},
+        "optimizer_states": [{"state": {0: {"exp_avg": torch.ones(3)}}}],
+    }  # must not travel
     strip_frozen_encoder(checkpoint, None if network.image_encoder is None else network.image_encoder.cache_key())
     return checkpoint
 
@@ -45,15 +52,25 @@ def trained_checkpoint(network) -> dict:
 def registry(tmp_path_factory):
     """Both variants logged into one store, in a train-like run each."""
     root = tmp_path_factory.mktemp("registry")
-    cfg = compose(["experiment=smoke", *[f"bev.{k}={v}" for k, v in SYNTHETIC_GRID.items()], *TINY, *TINY_ENCODER,
-                   f"tracking.uri=sqlite:///{root}/mlflow.db", f"tracking.artifact_root={root}/mlartifacts",
-                   "tracking.experiment=test"])
+    cfg = compose(
+        [
+            "experiment=smoke",
+            *[f"bev.{k}={v}" for k, v in SYNTHETIC_GRID.items()],
+            *TINY,
+            *TINY_ENCODER,
+            f"tracking.uri=sqlite:///{root}/mlflow.db",
+            f"tracking.artifact_root={root}/mlartifacts",
+            "tracking.experiment=test",
+        ]
+    )
     networks, versions = {}, {}
     for seed, variant in enumerate(VARIANTS):
         torch.manual_seed(seed)
         network = instantiate(variant_config(cfg, variant)).eval()
         with stage_run(cfg, "train", run_name=f"train@{variant}"):
-            versions[variant] = log_costmap_model(network, variant_config(cfg, variant), trained_checkpoint(network), variant)
+            versions[variant] = log_costmap_model(
+                network, variant_config(cfg, variant), trained_checkpoint(network), variant
+            )
         networks[variant] = network
     dataset = make_synthetic_dataset(root / "dataset", n_frames=3, points_per_frame=400, split_fractions=(1, 0, 0))
     return cfg, networks, versions, collate_frames([FrameSamples(ShardedDataset(dataset))[0]])
@@ -88,13 +105,18 @@ def test_the_registered_model_predicts_the_networks_costmap_of_a_frame(registry)
 def test_the_signature_names_the_batch_inputs_and_the_costmap(registry):
     cfg, networks, _, _ = registry
     mlflow.set_tracking_uri(cfg.tracking.uri)
-    for variant, names in (("full", ["points", "point_valid", "image"]),
-                           ("no_image_encoder", ["points", "point_valid"])):
+    for variant, names in (
+        ("full", ["points", "point_valid", "image"]),
+        ("no_image_encoder", ["points", "point_valid"]),
+    ):
         signature = mlflow.models.get_model_info(f"models:/{REGISTERED_MODEL}@{variant}").signature
         assert signature.inputs.input_names() == names
         (output,) = signature.outputs.inputs
-        assert (output.name, output.type, output.shape) == ("costmap", np.dtype(np.float32),
-                                                           (-1, *networks[variant].grid.shape))
+        assert (output.name, output.type, output.shape) == (
+            "costmap",
+            np.dtype(np.float32),
+            (-1, *networks[variant].grid.shape),
+        )
 
 
 def test_the_artifact_is_weights_only_and_loads_as_a_checkpoint(registry, tmp_path):

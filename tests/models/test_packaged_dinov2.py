@@ -13,8 +13,12 @@ from onnx import helper
 
 from marstrav.errors import InputError
 from marstrav.models import packaged_dinov2
-from marstrav.models.packaged_dinov2 import (LAST_HIDDEN_STATE_TENSOR, PackagedDinoV2Encoder, converted_dir,
-                                             packaged_onnx_path)
+from marstrav.models.packaged_dinov2 import (
+    LAST_HIDDEN_STATE_TENSOR,
+    PackagedDinoV2Encoder,
+    converted_dir,
+    packaged_onnx_path,
+)
 
 SHA256 = "198644e37de36674974f453a9aebfc0120b168b9414cce18d4dceb576fbdf355"  # issue 11, the wheel's file
 
@@ -60,7 +64,12 @@ def test_converted_model_equals_the_onnx_graph_on_a_real_image(encoder_224):
 
 def test_the_conversion_is_the_dinov2_small_shape_and_records_its_source(encoder_224, cache_dir):
     config = encoder_224.vit.config
-    assert (config.hidden_size, config.num_hidden_layers, config.num_attention_heads, config.patch_size) == (384, 12, 6, 14)
+    assert (config.hidden_size, config.num_hidden_layers, config.num_attention_heads, config.patch_size) == (
+        384,
+        12,
+        6,
+        14,
+    )
     assert config.image_size == 37 * 14  # the learned 37 x 37 position grid
     assert sum(p.numel() for p in encoder_224.vit.parameters()) == 22_056_576  # dinov2-small
     source = json.loads((converted_dir(cache_dir, SHA256) / "source.json").read_text())
@@ -102,6 +111,11 @@ def test_a_folder_converted_from_another_file_is_refused(cache_dir, tmp_path):
 
 
 def test_attention_names_follow_this_transformers_version():
-    assert packaged_dinov2._renamed("encoder.layer.3.attention.attention.query.weight") == \
-        "encoder.layer.3.attention.q_proj.weight"
-    assert packaged_dinov2._renamed("encoder.layer.0.attention.output.dense.bias") == "encoder.layer.0.attention.o_proj.bias"
+    assert (
+        packaged_dinov2._renamed("encoder.layer.3.attention.attention.query.weight")
+        == "encoder.layer.3.attention.q_proj.weight"
+    )
+    assert (
+        packaged_dinov2._renamed("encoder.layer.0.attention.output.dense.bias")
+        == "encoder.layer.0.attention.o_proj.bias"
+    )

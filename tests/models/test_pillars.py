@@ -67,7 +67,9 @@ def test_no_color_drops_rgb_from_the_features():
     vfe = PillarFeatureNet(GRID, use_color=False).double()
     features = vfe.point_features(points, valid).features
     assert vfe.in_channels == 8 and features.shape == (2, 8)
-    torch.testing.assert_close(features[0], torch.tensor([0.2, 1.4, 0.1, -0.2, -0.2, 0.2, -0.3, -0.1], dtype=torch.float64))
+    torch.testing.assert_close(
+        features[0], torch.tensor([0.2, 1.4, 0.1, -0.2, -0.2, 0.2, -0.3, -0.1], dtype=torch.float64)
+    )
 
 
 def test_pillar_max_and_scatter_location():
@@ -151,9 +153,7 @@ def test_points_outside_the_grid_or_nan_are_dropped():
 
 
 def test_points_beyond_max_per_pillar_are_dropped_in_input_order():
-    points, valid = cloud(
-        [[0.1, 0.1, 0.0, 0, 0, 0], [0.3, 0.3, 0.0, 0, 0, 0], [0.9, 0.9, 0.0, 0, 0, 0]]
-    )
+    points, valid = cloud([[0.1, 0.1, 0.0, 0, 0, 0], [0.3, 0.3, 0.0, 0, 0, 0], [0.9, 0.9, 0.0, 0, 0, 0]])
     grouped = PillarFeatureNet(GRID, max_points_per_pillar=2).double().point_features(points, valid)
     # The third point is dropped; the mean (0.2, 0.2) comes from the first two only.
     assert grouped.features[:, 0].tolist() == [0.1, 0.3]

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from marstrav.config_types import to_typed
 from marstrav.errors import InputError
-from marstrav.io.bags import TOPICS, BagError, BagWriter, PointCloud, read_imu, read_odometry
+from marstrav.io.bags import TOPICS, BagError, BagWriter, ImuSeries, PointCloud, read_imu, read_odometry
 from marstrav.odometry import (
     OdometryConfig,
     ground_truth_trajectory,
@@ -16,9 +17,14 @@ from marstrav.odometry import (
     trajectory_metrics,
 )
 from marstrav.odometry.gravity import level_rotation
-from marstrav.io.bags import ImuSeries
-from marstrav.odometry.kiss import GyroRotations, LastPoseKissICP, kiss_config, lidar_odometry, make_kiss_icp, pose_stamp_ns
-from marstrav.config_types import to_typed
+from marstrav.odometry.kiss import (
+    GyroRotations,
+    LastPoseKissICP,
+    kiss_config,
+    lidar_odometry,
+    make_kiss_icp,
+    pose_stamp_ns,
+)
 from marstrav.testing.config import typed_config
 from marstrav.testing.lidar_bag import MARS_GRAVITY_MPS2, Drive, Mounts, write_synthetic_bag
 
@@ -145,11 +151,15 @@ def test_gyro_rotation_between_stamps_is_rate_times_time_in_the_lidar_frame():
     np.testing.assert_allclose(Rotation.from_matrix(same).as_rotvec(), [0.0, 0.0, 0.5], atol=1e-9)
     R_lidar_imu = Rotation.from_euler("x", 90, degrees=True).as_matrix()
     mounted = GyroRotations(imu, R_lidar_imu)
-    np.testing.assert_allclose(Rotation.from_matrix(mounted.between(1_200_000_000, 2_200_000_000)).as_rotvec(),
-                               [0.0, -0.5, 0.0], atol=1e-9)
+    np.testing.assert_allclose(
+        Rotation.from_matrix(mounted.between(1_200_000_000, 2_200_000_000)).as_rotvec(), [0.0, -0.5, 0.0], atol=1e-9
+    )
     # a quarter of a sample interval (1.25 ms) is slerped, not rounded: 0.5 x 0.00125 rad
-    np.testing.assert_allclose(Rotation.from_matrix(mounted.between(1_000_000_000, 1_001_250_000)).as_rotvec(),
-                               [0.0, -0.000625, 0.0], atol=1e-12)
+    np.testing.assert_allclose(
+        Rotation.from_matrix(mounted.between(1_000_000_000, 1_001_250_000)).as_rotvec(),
+        [0.0, -0.000625, 0.0],
+        atol=1e-12,
+    )
     np.testing.assert_allclose(mounted.between(0, 900_000_000), np.eye(3), atol=1e-12)
 
 
@@ -158,7 +168,11 @@ def test_gyro_guess_tracks_the_synthetic_drive_and_needs_the_imu(drive_bag):
     the last-pose start does; without the IMU's rotations the setting is refused."""
     config = default_config(**SCENE_OVERRIDES, initial_guess="gyro")
     poses = kiss_icp_trajectory(drive_bag, TOPICS, config)
-    m = trajectory_metrics(poses, ground_truth_trajectory(drive_bag, TOPICS, ODOMETRY), typed_config("odometry.metrics", segment_length_m=1.0))
+    m = trajectory_metrics(
+        poses,
+        ground_truth_trajectory(drive_bag, TOPICS, ODOMETRY),
+        typed_config("odometry.metrics", segment_length_m=1.0),
+    )
     assert m.n_poses == 49 and m.ate_rmse_m < 0.04, m
     with pytest.raises(ValueError, match="gyro needs the IMU"):
         lidar_odometry(drive_bag, TOPICS.lidar, config)

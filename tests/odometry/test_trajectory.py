@@ -8,8 +8,7 @@ from scipy.spatial.transform import Rotation
 from marstrav.errors import InputError
 from marstrav.io.bags import TYPESTORE, bag_topics, read_odometry
 from marstrav.odometry import interpolate_poses, plot_trajectory_xy, read_tum, write_odometry_bag, write_tum
-from marstrav.odometry.trajectory import (covered_mask, linear_positions_at, orientations_at, pose_series,
-                                          seconds_since)
+from marstrav.odometry.trajectory import covered_mask, linear_positions_at, orientations_at, pose_series, seconds_since
 
 
 def two_poses():
@@ -48,7 +47,9 @@ def test_interpolation_outside_the_range_is_an_error_and_covered_mask_says_where
     poses = two_poses()
     with pytest.raises(ValueError, match="outside the poses' range"):
         interpolate_poses(poses, [2_000_000_001])
-    np.testing.assert_array_equal(covered_mask(poses, [-1, 0, 2_000_000_000, 2_000_000_001]), [False, True, True, False])
+    np.testing.assert_array_equal(
+        covered_mask(poses, [-1, 0, 2_000_000_000, 2_000_000_001]), [False, True, True, False]
+    )
 
 
 def test_interpolation_needs_increasing_stamps():
@@ -71,8 +72,9 @@ def test_positions_are_linear_between_poses_and_nan_outside():
 def test_orientations_slerp_halfway_is_half_the_rotation_and_one_pose_repeats():
     got = Rotation.from_quat(orientations_at(two_poses(), [1_000_000_000, 2_000_000_000]))
     np.testing.assert_allclose(got.as_euler("ZYX", degrees=True), [[45.0, 0, 0], [90.0, 0, 0]], atol=1e-9)
-    one = two_poses()._replace(stamp_ns=np.array([5]), position=np.zeros((1, 3)),
-                               quaternion_xyzw=np.array([[0.0, 0.0, 0.6, 0.8]]))
+    one = two_poses()._replace(
+        stamp_ns=np.array([5]), position=np.zeros((1, 3)), quaternion_xyzw=np.array([[0.0, 0.0, 0.6, 0.8]])
+    )
     np.testing.assert_array_equal(orientations_at(one, [5, 5, 5]), [[0.0, 0.0, 0.6, 0.8]] * 3)
 
 
@@ -125,12 +127,15 @@ def test_odometry_bag_round_trip_with_the_same_poses_on_tf(tmp_path):
     assert (back.frame_id, back.child_frame_id) == ("odom", "base_link")
     with AnyReader([bag], default_typestore=TYPESTORE) as reader:
         (connection,) = [c for c in reader.connections if c.topic == "/tf"]
-        tf = [reader.deserialize(raw, connection.msgtype).transforms[0]
-              for _, _, raw in reader.messages(connections=[connection])]
+        tf = [
+            reader.deserialize(raw, connection.msgtype).transforms[0]
+            for _, _, raw in reader.messages(connections=[connection])
+        ]
     assert [(t.header.frame_id, t.child_frame_id) for t in tf] == [("odom", "base_link")] * 10
     assert [t.header.stamp.sec * 10**9 + t.header.stamp.nanosec for t in tf] == poses.stamp_ns.tolist()
-    np.testing.assert_array_equal([[t.transform.translation.x, t.transform.translation.y,
-                                    t.transform.translation.z] for t in tf], poses.position)
+    np.testing.assert_array_equal(
+        [[t.transform.translation.x, t.transform.translation.y, t.transform.translation.z] for t in tf], poses.position
+    )
     without = write_odometry_bag(tmp_path / "no_tf", poses, tf_topic=None)
     assert set(bag_topics(without)) == {"/odometry/kiss_icp"}
 

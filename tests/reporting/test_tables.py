@@ -15,8 +15,14 @@ from marstrav.reporting.report import write_ablation_report
 from marstrav.reporting.tables import PAPER_ABLATION, csv_table, image_encoder_note, markdown_table, paper_delta_mae
 from marstrav.testing.config import typed_config
 
-PAPER_LABELS = ["Full model (baseline)", "No-Color-PointCloud (train)", "No-Image-Encoder (train)",
-                "Occlude Image (test)", "Sparse Point Cloud (test)", "Add Gaussian Noise (test)"]
+PAPER_LABELS = [
+    "Full model (baseline)",
+    "No-Color-PointCloud (train)",
+    "No-Image-Encoder (train)",
+    "Occlude Image (test)",
+    "Sparse Point Cloud (test)",
+    "Add Gaussian Noise (test)",
+]
 
 
 def route_sums(level, n_routes=8, seed=0):
@@ -28,16 +34,34 @@ def route_sums(level, n_routes=8, seed=0):
 
 def results(pretrained=True, levels=None, observed_offset=-0.02):
     """Observed-cell rows: every level shifted by `observed_offset`, on 8 fewer cells a route."""
-    levels = levels or {"full": 0.06, "no_color": 0.061, "no_image_encoder": 0.06, "occluded_image": 0.06,
-                        "sparse_pointcloud": 0.08, "noisy_inputs": 0.07, "constant": 0.15, "geometric": 0.10}
+    levels = levels or {
+        "full": 0.06,
+        "no_color": 0.061,
+        "no_image_encoder": 0.06,
+        "occluded_image": 0.06,
+        "sparse_pointcloud": 0.08,
+        "noisy_inputs": 0.07,
+        "constant": 0.15,
+        "geometric": 0.10,
+    }
     config = typed_config("eval.bootstrap", n_boot=200)
     full = route_sums(levels["full"])
     rows = {k: RowResult.from_error_sums(route_sums(v), full, config) for k, v in levels.items()}
     full_observed = observed_sums(levels["full"] + observed_offset)
-    observed = {k: RowResult.from_error_sums(observed_sums(v + observed_offset), full_observed, config)
-                for k, v in levels.items()}
-    return AblationResults(rows, pretrained, config, {"occlusion_fraction": 0.25}, True,
-                           {"train": 100.0, "evaluate": 20.0}, ("route-level accumulated TC: see metrics",), observed)
+    observed = {
+        k: RowResult.from_error_sums(observed_sums(v + observed_offset), full_observed, config)
+        for k, v in levels.items()
+    }
+    return AblationResults(
+        rows,
+        pretrained,
+        config,
+        {"occlusion_fraction": 0.25},
+        True,
+        {"train": 100.0, "evaluate": 20.0},
+        ("route-level accumulated TC: see metrics",),
+        observed,
+    )
 
 
 def observed_sums(level):
@@ -47,9 +71,14 @@ def observed_sums(level):
 
 
 def test_the_paper_constant_holds_the_table_of_the_paper():
-    assert PAPER_ABLATION == {"full": (0.0775, 0.0118), "no_color": (0.0637, 0.0084),
-                              "no_image_encoder": (0.0769, 0.0115), "occluded_image": (0.0775, 0.0118),
-                              "sparse_pointcloud": (0.0915, 0.0159), "noisy_inputs": (0.0860, 0.0143)}
+    assert PAPER_ABLATION == {
+        "full": (0.0775, 0.0118),
+        "no_color": (0.0637, 0.0084),
+        "no_image_encoder": (0.0769, 0.0115),
+        "occluded_image": (0.0775, 0.0118),
+        "sparse_pointcloud": (0.0915, 0.0159),
+        "noisy_inputs": (0.0860, 0.0143),
+    }
     assert paper_delta_mae("sparse_pointcloud") == pytest.approx(0.014)
     assert paper_delta_mae("constant") is None
 
@@ -101,7 +130,9 @@ def test_results_round_trip_through_json(tmp_path):
 
 
 def test_report_files_are_written_with_table_findings_and_notes(tmp_path):
-    md, csv_path = write_ablation_report(results(), tmp_path / "ablation.md", tmp_path / "ablation.csv", typed_config("eval.findings"))
+    md, csv_path = write_ablation_report(
+        results(), tmp_path / "ablation.md", tmp_path / "ablation.csv", typed_config("eval.findings")
+    )
     text = md.read_text()
     assert "## Findings" in text and "Sparse points hurt most" in text
     assert "## Notes" in text and "total 120 s" in text and "route-level accumulated TC" in text
@@ -127,9 +158,15 @@ def test_write_report_sums_every_stage_duration_from_its_inputs(tmp_path):
     run_json = tmp_path / "data" / "models" / "full" / "checkpoints" / "run.json"
     run_json.parent.mkdir(parents=True)
     run_json.write_text(json.dumps({"fingerprint": "f", "duration_s": 100.0}))
-    cfg = OmegaConf.create({"paths": {k: str(tmp_path / v) for k, v in OmegaConf.load(
-        REPO_ROOT / "conf" / "paths" / "default.yaml").items()}, "variants": {"full": {}, "no_color": {}},
-        "eval": {"findings": dataclasses.asdict(typed_config("eval.findings"))}})
+    cfg = OmegaConf.create(
+        {
+            "paths": {
+                k: str(tmp_path / v) for k, v in OmegaConf.load(REPO_ROOT / "conf" / "paths" / "default.yaml").items()
+            },
+            "variants": {"full": {}, "no_color": {}},
+            "eval": {"findings": dataclasses.asdict(typed_config("eval.findings"))},
+        }
+    )
     write_report(cfg)
     text = (tmp_path / "reports" / "ablation.md").read_text()
     assert "evaluate 45 s, simulate_rocky 300 s, train_full 100 s; total 445 s." in text
@@ -144,18 +181,38 @@ def test_observed_cell_columns_in_the_table_and_the_csv():
         cells = [c.strip() for c in line.split("|")[1:-1]]
         observed = res.observed_rows[key]
         assert cells[7] == f"{observed.mae:.4f} [{observed.mae_ci[0]:.4f}, {observed.mae_ci[1]:.4f}]"
-        assert cells[8] == ("reference" if key == "full" else f"{observed.delta_mae:+.4f} "
-                            f"[{observed.delta_mae_ci[0]:+.4f}, {observed.delta_mae_ci[1]:+.4f}]")
+        assert cells[8] == (
+            "reference"
+            if key == "full"
+            else f"{observed.delta_mae:+.4f} [{observed.delta_mae_ci[0]:+.4f}, {observed.delta_mae_ci[1]:+.4f}]"
+        )
     # Observed levels are the all-cell levels - 0.02: sparse 0.06 on observed cells, ΔMAE about +0.02 both ways.
     sparse = [c.strip() for c in lines[6].split("|")[1:-1]]
     assert sparse[7].startswith("0.06") and sparse[8].startswith("+0.02")
     without = markdown_table(dataclasses.replace(res, observed_rows={})).splitlines()
     assert without[2].endswith("| — | — |")
     table = list(csv.DictReader(io.StringIO(csv_table(res))))
-    assert list(table[0])[:19] == ["row", "experiment", "mae", "mae_low", "mae_high", "mse", "mse_low", "mse_high",
-                                   "paper_mae", "paper_mse", "delta_mae", "delta_mae_low", "delta_mae_high",
-                                   "paper_delta_mae", "delta_mse", "delta_mse_low", "delta_mse_high", "n_cells",
-                                   "n_routes"]  # the paper's columns keep their place
+    assert list(table[0])[:19] == [
+        "row",
+        "experiment",
+        "mae",
+        "mae_low",
+        "mae_high",
+        "mse",
+        "mse_low",
+        "mse_high",
+        "paper_mae",
+        "paper_mse",
+        "delta_mae",
+        "delta_mae_low",
+        "delta_mae_high",
+        "paper_delta_mae",
+        "delta_mse",
+        "delta_mse_low",
+        "delta_mse_high",
+        "n_cells",
+        "n_routes",
+    ]  # the paper's columns keep their place
     sparse_csv = table[4]
     assert float(sparse_csv["mae_observed"]) == res.observed_rows["sparse_pointcloud"].mae
     assert float(sparse_csv["delta_mae_observed_low"]) == res.observed_rows["sparse_pointcloud"].delta_mae_ci[0]
@@ -174,11 +231,17 @@ def test_notes_give_the_share_of_observed_cells():
 
 
 def test_the_notes_name_the_encoder_its_weights_and_its_caveat():
-    encoder = {"name": "dinov2_s14_pkg", "pretrained": True, "weights_sha256": "198644e37de36674" + "0" * 48,
-               "image_size_px": 112, "caveat": "may be fine-tuned for saliency"}
+    encoder = {
+        "name": "dinov2_s14_pkg",
+        "pretrained": True,
+        "weights_sha256": "198644e37de36674" + "0" * 48,
+        "image_size_px": 112,
+        "caveat": "may be fine-tuned for saliency",
+    }
     assert image_encoder_note(dataclasses.replace(results(), image_encoder=encoder)) == (
         "Image encoder: pretrained dinov2_s14_pkg, frozen, 112 px input (weights sha256 198644e37de36674...). "
-        "Caveat: may be fine-tuned for saliency.")
+        "Caveat: may be fine-tuned for saliency."
+    )
     assert image_encoder_note(results(pretrained=False)).startswith("Image encoder: random initialisation")
     # and it survives ablation.json
     with_encoder = dataclasses.replace(results(), image_encoder=encoder)

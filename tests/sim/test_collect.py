@@ -14,19 +14,34 @@ from mcap_ros2.decoder import DecoderFactory
 from marstrav.config import REPO_ROOT, compose
 from marstrav.testing.config import typed_config
 
-SMALL_ROUTES = ["routes.training.count=2", "routes.test.count=2", "routes.test.speeds_mps=[0.6,0.9]",
-                "routes.training.speeds_mps=[0.9]"]
+SMALL_ROUTES = [
+    "routes.training.count=2",
+    "routes.test.count=2",
+    "routes.test.speeds_mps=[0.6,0.9]",
+    "routes.training.speeds_mps=[0.9]",
+]
 
 
 def _paths(root: Path) -> list[str]:
-    return [f"paths.data={root}/data", f"paths.terrain={root}/data/terrain", f"paths.bags={root}/data/bags",
-            f"paths.reports={root}/reports", f"paths.figures={root}/reports/figures",
-            f"tracking.uri=sqlite:///{root}/mlflow.db", f"tracking.artifact_root={root}/art"]
+    return [
+        f"paths.data={root}/data",
+        f"paths.terrain={root}/data/terrain",
+        f"paths.bags={root}/data/bags",
+        f"paths.reports={root}/reports",
+        f"paths.figures={root}/reports/figures",
+        f"tracking.uri=sqlite:///{root}/mlflow.db",
+        f"tracking.artifact_root={root}/art",
+    ]
 
 
 def _run(script: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / script), *args], cwd=cwd,
-                            capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "pipelines" / script), *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     return result
 
@@ -43,8 +58,20 @@ def collected(tmp_path_factory):
     shutil.copytree(single / "data" / "terrain", sharded / "data" / "terrain")
     common = ["experiment=smoke", "only=rocky", *SMALL_ROUTES]
     _run("simulate.py", [*common, *_paths(single)], root)
-    _run("simulate.py", ["-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "collect.n_jobs=1",
-                         "collect.shard.count=2", "collect.shard.index=0,1", *common, *_paths(sharded)], root)
+    _run(
+        "simulate.py",
+        [
+            "-m",
+            "hydra/launcher=joblib",
+            "hydra.launcher.n_jobs=2",
+            "collect.n_jobs=1",
+            "collect.shard.count=2",
+            "collect.shard.index=0,1",
+            *common,
+            *_paths(sharded),
+        ],
+        root,
+    )
     return single / "data" / "bags" / "rocky", sharded / "data" / "bags" / "rocky"
 
 
@@ -95,8 +122,11 @@ def test_a_bag_reads_with_the_mcap_package(collected):
     assert types[topics.camera_info] == "sensor_msgs/msg/CameraInfo"
     assert types[topics.odometry] == "nav_msgs/msg/Odometry"
     assert types[topics.tf_static] == types[topics.tf] == "tf2_msgs/msg/TFMessage"
-    stamps = {t: np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])
-              for t, msgs in by_topic.items() if t not in (topics.tf_static, topics.tf)}
+    stamps = {
+        t: np.array([m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs])
+        for t, msgs in by_topic.items()
+        if t not in (topics.tf_static, topics.tf)
+    }
     for topic, s in stamps.items():
         assert np.all(np.diff(s) > 0), f"{topic} stamps not strictly increasing"
     imu_hz = 1e9 / np.diff(stamps[topics.imu]).mean()
@@ -113,8 +143,11 @@ def test_a_bag_reads_with_the_mcap_package(collected):
     assert rng.min() >= lidar.range_min_m - 0.1 and rng.max() <= lidar.range_max_m + 0.1
     assert elevation.min() >= lidar.elevation_min_deg - 0.5 and elevation.max() <= lidar.elevation_max_deg + 0.5
     frames = {t.child_frame_id for msg in by_topic[topics.tf_static] for t in msg.transforms}
-    assert {cloud.header.frame_id, by_topic[topics.imu][0].header.frame_id,
-            by_topic[topics.camera][0].header.frame_id} <= frames
+    assert {
+        cloud.header.frame_id,
+        by_topic[topics.imu][0].header.frame_id,
+        by_topic[topics.camera][0].header.frame_id,
+    } <= frames
     # /tf: map -> base_link at every ground-truth stamp, at the ground truth's position
     tf = [t for msg in by_topic[topics.tf] for t in msg.transforms]
     assert len(tf) == len(by_topic[topics.tf]) == len(by_topic[topics.odometry])
@@ -122,13 +155,16 @@ def test_a_bag_reads_with_the_mcap_package(collected):
     tf_stamps = np.array([t.header.stamp.sec * 10**9 + t.header.stamp.nanosec for t in tf])
     assert np.array_equal(tf_stamps, stamps[topics.odometry])
     tf_xyz = np.array([[t.transform.translation.x, t.transform.translation.y, t.transform.translation.z] for t in tf])
-    odom_xyz = np.array([[o.pose.pose.position.x, o.pose.pose.position.y, o.pose.pose.position.z]
-                         for o in by_topic[topics.odometry]])
+    odom_xyz = np.array(
+        [[o.pose.pose.position.x, o.pose.pose.position.y, o.pose.pose.position.z] for o in by_topic[topics.odometry]]
+    )
     assert np.array_equal(tf_xyz, odom_xyz) and np.ptp(odom_xyz[:, 0]) + np.ptp(odom_xyz[:, 1]) > 1.0
     # IMU covariances: the configured white noise, squared; no orientation
     imu = by_topic[topics.imu][0]
-    assert np.allclose(imu.linear_acceleration_covariance, np.diag([cfg.sensors.imu.accel_noise_std_mps2 ** 2] * 3).ravel())
-    assert np.allclose(imu.angular_velocity_covariance, np.diag([cfg.sensors.imu.gyro_noise_std_rps ** 2] * 3).ravel())
+    assert np.allclose(
+        imu.linear_acceleration_covariance, np.diag([cfg.sensors.imu.accel_noise_std_mps2**2] * 3).ravel()
+    )
+    assert np.allclose(imu.angular_velocity_covariance, np.diag([cfg.sensors.imu.gyro_noise_std_rps**2] * 3).ravel())
     assert imu.orientation_covariance[0] == -1.0
 
 
@@ -156,8 +192,13 @@ def test_a_corrupt_terrain_is_a_one_line_error(tmp_path, collected):
     root = tmp_path / "p"
     shutil.copytree(collected[0].parent.parent / "terrain", root / "data" / "terrain")
     (root / "data" / "terrain" / "rocky" / "dtm.tif").write_bytes(b"II*\x00garbage")
-    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines/simulate.py"), "experiment=smoke",
-                             "only=rocky", *_paths(root)], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    result = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "pipelines/simulate.py"), "experiment=smoke", "only=rocky", *_paths(root)],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 2
     assert result.stderr.strip().splitlines()[-1].startswith(f"error: {root}/data/terrain/rocky/dtm.tif: ")
     assert not (root / "data" / "bags" / "rocky" / "manifest.json").exists()
@@ -168,12 +209,25 @@ def test_a_bad_sensor_value_is_one_line_before_anything_is_written(tmp_path, col
 
     root = tmp_path / "p"
     shutil.copytree(collected[0].parent.parent / "terrain", root / "data" / "terrain")
-    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines/simulate.py"), "experiment=smoke", "only=rocky",
-                             "sensors.lidar.points_per_s=abc", *_paths(root)], cwd=tmp_path, capture_output=True,
-                            text=True, timeout=300)
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(REPO_ROOT / "pipelines/simulate.py"),
+            "experiment=smoke",
+            "only=rocky",
+            "sensors.lidar.points_per_s=abc",
+            *_paths(root),
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert result.returncode == 2, result.stderr[-2000:]
-    assert result.stderr.strip().splitlines()[-1] == \
-        "error: sensors.lidar.points_per_s: Value 'abc' of type 'str' could not be converted to Float"
+    assert (
+        result.stderr.strip().splitlines()[-1]
+        == "error: sensors.lidar.points_per_s: Value 'abc' of type 'str' could not be converted to Float"
+    )
     assert not (root / "data" / "bags").exists()  # not even routes.json
 
 
@@ -210,8 +264,15 @@ def test_sigterm_stops_every_worker_and_the_rerun_gives_the_same_bags(tmp_path, 
     root = tmp_path / "p"
     shutil.copytree(collected[0].parent.parent / "terrain", root / "data" / "terrain")
     bags = root / "data" / "bags" / "rocky"
-    argv = [sys.executable, str(REPO_ROOT / "pipelines/simulate.py"), "experiment=smoke", "only=rocky",
-            "collect.n_jobs=2", *SMALL_ROUTES, *_paths(root)]
+    argv = [
+        sys.executable,
+        str(REPO_ROOT / "pipelines/simulate.py"),
+        "experiment=smoke",
+        "only=rocky",
+        "collect.n_jobs=2",
+        *SMALL_ROUTES,
+        *_paths(root),
+    ]
     stage = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 300
     while not list(bags.glob(".*.partial-*")) and time.monotonic() < deadline and stage.poll() is None:

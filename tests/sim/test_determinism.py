@@ -11,12 +11,12 @@ from mcap.reader import make_reader
 from marstrav.config import compose
 from marstrav.io.bags import Topics
 from marstrav.sim.collect import drive_route
-from marstrav.sim.rover import build_rover_world
 from marstrav.sim.routes import Route
+from marstrav.sim.rover import build_rover_world
 from marstrav.sim.stage import collect_terrain
-from marstrav.testing.terrain import terrain_from_elevation
 from marstrav.terrain.stage import run_terrain_stage
 from marstrav.testing.config import typed_config
+from marstrav.testing.terrain import terrain_from_elevation
 
 
 def _route(route_id: str, start_xy, yaw_rad: float, length_m: float = 1.2) -> Route:
@@ -28,8 +28,11 @@ def _route(route_id: str, start_xy, yaw_rad: float, length_m: float = 1.2) -> Ro
 def _camera_frames(bag_dir: Path) -> list[bytes]:
     (mcap_file,) = bag_dir.glob("*.mcap")
     with open(mcap_file, "rb") as handle:
-        return [message.data for _schema, channel, message in make_reader(handle).iter_messages()
-                if channel.topic == Topics().camera]
+        return [
+            message.data
+            for _schema, channel, message in make_reader(handle).iter_messages()
+            if channel.topic == Topics().camera
+        ]
 
 
 def test_camera_frames_do_not_depend_on_the_segment_driven_before(tmp_path):
@@ -54,8 +57,17 @@ def test_camera_frames_do_not_depend_on_the_segment_driven_before(tmp_path):
 
 def _smoke(root: Path, *overrides: str):
     """The smoke experiment's terrain rocky, with every output under ``root``."""
-    return compose(["experiment=smoke", "only=rocky", f"paths.terrain={root}/terrain", f"paths.bags={root}/bags",
-                    f"paths.reports={root}/reports", f"paths.figures={root}/figures", *overrides])
+    return compose(
+        [
+            "experiment=smoke",
+            "only=rocky",
+            f"paths.terrain={root}/terrain",
+            f"paths.bags={root}/bags",
+            f"paths.reports={root}/reports",
+            f"paths.figures={root}/figures",
+            *overrides,
+        ]
+    )
 
 
 def _files(bags: Path) -> dict[str, bytes]:
@@ -73,8 +85,9 @@ def test_smoke_bags_are_the_same_for_n_jobs_and_a_resumed_run(tmp_path):
     collect_terrain(_smoke(tmp_path / "two", "collect.n_jobs=2", *subset), "rocky")
     # Interrupted after routes 6 and 16, then resumed: 1 and 11 are driven by this
     # process, whose world has just driven other segments.
-    collect_terrain(_smoke(tmp_path / "resumed", "collect.n_jobs=1", "collect.shard.count=10",
-                           "collect.shard.index=6"), "rocky")
+    collect_terrain(
+        _smoke(tmp_path / "resumed", "collect.n_jobs=1", "collect.shard.count=10", "collect.shard.index=6"), "rocky"
+    )
     collect_terrain(_smoke(tmp_path / "resumed", "collect.n_jobs=1", *subset), "rocky")
 
     one = _files(tmp_path / "one" / "bags" / "rocky")

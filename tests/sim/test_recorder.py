@@ -23,8 +23,17 @@ def _record(path: Path, sensors: SensorsConfig, topics: Topics) -> None:
             recorder.imu(ImuSample(t, "imu_link", rng.normal(0, 1, 3) + [0, 0, 3.72], rng.normal(0, 0.1, 3)))
             if k % 4 == 0:
                 quat_wxyz = rng.normal(size=4)
-                recorder.pose(PoseSample(t, "base_link", "map", rng.normal(0, 5, 3), quat_wxyz / np.linalg.norm(quat_wxyz),
-                                         np.array([0.8, 0, 0]), np.zeros(3)))
+                recorder.pose(
+                    PoseSample(
+                        t,
+                        "base_link",
+                        "map",
+                        rng.normal(0, 5, 3),
+                        quat_wxyz / np.linalg.norm(quat_wxyz),
+                        np.array([0.8, 0, 0]),
+                        np.zeros(3),
+                    )
+                )
         recorder.flush()
 
 
@@ -52,7 +61,9 @@ def test_every_ground_truth_pose_is_also_map_to_base_link_on_tf(tmp_path):
 
 
 def test_imu_covariances_are_the_squared_white_noise_std_and_readers_see_the_same_samples(tmp_path):
-    sensors = dataclasses.replace(typed_config("sensors"), imu=typed_config("sensors.imu", accel_noise_std_mps2=0.02, gyro_noise_std_rps=0.003))
+    sensors = dataclasses.replace(
+        typed_config("sensors"), imu=typed_config("sensors.imu", accel_noise_std_mps2=0.02, gyro_noise_std_rps=0.003)
+    )
     _record(tmp_path / "with", sensors, Topics())
     imu = _by_topic(tmp_path / "with")["/imu/data"]
     msg = imu[17][1]

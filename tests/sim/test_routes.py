@@ -13,20 +13,32 @@ from hydra.utils import instantiate
 from marstrav.config import compose
 from marstrav.errors import InputError
 from marstrav.sim.hazards import GroundLookup, HazardConfig, RegionConfig, hazard_map, region_boxes_m
-from marstrav.sim.routes import (RouteConfig, RoutePlan, as_route_config, plan_routes, save_route_figure,
-                                 select_by_coverage)
+from marstrav.sim.routes import (
+    RouteConfig,
+    RoutePlan,
+    as_route_config,
+    plan_routes,
+    save_route_figure,
+    select_by_coverage,
+)
 from marstrav.terrain.craters import crater_profile_m
 from marstrav.terrain.product import TERRAIN_UNITS, TerrainProduct
 
 SPEEDS_MPS = [0.3, 0.6, 0.9]
 
 
-def product_from(elevation_m: np.ndarray, resolution_m: float, rocks=None, classes=None,
-                 name: str = "handmade") -> TerrainProduct:
+def product_from(
+    elevation_m: np.ndarray, resolution_m: float, rocks=None, classes=None, name: str = "handmade"
+) -> TerrainProduct:
     rows, cols = elevation_m.shape
-    return TerrainProduct(name, elevation_m.astype(np.float32), resolution_m, np.zeros((rows, cols, 3), np.uint8),
-                          np.zeros((rows, cols), np.uint8) if classes is None else classes,
-                          np.zeros((0, 4)) if rocks is None else np.asarray(rocks, dtype=np.float64))
+    return TerrainProduct(
+        name,
+        elevation_m.astype(np.float32),
+        resolution_m,
+        np.zeros((rows, cols, 3), np.uint8),
+        np.zeros((rows, cols), np.uint8) if classes is None else classes,
+        np.zeros((0, 4)) if rocks is None else np.asarray(rocks, dtype=np.float64),
+    )
 
 
 def grid_xy_m(size: int, resolution_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -39,6 +51,7 @@ def no_border(**changes) -> HazardConfig:
 
 
 # --- hazard map on hand-built DTMs ---------------------------------------------------
+
 
 @pytest.mark.parametrize("slope_deg, blocked", [(16.0, True), (14.0, False)])
 def test_tilted_plane_is_all_blocked_above_the_slope_limit_and_all_free_below(slope_deg, blocked):
@@ -58,8 +71,10 @@ def test_rock_body_blocks_cells_within_clearance_and_frees_one_cell_beyond():
     resolution_m, clearance_m, half_width_m = 0.1, 0.5, 0.4
     rock = [0.05, 0.05, 1.0, 0.5]  # centred on a cell, edge 0.5 m from it
     x, y = grid_xy_m(80, resolution_m)
-    hazards = hazard_map(product_from(np.zeros((80, 80)), resolution_m, rocks=[rock]),
-                         no_border(rock_clearance_m=clearance_m, rover_half_width_m=half_width_m))
+    hazards = hazard_map(
+        product_from(np.zeros((80, 80)), resolution_m, rocks=[rock]),
+        no_border(rock_clearance_m=clearance_m, rover_half_width_m=half_width_m),
+    )
     edge_m = np.hypot(x - 0.05, y - 0.05) - 0.5
     near = edge_m < clearance_m + half_width_m
     assert near.sum() > 100 and not hazards.free[near].any()
@@ -75,9 +90,10 @@ def test_step_blocks_the_rover_half_width_around_it():
     resolution_m, half_width_m = 0.05, 0.4
     x, _y = grid_xy_m(160, resolution_m)
     z = np.where(x > 0.0, 0.2, 0.0)  # a 0.2 m ledge along x = 0, flat on either side
-    hazards = hazard_map(product_from(z, resolution_m),
-                         no_border(max_step_m=0.15, rover_half_width_m=half_width_m, max_roughness_m=1.0,
-                                   max_slope_deg=90.0))
+    hazards = hazard_map(
+        product_from(z, resolution_m),
+        no_border(max_step_m=0.15, rover_half_width_m=half_width_m, max_roughness_m=1.0, max_slope_deg=90.0),
+    )
     assert hazards.step_m.max() == pytest.approx(0.2, abs=1e-6)
     # Step cells lie within half the 0.3 m window of x = 0; the rover keeps its half width from them.
     assert np.abs(x[hazards.step_m > 0.15]).max() < 0.175
@@ -113,6 +129,7 @@ def test_fast_ground_lookup_agrees_with_the_hazard_map():
 
 
 # --- the plan on a procedural terrain -------------------------------------------------
+
 
 def route_cfg(*overrides: str) -> RouteConfig:
     """conf/routes/default.yaml, whether or not conf/config.yaml lists the group yet."""
@@ -155,8 +172,10 @@ def test_routes_keep_the_clearance_from_every_large_rock(rocky, planned):
     cfg, _hazards, plan = planned
     assert len(rocky.rocks) >= 5
     points = all_waypoints(plan.routes)
-    edge_m = np.hypot(points[:, None, 0] - rocky.rocks[None, :, 0],
-                      points[:, None, 1] - rocky.rocks[None, :, 1]) - rocky.rocks[None, :, 2] / 2
+    edge_m = (
+        np.hypot(points[:, None, 0] - rocky.rocks[None, :, 0], points[:, None, 1] - rocky.rocks[None, :, 1])
+        - rocky.rocks[None, :, 2] / 2
+    )
     assert edge_m.min() >= cfg.hazards.rock_clearance_m + cfg.hazards.rover_half_width_m
 
 
@@ -165,10 +184,11 @@ def plane_fit_slope_deg(product: TerrainProduct, x_m: float, y_m: float, window_
     row_f, col_f = product.xy_to_rowcol(x_m, y_m)
     row, col = int(np.floor(row_f + 0.5)), int(np.floor(col_f + 0.5))
     half = int(np.floor(window_m / product.resolution_m / 2 + 0.5 + 1e-9))
-    rows, cols = np.mgrid[row - half:row + half + 1, col - half:col + half + 1]
+    rows, cols = np.mgrid[row - half : row + half + 1, col - half : col + half + 1]
     z = product.elevation_m[rows, cols].astype(np.float64).ravel()
-    design = np.column_stack([np.ones(z.size), cols.ravel() * product.resolution_m,
-                              rows.ravel() * product.resolution_m])
+    design = np.column_stack(
+        [np.ones(z.size), cols.ravel() * product.resolution_m, rows.ravel() * product.resolution_m]
+    )
     _a, b, c = np.linalg.lstsq(design, z, rcond=None)[0]
     return float(np.degrees(np.arctan(np.hypot(b, c))))
 
@@ -197,8 +217,9 @@ def slope_only(cfg: RouteConfig, max_slope_deg: float) -> RouteConfig:
 def winding(cfg: RouteConfig) -> RouteConfig:
     """Paths that may turn at 2.5 m radius (the default keeps 10 m, to spare the labels
     skid-steer scrubbing): a small crater field needs them to weave at all."""
-    return dataclasses.replace(cfg, path=dataclasses.replace(cfg.path, min_turn_radius_m=2.5,
-                                                             curvature_wander_per_m=0.1))
+    return dataclasses.replace(
+        cfg, path=dataclasses.replace(cfg.path, min_turn_radius_m=2.5, curvature_wander_per_m=0.1)
+    )
 
 
 def test_routes_weave_between_crater_walls_under_the_slope_limit(default_cfg):
@@ -226,9 +247,13 @@ def test_validation_strip_boxes_worked_by_hand():
     """40 m map, test strip a quarter (10 m) east, val 15 % (6 m) west, 4 m guards."""
     product = product_from(np.zeros((80, 80)), 0.5)
     boxes = region_boxes_m(product, RegionConfig(test_fraction=0.25, val_fraction=0.15, guard_band_m=4.0))
-    assert boxes == {"test": [10.0, 20.0, -20.0, 20.0], "guard": [6.0, 10.0, -20.0, 20.0],
-                     "val": [-20.0, -14.0, -20.0, 20.0], "val_guard": [-14.0, -10.0, -20.0, 20.0],
-                     "training": [-10.0, 6.0, -20.0, 20.0]}
+    assert boxes == {
+        "test": [10.0, 20.0, -20.0, 20.0],
+        "guard": [6.0, 10.0, -20.0, 20.0],
+        "val": [-20.0, -14.0, -20.0, 20.0],
+        "val_guard": [-14.0, -10.0, -20.0, 20.0],
+        "training": [-10.0, 6.0, -20.0, 20.0],
+    }
     north = region_boxes_m(product, RegionConfig(test_side="north", test_fraction=0.25, val_fraction=0.15))
     assert north["val"] == [-20.0, 20.0, -20.0, -14.0] and north["training"] == [-20.0, 20.0, -10.0, 6.0]
     with pytest.raises(ValueError, match="leaves no training ground"):
@@ -237,8 +262,9 @@ def test_validation_strip_boxes_worked_by_hand():
 
 def test_validation_strip_holds_the_val_segments_and_leaves_test_routes_alone(default_cfg):
     product = product_from(np.zeros((240, 240)), 0.25)  # flat 60 m map
-    cfg = dataclasses.replace(with_training_count(default_cfg, 10),
-                              regions=dataclasses.replace(default_cfg.regions, val_fraction=0.2))
+    cfg = dataclasses.replace(
+        with_training_count(default_cfg, 10), regions=dataclasses.replace(default_cfg.regions, val_fraction=0.2)
+    )
     plan = plan_routes(product, cfg, seed=0)
     val_box, training_box = plan.regions_m["val"], plan.regions_m["training"]
     assert val_box == [-30.0, -18.0, -30.0, 30.0] and training_box == [-14.0, 11.0, -30.0, 30.0]
@@ -287,8 +313,11 @@ def test_paths_are_smooth_with_bounded_curvature(planned):
         # Menger curvature of consecutive triples: 2 sin(angle) / chord
         a, b = xy[1:-1] - xy[:-2], xy[2:] - xy[1:-1]
         cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-        curvature = 2 * np.abs(cross) / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
-                                         * np.linalg.norm(xy[2:] - xy[:-2], axis=1))
+        curvature = (
+            2
+            * np.abs(cross)
+            / (np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1) * np.linalg.norm(xy[2:] - xy[:-2], axis=1))
+        )
         assert curvature.max() <= 1.0 / cfg.path.min_turn_radius_m + 0.02
         heading = np.arctan2(xy[1, 1] - xy[0, 1], xy[1, 0] - xy[0, 0])
         assert abs(np.angle(np.exp(1j * (heading - route.start_yaw_rad)))) < 0.05
@@ -313,8 +342,7 @@ def test_unit_coverage_equals_a_recomputation_from_the_classes_map(rocky, planne
         assert [route.unit_coverage[u] for u in TERRAIN_UNITS] == pytest.approx(lengths / lengths.sum(), abs=0.01)
         per_split[route.split] += lengths
     for split, lengths in per_split.items():
-        assert [plan.unit_coverage[split][u] for u in TERRAIN_UNITS] == pytest.approx(lengths / lengths.sum(),
-                                                                                        abs=0.01)
+        assert [plan.unit_coverage[split][u] for u in TERRAIN_UNITS] == pytest.approx(lengths / lengths.sum(), abs=0.01)
     assert len({u for r in plan.routes for u, share in r.unit_coverage.items() if share > 0}) >= 3
 
 
@@ -324,8 +352,10 @@ def test_training_routes_cover_units_in_proportion_to_the_drivable_map(planned):
     ground = hazards.free & (x[None, :] < 2.0 - hazards.product.resolution_m / 2)
     share = np.bincount(hazards.product.classes[ground], minlength=4) / ground.sum()
     assert [plan.unit_share_drivable["training"][u] for u in TERRAIN_UNITS] == pytest.approx(share, abs=1e-9)
-    lengths = sum(np.array([r.unit_coverage[u] for u in TERRAIN_UNITS]) * r.length_m
-                  for r in plan.routes_in("train") + plan.routes_in("val"))
+    lengths = sum(
+        np.array([r.unit_coverage[u] for u in TERRAIN_UNITS]) * r.length_m
+        for r in plan.routes_in("train") + plan.routes_in("val")
+    )
     # Seed 0: the coverage-balanced pick is 0.047 off in L1 with the default straight
     # routes and 6 m unit patches on this 24 m map (0.034 with 4 m patches, 0.010 when
     # routes could turn at 2.5 m radius).
@@ -366,6 +396,7 @@ def test_route_figure_is_written(rocky, planned, tmp_path):
 
 
 # --- bad input ------------------------------------------------------------------------
+
 
 def test_too_small_map_is_an_input_error(default_cfg):
     product = product_from(np.zeros((120, 120)), 0.1, name="tiny")  # 12 m: 3 m of training ground

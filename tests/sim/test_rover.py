@@ -106,8 +106,11 @@ def test_rover_neither_flips_nor_sinks_on_bumpy_rocky_ground():
     rng = np.random.default_rng(3)
     rows, cols = 160, 320  # 8 m x 16 m
     y, x = np.mgrid[0:rows, 0:cols] * RES_M
-    elevation = (0.15 * np.sin(x / 0.9) * np.cos(y / 1.1) + 0.04 * np.sin(6 * x + 4 * y)
-                 + 0.01 * rng.standard_normal((rows, cols))).astype(np.float32)
+    elevation = (
+        0.15 * np.sin(x / 0.9) * np.cos(y / 1.1)
+        + 0.04 * np.sin(6 * x + 4 * y)
+        + 0.01 * rng.standard_normal((rows, cols))
+    ).astype(np.float32)
     rocks = np.array([[-2.0, 1.2, 0.7, 0.3], [1.5, -1.3, 0.8, 0.35], [4.0, 0.9, 0.6, 0.25]])
     terrain = terrain_from_elevation("bumpy", elevation, RES_M, rocks=rocks)
     world, rover = build_rover_world(terrain, typed_config("sim"), typed_config("rover"), typed_config("sensors"))

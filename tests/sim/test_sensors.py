@@ -7,8 +7,16 @@ import numpy as np
 import pytest
 
 from marstrav.sim.rover import build_rover_world
-from marstrav.sim.sensors import (Extrinsic, Imu, Lidar, LidarPattern, RgbCamera,
-                                  SensorSuite, camera_matrix, state_time_s)
+from marstrav.sim.sensors import (
+    Extrinsic,
+    Imu,
+    Lidar,
+    LidarPattern,
+    RgbCamera,
+    SensorSuite,
+    camera_matrix,
+    state_time_s,
+)
 from marstrav.sim.world import GeomGroup
 from marstrav.testing.config import typed_config
 from marstrav.testing.terrain import terrain_from_elevation
@@ -25,7 +33,11 @@ def make_world(elevation, rocks=None, sensors=typed_config("sensors")):
 def bumps(rows=240, cols=240, seed=0):
     rng = np.random.default_rng(seed)
     y, x = np.mgrid[0:rows, 0:cols] * RES_M
-    return 0.12 * np.sin(x / 0.7) * np.cos(y / 0.6) + 0.05 * np.sin(5 * x - 3 * y) + 0.005 * rng.standard_normal((rows, cols))
+    return (
+        0.12 * np.sin(x / 0.7) * np.cos(y / 0.6)
+        + 0.05 * np.sin(5 * x - 3 * y)
+        + 0.005 * rng.standard_normal((rows, cols))
+    )
 
 
 def bowl(size=240, flat_radius_m=1.5, steepness=1.0):
@@ -43,7 +55,9 @@ def collect_scan(lidar, world, rover, data, speed_mps=0.0, keep_poses=False):
         t = state_time_s(world.model, data)
         if lidar.due(t):
             if keep_poses:
-                poses.append((t, data.site_xpos[lidar.site_id].copy(), data.site_xmat[lidar.site_id].reshape(3, 3).copy()))
+                poses.append(
+                    (t, data.site_xpos[lidar.site_id].copy(), data.site_xmat[lidar.site_id].reshape(3, 3).copy())
+                )
             scan = lidar.sample(data)
             if scan is not None:
                 return (scan, poses) if keep_poses else scan
@@ -94,7 +108,9 @@ def test_lidar_intensity_follows_ground_brightness():
     rover.place(data, 0.0, 0.0, 0.0)
     lidar = Lidar(world, lidar_config(), np.random.default_rng(0))
     scan = collect_scan(lidar, world, rover, data)
-    y = (scan.points_m.astype(float) @ data.site_xmat[lidar.site_id].reshape(3, 3).T + data.site_xpos[lidar.site_id])[:, 1]
+    y = (scan.points_m.astype(float) @ data.site_xmat[lidar.site_id].reshape(3, 3).T + data.site_xpos[lidar.site_id])[
+        :, 1
+    ]
     north, south = scan.intensity[y > 0.1], scan.intensity[y < -0.1]
     assert min(len(north), len(south)) > 100
     assert scan.intensity.min() >= 0 and scan.intensity.max() <= 255
@@ -112,16 +128,29 @@ def test_lidar_never_sees_the_rover():
     with_rover = world.ray_geomgroup.copy()
     with_rover[GeomGroup.ROVER] = 1
     geom = np.empty(2000, np.int32)
-    mujoco.mj_multiRay(world.model, data, data.site_xpos[lidar.site_id].copy(), dirs_world.ravel(), with_rover,
-                       1, -1, geom, np.empty(2000), None, 2000, 70.0)
+    mujoco.mj_multiRay(
+        world.model,
+        data,
+        data.site_xpos[lidar.site_id].copy(),
+        dirs_world.ravel(),
+        with_rover,
+        1,
+        -1,
+        geom,
+        np.empty(2000),
+        None,
+        2000,
+        70.0,
+    )
     rover_geoms = np.flatnonzero(world.model.geom_group == GeomGroup.ROVER)
     assert np.isin(geom, rover_geoms).sum() > 100  # the test geometry does point rays at the rover
     scan = collect_scan(lidar, world, rover, data)
     base_from_lidar = Extrinsic((0.45, 0.0, 0.12), (0.0, 0.0, 180.0))
     in_base = scan.points_m.astype(float) @ base_from_lidar.rotation().T + base_from_lidar.xyz_m
     chassis = typed_config("rover").chassis
-    inside = ((np.abs(in_base[:, 0]) < chassis.length_m / 2 + 0.05) & (np.abs(in_base[:, 1]) < 0.6)
-              & (in_base[:, 2] > -0.1))
+    inside = (
+        (np.abs(in_base[:, 0]) < chassis.length_m / 2 + 0.05) & (np.abs(in_base[:, 1]) < 0.6) & (in_base[:, 2] > -0.1)
+    )
     assert len(in_base) > 100 and not inside.any()
 
 
@@ -215,8 +244,11 @@ def test_imu_noise_matches_config_and_seed_repeats():
     runs = []
     for seed in (7, 7, 8):
         imu = Imu(world, cfg, np.random.default_rng(seed))
-        runs.append(np.array([np.r_[imu.sample(data).specific_force_mps2, imu.sample(data).angular_rate_rps]
-                              for _ in range(2000)]))
+        runs.append(
+            np.array(
+                [np.r_[imu.sample(data).specific_force_mps2, imu.sample(data).angular_rate_rps] for _ in range(2000)]
+            )
+        )
     assert np.array_equal(runs[0], runs[1]) and not np.array_equal(runs[0], runs[2])
     std = runs[0].std(axis=0)
     np.testing.assert_allclose(std[:3], 0.05, rtol=0.1)

@@ -17,25 +17,34 @@ def bumpy_elevation(rows: int = 120, cols: int = 140, seed: int = 0) -> np.ndarr
     """Rolling ground with 5 cm bumps and 1 cm roughness, row 0 north."""
     rng = np.random.default_rng(seed)
     y, x = np.mgrid[0:rows, 0:cols] * RES_M
-    z = 0.25 * np.sin(x / 1.3) * np.cos(y / 0.9) + 0.05 * np.sin(7 * x + 5 * y) + 0.01 * rng.standard_normal((rows, cols))
+    z = (
+        0.25 * np.sin(x / 1.3) * np.cos(y / 0.9)
+        + 0.05 * np.sin(7 * x + 5 * y)
+        + 0.01 * rng.standard_normal((rows, cols))
+    )
     return z.astype(np.float32)
 
 
 def test_mars_gravity_and_timestep_come_from_config():
-    world = build_world(terrain_from_elevation("flat", np.zeros((20, 20)), RES_M),
-                        typed_config("sim", timestep_s=0.004, gravity_mps2=3.7))
+    world = build_world(
+        terrain_from_elevation("flat", np.zeros((20, 20)), RES_M),
+        typed_config("sim", timestep_s=0.004, gravity_mps2=3.7),
+    )
     assert world.model.opt.timestep == pytest.approx(0.004)
     np.testing.assert_allclose(world.model.opt.gravity, [0, 0, -3.7])
     assert typed_config("sim").gravity_mps2 == pytest.approx(3.72076)
 
 
-@pytest.mark.parametrize("elevation, texture, rocks, cause", [
-    (np.full((10, 10), np.nan), None, None, "no finite value"),
-    (np.zeros(10), np.zeros((10, 3), np.uint8), None, "2-D grid"),
-    (np.zeros((10, 10)), np.zeros((10, 9, 3), np.uint8), None, "texture_rgb must have shape"),
-    (np.zeros((10, 10)), None, np.zeros((2, 3)), "rocks must be (n, 4)"),
-    (np.zeros((10, 10)), None, np.array([[0.0, 0.0, -1.0, 0.2]]), "positive diameter"),
-])
+@pytest.mark.parametrize(
+    "elevation, texture, rocks, cause",
+    [
+        (np.full((10, 10), np.nan), None, None, "no finite value"),
+        (np.zeros(10), np.zeros((10, 3), np.uint8), None, "2-D grid"),
+        (np.zeros((10, 10)), np.zeros((10, 9, 3), np.uint8), None, "texture_rgb must have shape"),
+        (np.zeros((10, 10)), None, np.zeros((2, 3)), "rocks must be (n, 4)"),
+        (np.zeros((10, 10)), None, np.array([[0.0, 0.0, -1.0, 0.2]]), "positive diameter"),
+    ],
+)
 def test_bad_terrain_input_names_the_cause(elevation, texture, rocks, cause):
     terrain = terrain_from_elevation("bad", elevation, RES_M, rocks=rocks, texture_rgb=texture)
     with pytest.raises(ValueError, match="bad.*" + cause.replace("(", r"\(").replace(")", r"\)")):
@@ -67,8 +76,9 @@ def _cast(world, data, origin, dirs, groups):
     mask[list(groups)] = 1
     dist = np.empty(len(dirs))
     geom = np.empty(len(dirs), np.int32)
-    mujoco.mj_multiRay(world.model, data, origin, np.ascontiguousarray(dirs).ravel(), mask, 1, -1,
-                       geom, dist, None, len(dirs), 100.0)
+    mujoco.mj_multiRay(
+        world.model, data, origin, np.ascontiguousarray(dirs).ravel(), mask, 1, -1, geom, dist, None, len(dirs), 100.0
+    )
     return dist
 
 
@@ -97,8 +107,17 @@ def test_surface_height_is_the_ray_mesh_height():
     hx, hy = world.surface.half_size_m
     xy = np.c_[rng.uniform(-hx, hx, 200), rng.uniform(-hy, hy, 200)]
     for x, y in xy:
-        dist = mujoco.mj_ray(world.model, data, np.array([x, y, 5.0]), np.array([0, 0, -1.0]),
-                             world.ray_geomgroup, 1, -1, np.zeros(1, np.int32), None)
+        dist = mujoco.mj_ray(
+            world.model,
+            data,
+            np.array([x, y, 5.0]),
+            np.array([0, 0, -1.0]),
+            world.ray_geomgroup,
+            1,
+            -1,
+            np.zeros(1, np.int32),
+            None,
+        )
         assert 5.0 - dist == pytest.approx(float(world.surface.height_m(x, y)), abs=1e-4)
 
 
@@ -111,8 +130,17 @@ def test_rocks_stand_on_the_ground_and_block_rays():
     ground_z = rock_centre_z_m(world.surface, rocks)
     for (x, y, _, height), gid, z in zip(rocks, world.rock_geom_ids, ground_z):
         np.testing.assert_allclose(data.geom_xpos[gid], [x, y, z], atol=1e-9)
-        dist = mujoco.mj_ray(world.model, data, np.array([x, y, 5.0]), np.array([0, 0, -1.0]),
-                             world.ray_geomgroup, 1, -1, np.zeros(1, np.int32), None)
+        dist = mujoco.mj_ray(
+            world.model,
+            data,
+            np.array([x, y, 5.0]),
+            np.array([0, 0, -1.0]),
+            world.ray_geomgroup,
+            1,
+            -1,
+            np.zeros(1, np.int32),
+            None,
+        )
         top = 5.0 - dist
         assert top == pytest.approx(z + height, abs=1e-6)
         assert top > world.surface.height_m(x, y) + 0.8 * height  # it stands out of the ground
@@ -122,9 +150,12 @@ def test_rocks_stand_on_the_ground_and_block_rays():
 def test_multiray_culling_agrees_with_single_rays():
     """mj_multiRay culls bodies by bounding volumes; the layout must keep it exact."""
     rng = np.random.default_rng(4)
-    rocks = np.c_[rng.uniform(-3, 3, 12), rng.uniform(-2.5, 2.5, 12), rng.uniform(0.3, 0.9, 12), rng.uniform(0.15, 0.4, 12)]
-    world = build_world(terrain_from_elevation("rocky", bumpy_elevation(), RES_M, rocks=rocks),
-                        typed_config("sim", rock_cell_m=2.0))  # several rock bodies
+    rocks = np.c_[
+        rng.uniform(-3, 3, 12), rng.uniform(-2.5, 2.5, 12), rng.uniform(0.3, 0.9, 12), rng.uniform(0.15, 0.4, 12)
+    ]
+    world = build_world(
+        terrain_from_elevation("rocky", bumpy_elevation(), RES_M, rocks=rocks), typed_config("sim", rock_cell_m=2.0)
+    )  # several rock bodies
     data = mujoco.MjData(world.model)
     mujoco.mj_forward(world.model, data)
     elevation = np.radians(rng.uniform(-50, 10, 2000))
@@ -168,7 +199,7 @@ def test_texture_lies_north_up_east_right():
     size = image.shape[0]
     north, south = (int(0.2 * size), int(0.45 * size)), (int(0.55 * size), int(0.8 * size))
     west, east = north, south
-    fraction = {(r, c): red[r[0]:r[1], c[0]:c[1]].mean() for r in (north, south) for c in (west, east)}
+    fraction = {(r, c): red[r[0] : r[1], c[0] : c[1]].mean() for r in (north, south) for c in (west, east)}
     # Image row 0 is north and column 0 west: red fills the upper-right quadrant only.
     assert fraction.pop((north, east)) > 0.95
     assert max(fraction.values()) < 0.02

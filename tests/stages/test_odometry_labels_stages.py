@@ -16,19 +16,33 @@ ROUTES = ["routes.training.count=3", "routes.test.count=2", "routes.test.speeds_
 
 
 def _overrides(root: Path) -> list[str]:
-    return ["experiment=smoke", "~terrains.plains", *ROUTES,
-            f"paths.data={root}/data", f"paths.terrain={root}/data/terrain", f"paths.bags={root}/data/bags",
-            f"paths.odometry={root}/data/odometry", f"paths.labels={root}/data/labels",
-            f"paths.reports={root}/reports", f"paths.figures={root}/reports/figures",
-            f"tracking.uri=sqlite:///{root}/mlflow.db", f"tracking.artifact_root={root}/art"]
+    return [
+        "experiment=smoke",
+        "~terrains.plains",
+        *ROUTES,
+        f"paths.data={root}/data",
+        f"paths.terrain={root}/data/terrain",
+        f"paths.bags={root}/data/bags",
+        f"paths.odometry={root}/data/odometry",
+        f"paths.labels={root}/data/labels",
+        f"paths.reports={root}/reports",
+        f"paths.figures={root}/reports/figures",
+        f"tracking.uri=sqlite:///{root}/mlflow.db",
+        f"tracking.artifact_root={root}/art",
+    ]
 
 
 @pytest.fixture(scope="module")
 def staged(tmp_path_factory):
     root = tmp_path_factory.mktemp("stages")
     for script in ("terrain.py", "simulate.py", "odometry.py", "labels.py", "label_quality.py"):
-        result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / script), *_overrides(root)],
-                                cwd=root, capture_output=True, text=True, timeout=600)
+        result = subprocess.run(
+            [sys.executable, str(REPO_ROOT / "pipelines" / script), *_overrides(root)],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert result.returncode == 0, f"{script}: {result.stderr[-3000:]}"
     return root
 
@@ -68,12 +82,17 @@ def test_kiss_icp_poses_are_also_an_odometry_bag_with_tf_beside_the_tum_file(sta
     assert (odom.frame_id, odom.child_frame_id) == ("odom", "base_link")
     (mcap_file,) = (folder / routes[0]).glob("*.mcap")
     with open(mcap_file, "rb") as handle:
-        tf = [ros.transforms[0] for _, channel, _, ros in
-              make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
-              if channel.topic == "/tf"]
-    assert len(tf) == len(tum.stamp_ns) and {(t.header.frame_id, t.child_frame_id) for t in tf} == {("odom", "base_link")}
-    assert np.array_equal([[t.transform.translation.x, t.transform.translation.y, t.transform.translation.z]
-                           for t in tf], tum.position)
+        tf = [
+            ros.transforms[0]
+            for _, channel, _, ros in make_reader(handle, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+            if channel.topic == "/tf"
+        ]
+    assert len(tf) == len(tum.stamp_ns) and {(t.header.frame_id, t.child_frame_id) for t in tf} == {
+        ("odom", "base_link")
+    }
+    assert np.array_equal(
+        [[t.transform.translation.x, t.transform.translation.y, t.transform.translation.z] for t in tf], tum.position
+    )
 
 
 def test_labels_are_normalised_on_training_routes_and_interpolated(staged):
@@ -94,8 +113,14 @@ def test_labels_are_normalised_on_training_routes_and_interpolated(staged):
     assert (normalizer.lo, normalizer.hi) == pytest.approx((lo, hi))
 
 
-QUALITY_KEYS = ("cross_drive_mae", "constant_mae", "cross_drive_r", "curvature_spearman", "oracle_mae",
-                "oracle_constant_mae")
+QUALITY_KEYS = (
+    "cross_drive_mae",
+    "constant_mae",
+    "cross_drive_r",
+    "curvature_spearman",
+    "oracle_mae",
+    "oracle_constant_mae",
+)
 
 
 def test_label_quality_reports_every_figure_for_default_and_each_variant(staged):
@@ -127,16 +152,23 @@ def test_labels_use_the_configured_poses(staged):
 
 def _labels_run(staged, out, *extra):
     args = [*_overrides(staged), f"paths.labels={out}/labels", f"paths.reports={out}/reports", *extra]
-    return subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / "labels.py"), *args],
-                          cwd=staged, capture_output=True, text=True, timeout=600)
+    return subprocess.run(
+        [sys.executable, str(REPO_ROOT / "pipelines" / "labels.py"), *args],
+        cwd=staged,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
 
 
 def test_labels_are_the_same_bytes_with_one_and_two_jobs(staged, tmp_path):
     for jobs in (1, 2):
         result = _labels_run(staged, tmp_path / f"j{jobs}", f"collect.n_jobs={jobs}")
         assert result.returncode == 0, result.stderr[-2000:]
-    one, two = (sorted(p.relative_to(tmp_path / f"j{j}") for p in (tmp_path / f"j{j}/labels").rglob("*") if p.is_file())
-                for j in (1, 2))
+    one, two = (
+        sorted(p.relative_to(tmp_path / f"j{j}") for p in (tmp_path / f"j{j}/labels").rglob("*") if p.is_file())
+        for j in (1, 2)
+    )
     assert one == two and len(one) > 4
     for rel in one:
         assert (tmp_path / "j1" / rel).read_bytes() == (tmp_path / "j2" / rel).read_bytes(), rel
@@ -153,8 +185,9 @@ def test_a_broken_bag_in_a_worker_is_one_line_naming_it(staged, tmp_path):
         f.write_bytes(f.read_bytes()[:200])  # cut short
     result = _labels_run(staged, tmp_path, f"paths.bags={bags}", "collect.n_jobs=2")
     assert result.returncode == 2, result.stderr[-2000:]
-    lines = [line for line in result.stderr.replace("\r", "\n").splitlines()
-             if line.strip() and "bag/s" not in line]  # but the progress bar
+    lines = [
+        line for line in result.stderr.replace("\r", "\n").splitlines() if line.strip() and "bag/s" not in line
+    ]  # but the progress bar
     assert len(lines) == 1 and lines[0].startswith("error: ") and bag in lines[0], result.stderr[-2000:]
     assert "Traceback" not in result.stderr
 
@@ -170,10 +203,20 @@ def test_a_failed_odometry_run_leaves_the_previous_outputs_as_they_were(staged, 
     last = [s["bag"] for s in manifest["segments"] if s["status"] == "ok"][-1]  # the others finish first
     for f in (bags / "rocky" / last).glob("*.mcap"):
         f.write_bytes(f.read_bytes()[:200])
-    args = [*_overrides(staged), f"paths.bags={bags}", f"paths.odometry={odometry}",
-            f"paths.reports={tmp_path}/reports", "collect.n_jobs=2"]
-    result = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines" / "odometry.py"), *args],
-                            cwd=staged, capture_output=True, text=True, timeout=600)
+    args = [
+        *_overrides(staged),
+        f"paths.bags={bags}",
+        f"paths.odometry={odometry}",
+        f"paths.reports={tmp_path}/reports",
+        "collect.n_jobs=2",
+    ]
+    result = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "pipelines" / "odometry.py"), *args],
+        cwd=staged,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 2, result.stderr[-2000:]
     # One error line; the workers stopped mid-bag may add multiprocessing's note on leaked semaphores.
     errors = [line for line in result.stderr.replace("\r", "\n").splitlines() if line.startswith("error: ")]

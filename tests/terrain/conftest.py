@@ -83,21 +83,33 @@ END
 """
 
 
-def write_hirise_dtm(path: Path, elevation_m: np.ndarray, map_scale_m: float = 1.0,
-                     sample_type: str = "PC_REAL",
-                     product_id: str = "DTEEC_048842_1985_048908_1985_U01") -> Path:
+def write_hirise_dtm(
+    path: Path,
+    elevation_m: np.ndarray,
+    map_scale_m: float = 1.0,
+    sample_type: str = "PC_REAL",
+    product_id: str = "DTEEC_048842_1985_048908_1985_U01",
+) -> Path:
     """Write `elevation_m` (NaN = missing) as an attached-label PDS3 DTM."""
     lines, samples = elevation_m.shape
     record_bytes = samples * 4
     data = np.where(np.isfinite(elevation_m), elevation_m, MISSING).astype("<f4")
     valid = elevation_m[np.isfinite(elevation_m)]
-    fields = dict(record_bytes=record_bytes, lines=lines, samples=samples, sample_type=sample_type,
-                  product_id=product_id, map_scale=f"{map_scale_m:.6f}",
-                  vmin=f"{valid.min():.4f}", vmax=f"{valid.max():.4f}")
+    fields = dict(
+        record_bytes=record_bytes,
+        lines=lines,
+        samples=samples,
+        sample_type=sample_type,
+        product_id=product_id,
+        map_scale=f"{map_scale_m:.6f}",
+        vmin=f"{valid.min():.4f}",
+        vmax=f"{valid.max():.4f}",
+    )
     label_records = 1
     while True:  # the label must fit in whole records
-        text = LABEL.format(file_records=label_records + lines, label_records=label_records,
-                            image_record=label_records + 1, **fields).replace("\n", "\r\n")
+        text = LABEL.format(
+            file_records=label_records + lines, label_records=label_records, image_record=label_records + 1, **fields
+        ).replace("\n", "\r\n")
         if len(text) <= label_records * record_bytes:
             break
         label_records += 1

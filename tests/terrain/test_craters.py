@@ -1,8 +1,13 @@
 import numpy as np
 import pytest
 
-from marstrav.terrain.craters import (CraterField, crater_depth_m, crater_profile_m,
-                                      crater_rim_height_m, sample_crater_diameters_m)
+from marstrav.terrain.craters import (
+    CraterField,
+    crater_depth_m,
+    crater_profile_m,
+    crater_rim_height_m,
+    sample_crater_diameters_m,
+)
 
 
 def test_fresh_crater_relations_by_hand():
@@ -15,11 +20,11 @@ def test_crater_profile_floor_rim_and_ejecta():
     d, h = crater_depth_m(10.0), crater_rim_height_m(10.0)
     r = np.array([0.0, 2.5, 5.0, 10.0, 15.0, 15.1])
     z = crater_profile_m(r, 10.0, ejecta_extent_radii=3.0)
-    assert z[0] == pytest.approx(h - d)                     # floor, d below the rim crest
-    assert z[1] == pytest.approx(h - d * (1 - 0.25))        # bowl, parabolic in r/R
-    assert z[2] == pytest.approx(h)                          # rim crest
-    assert z[3] == pytest.approx(h / 8)                      # ejecta (r/R)^-3 at 2R
-    assert z[4] == pytest.approx(h / 27) and z[5] == 0.0     # cut at 3R
+    assert z[0] == pytest.approx(h - d)  # floor, d below the rim crest
+    assert z[1] == pytest.approx(h - d * (1 - 0.25))  # bowl, parabolic in r/R
+    assert z[2] == pytest.approx(h)  # rim crest
+    assert z[3] == pytest.approx(h / 8)  # ejecta (r/R)^-3 at 2R
+    assert z[4] == pytest.approx(h / 27) and z[5] == 0.0  # cut at 3R
 
 
 def test_crater_sizes_follow_the_power_law():

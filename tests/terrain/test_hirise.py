@@ -22,17 +22,19 @@ JEZERO = "DTEEC_048842_1985_048908_1985_U01"
 def test_archive_url_of_an_esp_product():
     assert DtmProductId.parse(JEZERO).url("https://host") == (
         "https://host/PDS/DTM/ESP/ORB_048800_048899/ESP_048842_1985_ESP_048908_1985/"
-        "DTEEC_048842_1985_048908_1985_U01.IMG")
+        "DTEEC_048842_1985_048908_1985_U01.IMG"
+    )
 
 
 def test_archive_url_of_a_psp_product():
     assert DtmProductId.parse("DTEEC_002387_1985_003798_1985_A01").archive_path() == (
-        "PDS/DTM/PSP/ORB_002300_002399/PSP_002387_1985_PSP_003798_1985/"
-        "DTEEC_002387_1985_003798_1985_A01.IMG")
+        "PDS/DTM/PSP/ORB_002300_002399/PSP_002387_1985_PSP_003798_1985/DTEEC_002387_1985_003798_1985_A01.IMG"
+    )
 
 
-@pytest.mark.parametrize("bad", ["DTEEC_48842_1985_048908_1985_U01", "ESP_048842_1985_RED",
-                                 "DTEEC_048842_1985_048908_1985", ""])
+@pytest.mark.parametrize(
+    "bad", ["DTEEC_48842_1985_048908_1985_U01", "ESP_048842_1985_RED", "DTEEC_048842_1985_048908_1985", ""]
+)
 def test_product_id_of_the_wrong_form(bad):
     with pytest.raises(InputError, match="not of the form"):
         DtmProductId.parse(bad)
@@ -40,8 +42,16 @@ def test_product_id_of_the_wrong_form(bad):
 
 def _hirise(tmp_path, path, **overrides):
     extra = [f"terrain.{k}={v}" for k, v in overrides.items()]
-    cfg = compose(["terrain=hirise", f"terrain.path={path}", "world.extent_m=40",
-                   "world.resolution_m=0.25", f"paths.terrain={tmp_path}/terrain", *extra])
+    cfg = compose(
+        [
+            "terrain=hirise",
+            f"terrain.path={path}",
+            "world.extent_m=40",
+            "world.resolution_m=0.25",
+            f"paths.terrain={tmp_path}/terrain",
+            *extra,
+        ]
+    )
     return instantiate(cfg.terrain, name="hirise")
 
 
@@ -61,17 +71,30 @@ def test_label_of_a_hirise_product(tmp_path, hirise_dtm):
 def test_pipeline_reads_a_pds3_dtm(tmp_path, hirise_dtm):
     """Acceptance 2: `python pipelines/terrain.py terrain=hirise terrain.path=FILE`."""
     elevation = _ramp()
-    elevation[10:13, 40:43] = np.nan      # 9 m^2 hole: filled
-    elevation[60:72, 44:56] = np.nan      # 144 m^2 hole: stays nodata
+    elevation[10:13, 40:43] = np.nan  # 9 m^2 hole: filled
+    elevation[60:72, 44:56] = np.nan  # 144 m^2 hole: stays nodata
     path = hirise_dtm(tmp_path / f"{JEZERO}.IMG", elevation, map_scale_m=1.0)
     out = tmp_path / "terrain"
     result = subprocess.run(
-        [sys.executable, str(REPO_ROOT / "pipelines/terrain.py"), "terrain=hirise", f"terrain.path={path}",
-         "world.extent_m=40", "world.resolution_m=0.25", f"paths.terrain={out}",
-         "terrain.roughness=null",  # the DTM's own heights, to check the crop and resampling
-         f"paths.figures={tmp_path}/fig", f"paths.reports={tmp_path}/rep",
-         f"tracking.uri=sqlite:///{tmp_path}/mlflow.db", f"tracking.artifact_root={tmp_path}/art"],
-        capture_output=True, text=True, cwd=tmp_path, timeout=300)
+        [
+            sys.executable,
+            str(REPO_ROOT / "pipelines/terrain.py"),
+            "terrain=hirise",
+            f"terrain.path={path}",
+            "world.extent_m=40",
+            "world.resolution_m=0.25",
+            f"paths.terrain={out}",
+            "terrain.roughness=null",  # the DTM's own heights, to check the crop and resampling
+            f"paths.figures={tmp_path}/fig",
+            f"paths.reports={tmp_path}/rep",
+            f"tracking.uri=sqlite:///{tmp_path}/mlflow.db",
+            f"tracking.artifact_root={tmp_path}/art",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert result.returncode == 0, result.stderr
     with rasterio.open(out / "hirise" / "dtm.tif") as dtm:
         assert dtm.res == (0.25, 0.25)
@@ -81,7 +104,7 @@ def test_pipeline_reads_a_pds3_dtm(tmp_path, hirise_dtm):
     # crop: 40 x 40 source pixels centred in the 100 x 120 DTM -> cols 30..69, rows 40..79
     # the big hole (rows 60..71, cols 44..55) sits at out rows 80..127, cols 56..103
     big = np.zeros((160, 160), dtype=bool)
-    big[(60 - 40) * 4:(72 - 40) * 4, (44 - 30) * 4:(56 - 30) * 4] = True
+    big[(60 - 40) * 4 : (72 - 40) * 4, (44 - 30) * 4 : (56 - 30) * 4] = True
     assert np.array_equal(data.mask, big)
     # elevation away from the hole edge: the ramp at each output cell's source position
     rows, cols = np.mgrid[0:160, 0:160]
@@ -151,8 +174,9 @@ def test_crop_outside_the_dtm(tmp_path, hirise_dtm):
 
 
 def test_no_network_is_a_clear_error(tmp_path):
-    cfg = compose(["terrain=hirise_archive", "terrain.base_url=http://127.0.0.1:9",
-                   f"terrain.cache_dir={tmp_path}/cache"])
+    cfg = compose(
+        ["terrain=hirise_archive", "terrain.base_url=http://127.0.0.1:9", f"terrain.cache_dir={tmp_path}/cache"]
+    )
     with pytest.raises(InputError, match="cannot reach the HiRISE archive"):
         instantiate(cfg.terrain, name="jezero").build()
     assert not list((tmp_path / "cache").glob("*.IMG"))
@@ -162,9 +186,20 @@ def test_bad_input_exits_with_one_line_and_leaves_nothing(tmp_path, hirise_dtm):
     path = hirise_dtm(tmp_path / f"{JEZERO}.IMG", _ramp(), sample_type="VAX_REAL")
     out = tmp_path / "terrain"
     result = subprocess.run(
-        [sys.executable, str(REPO_ROOT / "pipelines/terrain.py"), "terrain=hirise", f"terrain.path={path}",
-         f"paths.terrain={out}", f"tracking.uri=sqlite:///{tmp_path}/mlflow.db",
-         f"tracking.artifact_root={tmp_path}/art"], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+        [
+            sys.executable,
+            str(REPO_ROOT / "pipelines/terrain.py"),
+            "terrain=hirise",
+            f"terrain.path={path}",
+            f"paths.terrain={out}",
+            f"tracking.uri=sqlite:///{tmp_path}/mlflow.db",
+            f"tracking.artifact_root={tmp_path}/art",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert result.returncode == 2
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert lines[-1] == f"error: {path}: unknown SAMPLE_TYPE 'VAX_REAL' in the PDS3 label"
@@ -217,12 +252,20 @@ def test_a_valid_product_passes_the_label_check_and_is_cached(tmp_path, archive_
     assert download(url, target, validate=read_pds3_label).read_bytes() == _RangeHandler.payload
 
 
-@pytest.mark.parametrize(("served", "cause"), [
-    ("html", "the archive answered with an HTML page, not the product (moved, or an error page?); nothing was cached"),
-    ("html_as_binary", "the download is not a valid product (no PDS3 label (no END line in the first MiB)); "
-                       "nothing was cached"),
-    ("cut_without_length", "the download is not a valid product (truncated: "),
-])
+@pytest.mark.parametrize(
+    ("served", "cause"),
+    [
+        (
+            "html",
+            "the archive answered with an HTML page, not the product (moved, or an error page?); nothing was cached",
+        ),
+        (
+            "html_as_binary",
+            "the download is not a valid product (no PDS3 label (no END line in the first MiB)); nothing was cached",
+        ),
+        ("cut_without_length", "the download is not a valid product (truncated: "),
+    ],
+)
 def test_an_error_page_or_a_cut_file_is_never_cached(tmp_path, archive_server, hirise_dtm, served, cause):
     product = _product(tmp_path, hirise_dtm)
     if served == "html":

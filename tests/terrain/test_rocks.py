@@ -1,8 +1,13 @@
 import numpy as np
 import pytest
 
-from marstrav.terrain.rocks import (RockField, cumulative_fractional_area, golombek_q, rock_cap_m,
-                                    sample_rock_diameters_m)
+from marstrav.terrain.rocks import (
+    RockField,
+    cumulative_fractional_area,
+    golombek_q,
+    rock_cap_m,
+    sample_rock_diameters_m,
+)
 
 
 def test_golombek_rapp_by_hand():
@@ -23,8 +28,7 @@ def test_sampled_rock_area_follows_the_model():
 
 
 def test_rock_cap_is_an_ellipsoid():
-    assert rock_cap_m(np.array([0.0, 0.25, 0.5, 0.6]), 1.0, 0.5) == pytest.approx(
-        [0.5, 0.5 * np.sqrt(0.75), 0.0, 0.0])
+    assert rock_cap_m(np.array([0.0, 0.25, 0.5, 0.6]), 1.0, 0.5) == pytest.approx([0.5, 0.5 * np.sqrt(0.75), 0.0, 0.0])
 
 
 def test_baking_raises_the_ground_to_the_rock_and_marks_it():

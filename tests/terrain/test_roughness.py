@@ -13,7 +13,7 @@ RMS = {"bedrock": 0.03, "regolith": 0.01, "sand": 0.0, "rock": 0.02}
 
 def _halves(first: int, second: int, n: int = 400) -> np.ndarray:
     classes = np.full((n, n), first, dtype=np.uint8)
-    classes[:, n // 2:] = second
+    classes[:, n // 2 :] = second
     return classes
 
 

@@ -49,8 +49,15 @@ def test_unit_roughness_keeps_the_rms_slope_and_makes_bedrock_rougher_than_sand(
 
 def test_rock_detection_finds_no_rocks_where_there_are_none(tmp_path):
     # rocks only between 5 and 5.01 m: none drawn in 32 x 32 m, nothing baked
-    spec = _terrain_cfg("plains", **{"rocks.diameter_min_m": 5.0, "rocks.diameter_max_m": 5.01,
-                                     "rocks.body_diameter_min_m": 6.0, "roughness": "null"})
+    spec = _terrain_cfg(
+        "plains",
+        **{
+            "rocks.diameter_min_m": 5.0,
+            "rocks.diameter_max_m": 5.01,
+            "rocks.body_diameter_min_m": 6.0,
+            "roughness": "null",
+        },
+    )
     folder = write_terrain(instantiate(spec, name="plains").build(), tmp_path / "plains")
     product = read_terrain(folder)
     assert len(product.rocks) == 0
@@ -73,8 +80,10 @@ def test_same_seed_same_bytes_other_seed_other_bytes(tmp_path):
     def digest(seed, tag):
         cfg = compose(["world.extent_m=16", "world.resolution_m=0.1", f"seed={seed}"])
         folder = write_terrain(instantiate(cfg.terrains.plains, name="plains").build(), tmp_path / tag)
-        return {f: hashlib.sha256((folder / f).read_bytes()).hexdigest()
-                for f in ("dtm.tif", "texture.png", "classes.png", "rocks.csv", "meta.json")}
+        return {
+            f: hashlib.sha256((folder / f).read_bytes()).hexdigest()
+            for f in ("dtm.tif", "texture.png", "classes.png", "rocks.csv", "meta.json")
+        }
 
     first, again, other = digest(0, "a"), digest(0, "b"), digest(1, "c")
     assert first == again

@@ -13,30 +13,48 @@ torch.set_num_threads(2)
 
 VARIANTS = ("full", "no_color", "no_image_encoder")
 # Groups train() needs; added with "+" until conf/config.yaml lists them itself.
-TRAINING_DEFAULTS = {"train": "default", "trainer": "cpu", "datamodule": "default",
-                     "model": "default", "variants": "default"}
+TRAINING_DEFAULTS = {
+    "train": "default",
+    "trainer": "cpu",
+    "datamodule": "default",
+    "model": "default",
+    "variants": "default",
+}
 
 
 def missing_defaults(trainer: str = "cpu") -> list[str]:
     listed = set()
     for entry in OmegaConf.load(CONF_DIR / "config.yaml").defaults:
         listed.update([entry] if isinstance(entry, str) else [str(key) for key in entry])
-    added = [f"+{group}={option}" for group, option in TRAINING_DEFAULTS.items()
-             if group not in listed and group != "trainer"]
+    added = [
+        f"+{group}={option}"
+        for group, option in TRAINING_DEFAULTS.items()
+        if group not in listed and group != "trainer"
+    ]
     return [*added, f"{'' if 'trainer' in listed else '+'}trainer={trainer}"]
 
 
 def tiny_model(variant: str) -> list[str]:
     """A 20 x 20 grid network with ResNet-18 and a 2-layer, 32-wide DINOv3."""
     m = "model"  # every variant's architecture
-    return [f"{m}.pillar_channels=16", f"{m}.fpn_channels=16", f"{m}.film_hidden_channels=16",
-            f"{m}.head_channels=16", f"{m}.max_pillars=400"]
+    return [
+        f"{m}.pillar_channels=16",
+        f"{m}.fpn_channels=16",
+        f"{m}.film_hidden_channels=16",
+        f"{m}.head_channels=16",
+        f"{m}.max_pillars=400",
+    ]
 
 
 # The image encoder every variant shares (conf/image_encoder): a 2-layer, 32-wide random DINOv3.
-TINY_ENCODER = ["image_encoder=random", "image_encoder.hidden_size=32", "image_encoder.num_hidden_layers=2",
-                "image_encoder.num_attention_heads=2", "image_encoder.intermediate_size=64",
-                "image_encoder.image_size_px=32"]
+TINY_ENCODER = [
+    "image_encoder=random",
+    "image_encoder.hidden_size=32",
+    "image_encoder.num_hidden_layers=2",
+    "image_encoder.num_attention_heads=2",
+    "image_encoder.intermediate_size=64",
+    "image_encoder.image_size_px=32",
+]
 
 
 def training_overrides(root, dataset, variant: str = "full", store=None, trainer: str = "cpu") -> list[str]:
@@ -46,15 +64,29 @@ def training_overrides(root, dataset, variant: str = "full", store=None, trainer
     after every step in between too (steps 1, 3), so the resume tests meet both writers.
     """
     store = store or root
-    return [*missing_defaults(trainer), f"variant={variant}",
-            *[f"bev.{key}={value}" for key, value in SYNTHETIC_GRID.items()], *tiny_model(variant), *TINY_ENCODER,
-            f"paths.data={root}/data", f"paths.reports={root}/reports", f"paths.figures={root}/reports/figures",
-            f"paths.cache={root}/cache", f"tracking.uri=sqlite:///{store}/mlflow.db",
-            f"tracking.artifact_root={store}/mlartifacts", "tracking.experiment=test",
-            f"datamodule.dataset_dir={dataset}", "train.batch_size=7", "train.max_steps=4",
-            "train.val_every_n_steps=2", "train.checkpoint_every_n_steps=1", "train.lr_schedule.warmup_steps=2",
-            "train.figure_frames=1",
-            "trainer.enable_progress_bar=false", "+trainer.enable_model_summary=false"]
+    return [
+        *missing_defaults(trainer),
+        f"variant={variant}",
+        *[f"bev.{key}={value}" for key, value in SYNTHETIC_GRID.items()],
+        *tiny_model(variant),
+        *TINY_ENCODER,
+        f"paths.data={root}/data",
+        f"paths.reports={root}/reports",
+        f"paths.figures={root}/reports/figures",
+        f"paths.cache={root}/cache",
+        f"tracking.uri=sqlite:///{store}/mlflow.db",
+        f"tracking.artifact_root={store}/mlartifacts",
+        "tracking.experiment=test",
+        f"datamodule.dataset_dir={dataset}",
+        "train.batch_size=7",
+        "train.max_steps=4",
+        "train.val_every_n_steps=2",
+        "train.checkpoint_every_n_steps=1",
+        "train.lr_schedule.warmup_steps=2",
+        "train.figure_frames=1",
+        "trainer.enable_progress_bar=false",
+        "+trainer.enable_model_summary=false",
+    ]
 
 
 @pytest.fixture(scope="session")

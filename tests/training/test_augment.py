@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from marstrav.data.augment import AugmentConfig, augment_frame, move_bev, move_points
 from marstrav.config_types import to_typed
+from marstrav.data.augment import AugmentConfig, augment_frame, move_bev, move_points
 from marstrav.data.shards import index_grid
 from marstrav.testing.dataset import SYNTHETIC_GRID
 
@@ -15,8 +15,9 @@ from marstrav.testing.dataset import SYNTHETIC_GRID
 # x = -2 + (i + 0.5) 0.2, y = -2 + (j + 0.5) 0.2.
 GRID = index_grid(SYNTHETIC_GRID)
 # Every augmentation off, every frame's image eligible for noise: tests switch on what they test.
-NO_AUGMENT = AugmentConfig(rotation_max_deg=0.0, translation_max_m=0.0, point_noise_std_m=0.0, image_noise_std=0.0,
-                           image_noise_prob=1.0)
+NO_AUGMENT = AugmentConfig(
+    rotation_max_deg=0.0, translation_max_m=0.0, point_noise_std_m=0.0, image_noise_std=0.0, image_noise_prob=1.0
+)
 
 
 def one_labelled_cell(i=3, j=5, value=0.7):
@@ -84,8 +85,15 @@ def test_noise_has_the_configured_sigma_and_flags_the_image():
     assert out.image_augmented
     np.testing.assert_array_equal(out.label, label)  # no motion asked for
 
-    clean = augment_frame(points, image, label, mask, GRID, dataclasses.replace(NO_AUGMENT, image_noise_std=0.1,
-                                                                         image_noise_prob=0.0), rng)
+    clean = augment_frame(
+        points,
+        image,
+        label,
+        mask,
+        GRID,
+        dataclasses.replace(NO_AUGMENT, image_noise_std=0.1, image_noise_prob=0.0),
+        rng,
+    )
     assert not clean.image_augmented
     np.testing.assert_array_equal(clean.image, image)
 

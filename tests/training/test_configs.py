@@ -16,16 +16,20 @@ from marstrav.models.variants import variant_config
 from marstrav.training.stage import run_paths, variant_model_config
 
 # The lines proposed for conf/config.yaml's defaults list (before `_self_`).
-CONFIG_YAML_LINES = ["  - model: default", "  - variants: default", "  - train: default",
-                     "  - trainer: cpu", "  - datamodule: default"]
+CONFIG_YAML_LINES = [
+    "  - model: default",
+    "  - variants: default",
+    "  - train: default",
+    "  - trainer: cpu",
+    "  - datamodule: default",
+]
 
 
 @pytest.fixture(scope="module")
 def added():
     # Composing without these needs "+group=option"; with them in config.yaml, nothing.
     text = (CONF_DIR / "config.yaml").read_text()
-    return [f"+{line.strip()[2:].replace(': ', '=')}" for line in CONFIG_YAML_LINES
-            if line.strip() not in text]
+    return [f"+{line.strip()[2:].replace(': ', '=')}" for line in CONFIG_YAML_LINES if line.strip() not in text]
 
 
 def test_train_groups_hold_the_paper_optimizer_and_cpu_defaults(added):
@@ -45,8 +49,7 @@ def test_train_groups_hold_the_paper_optimizer_and_cpu_defaults(added):
 
 
 def test_variant_selects_its_network_config(added):
-    for variant, color, encoder in (("full", True, True), ("no_color", False, True),
-                                    ("no_image_encoder", True, False)):
+    for variant, color, encoder in (("full", True, True), ("no_color", False, True), ("no_image_encoder", True, False)):
         model = variant_model_config(compose([*added, f"variant={variant}"]))
         assert (model.use_color, model.use_image_encoder) == (color, encoder)
     cfg = compose([*added, "variant=no_color"])

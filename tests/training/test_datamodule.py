@@ -11,19 +11,32 @@ from marstrav.errors import InputError
 from marstrav.models.image_encoder import DinoV3ImageEncoder
 from marstrav.testing.dataset import SYNTHETIC_GRID
 
-AUGMENT = {"rotation_max_deg": 10.0, "translation_max_m": 0.3, "point_noise_std_m": 0.02,
-           "image_noise_std": 0.05, "image_noise_prob": 0.5}
+AUGMENT = {
+    "rotation_max_deg": 10.0,
+    "translation_max_m": 0.3,
+    "point_noise_std_m": 0.02,
+    "image_noise_std": 0.05,
+    "image_noise_prob": 0.5,
+}
 
 
 def tiny_encoder():
-    return DinoV3ImageEncoder(hidden_size=32, num_hidden_layers=2, num_attention_heads=2,
-                              intermediate_size=64, image_size_px=32)
+    return DinoV3ImageEncoder(
+        hidden_size=32, num_hidden_layers=2, num_attention_heads=2, intermediate_size=64, image_size_px=32
+    )
 
 
 def sample(n_points, index=0, embedding=None):
     points = np.arange(n_points * 6, dtype=np.float32).reshape(n_points, 6) + 1
-    return Sample(points, np.full((4, 5, 3), 0.25, np.float32), np.full((20, 20), 0.1, np.float32),
-                  np.ones((20, 20), bool), embedding, embedding is not None, index)
+    return Sample(
+        points,
+        np.full((4, 5, 3), 0.25, np.float32),
+        np.full((20, 20), 0.1, np.float32),
+        np.ones((20, 20), bool),
+        embedding,
+        embedding is not None,
+        index,
+    )
 
 
 def test_collate_pads_clouds_to_the_largest_and_marks_padding():
@@ -109,10 +122,20 @@ def test_train_loader_state_resumes_after_the_batches_done(synthetic_dataset):
 
 def test_cached_embeddings_serve_clean_images_only(synthetic_dataset, tmp_path):
     encoder = tiny_encoder()
-    dm = CostmapDataModule(synthetic_dataset, batch_size=4, seed=0, image_encoder=encoder,
-                           embedding_cache_dir=tmp_path / "cache",
-                           augment={"rotation_max_deg": 0.0, "translation_max_m": 0.0, "point_noise_std_m": 0.0,
-                                    "image_noise_std": 0.05, "image_noise_prob": 0.5})
+    dm = CostmapDataModule(
+        synthetic_dataset,
+        batch_size=4,
+        seed=0,
+        image_encoder=encoder,
+        embedding_cache_dir=tmp_path / "cache",
+        augment={
+            "rotation_max_deg": 0.0,
+            "translation_max_m": 0.0,
+            "point_noise_std_m": 0.0,
+            "image_noise_std": 0.05,
+            "image_noise_prob": 0.5,
+        },
+    )
     dm.prepare_data()
     dm.setup()
     folder = write_embedding_cache(synthetic_dataset, encoder, tmp_path / "cache")  # reused, not redone
@@ -142,10 +165,24 @@ def write_labelled(folder, frames):
             mask = np.zeros((20, 20), bool)
             mask.flat[:n_cells] = True
             label[mask] = value
-            meta = FrameMeta(frame_id=f"f{k}", split=split, terrain="plains", route_id=f"r{k}", base_route_id="r0",
-                             speed_mps=0.5, bag="bag", stamp_ns=k)
-            writer.append(meta, np.zeros((0, 7), np.float32), np.zeros((4, 4, 3), np.uint8), label, mask,
-                          np.array([0, 0, 0, 0, 0, 0, 1.0]))
+            meta = FrameMeta(
+                frame_id=f"f{k}",
+                split=split,
+                terrain="plains",
+                route_id=f"r{k}",
+                base_route_id="r0",
+                speed_mps=0.5,
+                bag="bag",
+                stamp_ns=k,
+            )
+            writer.append(
+                meta,
+                np.zeros((0, 7), np.float32),
+                np.zeros((4, 4, 3), np.uint8),
+                label,
+                mask,
+                np.array([0, 0, 0, 0, 0, 0, 1.0]),
+            )
     return folder
 
 

@@ -13,12 +13,25 @@ from marstrav.config import REPO_ROOT
 
 @pytest.mark.timeout(300)
 def test_ddp_config_trains_on_two_gloo_processes(synthetic_dataset, overrides_for, mlflow_store, tmp_path):
-    overrides = overrides_for(tmp_path, synthetic_dataset, "trainer.accelerator=cpu", "trainer.devices=2",
-                              "datamodule.embedding_cache_dir=null", "train.num_threads=1",
-                              variant="no_image_encoder", trainer="ddp")
+    overrides = overrides_for(
+        tmp_path,
+        synthetic_dataset,
+        "trainer.accelerator=cpu",
+        "trainer.devices=2",
+        "datamodule.embedding_cache_dir=null",
+        "train.num_threads=1",
+        variant="no_image_encoder",
+        trainer="ddp",
+    )
     env = {**os.environ, "OMP_NUM_THREADS": "1"}  # two processes on two cores
-    done = subprocess.run([sys.executable, str(REPO_ROOT / "pipelines/train.py"), *overrides], cwd=tmp_path,
-                          env=env, capture_output=True, text=True, timeout=280)
+    done = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "pipelines/train.py"), *overrides],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=280,
+    )
     assert done.returncode == 0, done.stderr[-3000:]
     assert "Initializing distributed: GLOBAL_RANK: 1, MEMBER: 2/2" in done.stdout + done.stderr
     metrics = json.loads((tmp_path / "reports/metrics/train_no_image_encoder.json").read_text())

@@ -11,7 +11,6 @@ from marstrav.data.shards import FrameMeta, ShardedDataset, ShardWriter, index_g
 from marstrav.errors import InputError
 from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
-
 GRID = index_grid(SYNTHETIC_GRID)
 IMAGE_HW = (6, 8)
 
@@ -21,26 +20,43 @@ def random_frames(n=5, seed=0):
     splits = ["train", "val", "train", "test", "train"]
     for k in range(n):
         n_points = 0 if k == 1 else int(rng.integers(5, 40))  # frame 1: an empty cloud
-        meta = FrameMeta(frame_id=f"f{k}", split=splits[k % 5], terrain="rocky", route_id=f"r{k}",
-                         base_route_id="r0", speed_mps=0.5, bag=f"bags/r{k}", stamp_ns=10**18 + k)
-        yield meta, (rng.normal(size=(n_points, 7)).astype(np.float32),
-                     rng.integers(0, 256, (*IMAGE_HW, 3), dtype=np.uint8),
-                     rng.uniform(size=GRID.shape).astype(np.float32),
-                     rng.uniform(size=GRID.shape) > 0.5,
-                     rng.normal(size=7))
+        meta = FrameMeta(
+            frame_id=f"f{k}",
+            split=splits[k % 5],
+            terrain="rocky",
+            route_id=f"r{k}",
+            base_route_id="r0",
+            speed_mps=0.5,
+            bag=f"bags/r{k}",
+            stamp_ns=10**18 + k,
+        )
+        yield (
+            meta,
+            (
+                rng.normal(size=(n_points, 7)).astype(np.float32),
+                rng.integers(0, 256, (*IMAGE_HW, 3), dtype=np.uint8),
+                rng.uniform(size=GRID.shape).astype(np.float32),
+                rng.uniform(size=GRID.shape) > 0.5,
+                rng.normal(size=7),
+            ),
+        )
 
 
 def write(folder, frames, **kwargs):
-    with ShardWriter(folder, SYNTHETIC_GRID, IMAGE_HW, "data/labels/normaliser.json", frames_per_shard=2,
-                     **kwargs) as writer:
+    with ShardWriter(
+        folder, SYNTHETIC_GRID, IMAGE_HW, "data/labels/normaliser.json", frames_per_shard=2, **kwargs
+    ) as writer:
         for meta, arrays in frames:
             writer.append(meta, *arrays)
     return folder
 
 
 def all_bytes(folder):
-    return {os.path.relpath(os.path.join(d, f), folder): open(os.path.join(d, f), "rb").read()
-            for d, _, files in os.walk(folder) for f in files}
+    return {
+        os.path.relpath(os.path.join(d, f), folder): open(os.path.join(d, f), "rb").read()
+        for d, _, files in os.walk(folder)
+        for f in files
+    }
 
 
 def test_round_trip_is_exact_and_sharded_per_split(tmp_path):
@@ -61,8 +77,11 @@ def test_round_trip_is_exact_and_sharded_per_split(tmp_path):
     # train gets f0, f2, f4: two shards of 2 + 1 frames, in append order.
     train = ShardedDataset(tmp_path / "ds", "train")
     assert [f["frame_id"] for f in train.frames] == ["f0", "f2", "f4"]
-    assert [(f["shard"], f["row"]) for f in train.frames] == [("train_00000", 0), ("train_00000", 1),
-                                                                ("train_00001", 0)]
+    assert [(f["shard"], f["row"]) for f in train.frames] == [
+        ("train_00000", 0),
+        ("train_00000", 1),
+        ("train_00001", 0),
+    ]
     assert train.shard_names == ["train_00000", "train_00001"]
     offsets = np.load(tmp_path / "ds/shards/train_00000/point_offsets.npy")
     assert offsets.dtype == np.int64 and list(np.diff(offsets)) == [len(frames[0][1][0]), len(frames[2][1][0])]
@@ -70,7 +89,10 @@ def test_round_trip_is_exact_and_sharded_per_split(tmp_path):
     assert index["label_shape"] == [20, 20] and index["image_hw"] == [6, 8]
     assert index["normaliser"] == "data/labels/normaliser.json"
     assert {k: index["frames"][0][k] for k in ("shard", "row", "n_points")} == {
-        "shard": "train_00000", "row": 0, "n_points": len(frames[0][1][0])}
+        "shard": "train_00000",
+        "row": 0,
+        "n_points": len(frames[0][1][0]),
+    }
 
 
 def test_identical_input_writes_identical_bytes(tmp_path):
@@ -122,8 +144,9 @@ def test_missing_or_foreign_dataset_folder_is_one_line_input_error(tmp_path):
 
 def test_synthetic_label_is_the_local_height_variation_of_the_points(tmp_path):
     folder = make_synthetic_dataset(tmp_path / "syn", n_frames=4, seed=3, points_per_frame=4000)
-    assert all_bytes(folder) == all_bytes(make_synthetic_dataset(tmp_path / "again", n_frames=4, seed=3,
-                                                                 points_per_frame=4000))
+    assert all_bytes(folder) == all_bytes(
+        make_synthetic_dataset(tmp_path / "again", n_frames=4, seed=3, points_per_frame=4000)
+    )
     frame = ShardedDataset(folder)[0]
     # The label from the points alone: per-cell max/min z, then over 7 x 7 neighbours.
     i = np.floor((frame.points[:, 0] - GRID.x_min_m) / GRID.cell_size_m).astype(int)

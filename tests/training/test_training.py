@@ -13,11 +13,11 @@ from hydra.utils import instantiate
 from lightning.pytorch.callbacks import Callback
 from safetensors.torch import load_file
 
-from marstrav.models.variants import variant_config
 from marstrav.data.datamodule import CostmapBatch, FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset
 from marstrav.errors import InputError
 from marstrav.models.checkpoint import load_network_weights
+from marstrav.models.variants import variant_config
 from marstrav.testing.dataset import make_synthetic_dataset
 from marstrav.training.module import CostmapModule, PooledCellError
 from marstrav.training.stage import _resume_point, _run_fingerprint, train
@@ -64,10 +64,14 @@ def run_state(root, variant="full"):
 
 def outputs(root, variant="full"):
     """The files a repeat must reproduce byte for byte: metrics and curves."""
-    return {name: path.read_bytes() for name, path in (
-        ("metrics", root / f"reports/metrics/train_{variant}.json"),
-        ("curves.json", root / f"data/models/{variant}/curves.json"),
-        ("curves.csv", root / f"data/models/{variant}/curves.csv"))}
+    return {
+        name: path.read_bytes()
+        for name, path in (
+            ("metrics", root / f"reports/metrics/train_{variant}.json"),
+            ("curves.json", root / f"data/models/{variant}/curves.json"),
+            ("curves.csv", root / f"data/models/{variant}/curves.csv"),
+        )
+    }
 
 
 def train_in(root, cfg, **kwargs):
@@ -92,8 +96,9 @@ def reference(tmp_path_factory, synthetic_dataset, training_config):
     return root, cfg, train_in(root, cfg)
 
 
-def test_two_runs_with_one_seed_give_identical_files_and_weights(reference, synthetic_dataset, tmp_path,
-                                                                 training_config):
+def test_two_runs_with_one_seed_give_identical_files_and_weights(
+    reference, synthetic_dataset, tmp_path, training_config
+):
     root, _, metrics = reference
     torch.set_num_threads(1)  # the config's train.num_threads (2) applies inside train() only
     try:
@@ -113,10 +118,12 @@ def test_two_runs_with_one_seed_give_identical_files_and_weights(reference, synt
     assert outputs(tmp_path) == outputs(root)
 
 
-@pytest.mark.parametrize("crash_step, during_check, saved_step, saved_epoch",
-                         [(3, False, 3, 1), (2, False, 2, 0), (2, True, 1, 0)])
-def test_killed_run_resumes_to_the_same_weights_and_metrics(reference, synthetic_dataset, tmp_path, training_config,
-                                                            crash_step, during_check, saved_step, saved_epoch):
+@pytest.mark.parametrize(
+    "crash_step, during_check, saved_step, saved_epoch", [(3, False, 3, 1), (2, False, 2, 0), (2, True, 1, 0)]
+)
+def test_killed_run_resumes_to_the_same_weights_and_metrics(
+    reference, synthetic_dataset, tmp_path, training_config, crash_step, during_check, saved_step, saved_epoch
+):
     # last.ckpt is written every step but the checked ones (2, 4), and after every check.
     # Killed before step 4 (mid-epoch 1): resumes from step 3. Before step 3: from after
     # the check of step 2 (end of epoch 0). In that check: from step 1, and redoes step 2
@@ -166,8 +173,9 @@ def test_a_truncated_last_checkpoint_or_bad_run_json_is_not_resumed(tmp_path, ca
     assert _resume_point(folder, "abc") == (None, None)
 
 
-def test_a_run_whose_last_checkpoint_was_cut_short_retrains_to_the_same_result(reference, synthetic_dataset, tmp_path,
-                                                                               training_config):
+def test_a_run_whose_last_checkpoint_was_cut_short_retrains_to_the_same_result(
+    reference, synthetic_dataset, tmp_path, training_config
+):
     root, _, metrics = reference
     cfg = training_config(tmp_path, synthetic_dataset)
     with pytest.raises(SimulatedCrash):
@@ -186,21 +194,33 @@ def test_an_unreadable_best_checkpoint_is_a_one_line_input_error(reference, tmp_
     broken.write_bytes(best[: len(best) // 3] if damage == "truncated" else b"\x80\x04not a checkpoint")
     with pytest.raises(InputError) as error:
         load_network_weights(instantiate(variant_config(cfg, "full")), broken)
-    cause = {"truncated": "truncated or corrupt (its zip directory is missing)",
-             "foreign": "not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)"}
-    assert str(error.value) == f"{broken}: cannot read the checkpoint: {cause[damage]}; retrain it (dvc repro train@<variant>)"
+    cause = {
+        "truncated": "truncated or corrupt (its zip directory is missing)",
+        "foreign": "not a PyTorch tensor file (not a zip checkpoint, or it holds objects other than tensors)",
+    }
+    assert (
+        str(error.value)
+        == f"{broken}: cannot read the checkpoint: {cause[damage]}; retrain it (dvc repro train@<variant>)"
+    )
 
 
 def test_fingerprint_ignores_when_to_validate_but_not_the_recipe(reference, synthetic_dataset, training_config):
     root, cfg, _ = reference
     datamodule = instantiate(cfg.datamodule)
     base = _run_fingerprint(cfg, datamodule)
-    checked = training_config(root, synthetic_dataset, "train.max_epochs=9", "train.val_every_n_steps=1",
-                              "train.patience_checks=3")
+    checked = training_config(
+        root, synthetic_dataset, "train.max_epochs=9", "train.val_every_n_steps=1", "train.patience_checks=3"
+    )
     assert _run_fingerprint(checked, datamodule) == base
     # max_steps too: the lr schedule decays over it, so a longer budget is another run
-    for change in ("train.optimizer.lr=0.01", "train.augment.rotation_max_deg=3", "loss.delta=0.2",
-                   "model.head_channels=8", "train.max_steps=5", "train.lr_schedule.warmup_steps=0"):
+    for change in (
+        "train.optimizer.lr=0.01",
+        "train.augment.rotation_max_deg=3",
+        "loss.delta=0.2",
+        "model.head_channels=8",
+        "train.max_steps=5",
+        "train.lr_schedule.warmup_steps=0",
+    ):
         assert _run_fingerprint(training_config(root, synthetic_dataset, change), datamodule) != base, change
 
 
@@ -225,16 +245,20 @@ def test_mlflow_run_holds_params_curves_tags_artifacts_and_the_model(reference, 
     history = client.get_metric_history(run.info.run_id, "val/mae")
     assert [h.step for h in history] == [2, 4]  # every val_every_n_steps = 2 steps
     assert history[-1].value == pytest.approx(metrics["val/mae"])
-    artifacts = {a.path for folder in ("", "checkpoints", "figures", "curves")
-                 for a in client.list_artifacts(run.info.run_id, folder)}
+    artifacts = {
+        a.path
+        for folder in ("", "checkpoints", "figures", "curves")
+        for a in client.list_artifacts(run.info.run_id, folder)
+    }
     assert {"config.yaml", "figures/train_costmaps_full.png", "curves/curves.csv", "curves/curves.json"} <= artifacts
     assert not [a for a in artifacts if a.endswith(".ckpt")]  # the model holds the weights, not Adam's state
     # best.ckpt's weights as a registered model version, alias = variant (the alias moves to
     # the latest full model of this session's store; tests/models/test_mlflow_model.py loads one)
     assert client.get_model_version_by_alias("marstrav-costmap", "full").tags["variant"] == "full"
     version = client.search_model_versions(f"name='marstrav-costmap' and run_id='{run.info.run_id}'")[0]
-    model = mlflow.artifacts.download_artifacts(f"models:/marstrav-costmap/{version.version}",
-                                                tracking_uri=cfg.tracking.uri, dst_path=str(tmp_path))
+    model = mlflow.artifacts.download_artifacts(
+        f"models:/marstrav-costmap/{version.version}", tracking_uri=cfg.tracking.uri, dst_path=str(tmp_path)
+    )
     best = torch.load(root / "data/models/full/checkpoints/best.ckpt", weights_only=True)
     assert load_file(f"{model}/artifacts/weights.safetensors").keys() == best["state_dict"].keys()
     curves = json.loads((root / "data/models/full/curves.json").read_text())
@@ -266,11 +290,20 @@ def test_training_lowers_val_mae_well_below_the_constant_predictor(tmp_path, tra
     # 200 steps with warm-up and cosine decay: a fixed budget, so a fixed margin.
     grid = {"x_min_m": -3.6, "x_max_m": 3.6, "y_min_m": -3.6, "y_max_m": 3.6, "cell_size_m": 0.2}
     dataset = make_synthetic_dataset(tmp_path / "dataset", n_frames=200, grid=grid, seed=1, points_per_frame=8000)
-    cfg = training_config(tmp_path, dataset, *[f"bev.{k}={v}" for k, v in grid.items()],
-                          "model.max_pillars=1296", "train.max_steps=200",
-                          "train.val_every_n_steps=30", "train.batch_size=16", "train.optimizer.lr=1e-3",
-                          "train.lr_schedule.warmup_steps=10", "datamodule.augment=null",
-                          "train.checkpoint_every_n_steps=1000", variant="no_image_encoder")
+    cfg = training_config(
+        tmp_path,
+        dataset,
+        *[f"bev.{k}={v}" for k, v in grid.items()],
+        "model.max_pillars=1296",
+        "train.max_steps=200",
+        "train.val_every_n_steps=30",
+        "train.batch_size=16",
+        "train.optimizer.lr=1e-3",
+        "train.lr_schedule.warmup_steps=10",
+        "datamodule.augment=null",
+        "train.checkpoint_every_n_steps=1000",
+        variant="no_image_encoder",
+    )
     metrics = train(cfg)
     train_frames, val_frames = ShardedDataset(dataset, "train"), ShardedDataset(dataset, "val")
     train_cost = np.concatenate([f.label[f.mask] for f in train_frames])
@@ -279,21 +312,38 @@ def test_training_lowers_val_mae_well_below_the_constant_predictor(tmp_path, tra
     # The best constant under MAE is the median; the mean is the brief's baseline.
     constant_mae = min(np.abs(val_cost - train_cost.mean()).mean(), np.abs(val_cost - np.median(train_cost)).mean())
     ratio = metrics["best_val_mae"] / constant_mae
-    assert ratio < 0.6, (f"best val MAE {metrics['best_val_mae']:.4f} is {ratio:.3f} x the constant "
-                         f"predictor's {constant_mae:.4f} (want < 0.6)")
+    assert ratio < 0.6, (
+        f"best val MAE {metrics['best_val_mae']:.4f} is {ratio:.3f} x the constant "
+        f"predictor's {constant_mae:.4f} (want < 0.6)"
+    )
     curves = json.loads((tmp_path / "data/models/no_image_encoder/curves.json").read_text())
     assert [row["step"] for row in curves] == [30, 60, 90, 120, 150, 180, 200]  # the last step too
     print(f"best val MAE {metrics['best_val_mae']:.4f} = {ratio:.3f} x constant {constant_mae:.4f}")
 
 
 def test_lr_warms_up_linearly_then_decays_by_cosine_to_max_steps(synthetic_dataset, training_config, tmp_path):
-    cfg = training_config(tmp_path, synthetic_dataset, "train.optimizer.lr=1e-3", "train.max_steps=100",
-                          "train.lr_schedule.warmup_steps=10", "train.lr_schedule.final_lr_ratio=0.1",
-                          variant="no_image_encoder")
-    module = CostmapModule(instantiate(variant_config(cfg, "no_image_encoder")), instantiate(cfg.loss),
-                           instantiate(cfg.train.optimizer), instantiate(cfg.train.lr_schedule))
-    module.trainer = L.Trainer(max_steps=cfg.train.max_steps, logger=False, enable_checkpointing=False,
-                               enable_progress_bar=False, enable_model_summary=False)
+    cfg = training_config(
+        tmp_path,
+        synthetic_dataset,
+        "train.optimizer.lr=1e-3",
+        "train.max_steps=100",
+        "train.lr_schedule.warmup_steps=10",
+        "train.lr_schedule.final_lr_ratio=0.1",
+        variant="no_image_encoder",
+    )
+    module = CostmapModule(
+        instantiate(variant_config(cfg, "no_image_encoder")),
+        instantiate(cfg.loss),
+        instantiate(cfg.train.optimizer),
+        instantiate(cfg.train.lr_schedule),
+    )
+    module.trainer = L.Trainer(
+        max_steps=cfg.train.max_steps,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+    )
     config = module.configure_optimizers()
     assert config["lr_scheduler"]["interval"] == "step" and isinstance(config["optimizer"], torch.optim.Adam)
     optimizer, scheduler = config["optimizer"], config["lr_scheduler"]["scheduler"]
@@ -324,7 +374,9 @@ def test_val_metrics_pool_cells_not_batch_means():
 
 def test_empty_mask_and_empty_cloud_train_without_nan(synthetic_dataset, training_config, tmp_path):
     cfg = training_config(tmp_path, synthetic_dataset)
-    module = CostmapModule(instantiate(variant_config(cfg, "full")), instantiate(cfg.loss), instantiate(cfg.train.optimizer))
+    module = CostmapModule(
+        instantiate(variant_config(cfg, "full")), instantiate(cfg.loss), instantiate(cfg.train.optimizer)
+    )
     frames = ShardedDataset(synthetic_dataset, "train")
     samples = [FrameSamples(frames)[i] for i in range(3)]
     samples[0].points = samples[0].points[:0]  # an empty point cloud
@@ -356,16 +408,25 @@ def test_missing_dataset_and_unknown_variant_are_one_line_input_errors(synthetic
         train(training_config(tmp_path, synthetic_dataset, "train.max_steps=4", "train.lr_schedule.warmup_steps=10"))
 
 
-def test_augmented_images_are_encoded_afresh_clean_ones_come_from_the_cache(synthetic_dataset, training_config,
-                                                                             tmp_path):
+def test_augmented_images_are_encoded_afresh_clean_ones_come_from_the_cache(
+    synthetic_dataset, training_config, tmp_path
+):
     cfg = training_config(tmp_path, synthetic_dataset)
-    module = CostmapModule(instantiate(variant_config(cfg, "full")), instantiate(cfg.loss), instantiate(cfg.train.optimizer))
+    module = CostmapModule(
+        instantiate(variant_config(cfg, "full")), instantiate(cfg.loss), instantiate(cfg.train.optimizer)
+    )
     image = torch.rand(2, 3, 32, 32, generator=torch.Generator().manual_seed(0))
     cached = torch.full((2, 32), 7.0)  # a stand-in cache: any fresh encoding differs from it
-    batch = CostmapBatch(points=torch.zeros(2, 1, 6), point_valid=torch.zeros(2, 1, dtype=torch.bool), image=image,
-                         label=torch.zeros(2, 20, 20), mask=torch.zeros(2, 20, 20, dtype=torch.bool),
-                         image_embedding=cached, embedding_valid=torch.tensor([True, False]),
-                         frame_index=torch.arange(2))
+    batch = CostmapBatch(
+        points=torch.zeros(2, 1, 6),
+        point_valid=torch.zeros(2, 1, dtype=torch.bool),
+        image=image,
+        label=torch.zeros(2, 20, 20),
+        mask=torch.zeros(2, 20, 20, dtype=torch.bool),
+        image_embedding=cached,
+        embedding_valid=torch.tensor([True, False]),
+        frame_index=torch.arange(2),
+    )
     embedding = module.image_embedding(batch)
     assert torch.equal(embedding[0], cached[0])
     torch.testing.assert_close(embedding[1], module.network.encode_image(image[1:])[0])
@@ -397,7 +458,7 @@ def ema_run(tmp_path_factory, synthetic_dataset, training_config):
 def test_weight_averaging_keeps_the_ema_of_the_trained_weights_worked_by_hand(ema_run):
     # decay 0.5 from step 2 on: ema(2) = w2, ema(3) = (w2 + w3) / 2, ema(4) = (ema(3) + w4) / 2
     root, _, metrics, w = ema_run
-    ema = (0.5 * (0.5 * (w[2] + w[3])) + 0.5 * w[4])
+    ema = 0.5 * (0.5 * (w[2] + w[3])) + 0.5 * w[4]
     last = torch.load(root / "data/models/full/checkpoints/last.ckpt", weights_only=True)
     torch.testing.assert_close(last["state_dict"]["network.head.reduce.weight"], ema)
     torch.testing.assert_close(last["current_model_state"]["network.head.reduce.weight"], w[4], rtol=0, atol=0)
@@ -435,13 +496,16 @@ def test_the_curves_are_copied_beside_the_metrics_for_dvc_plots(reference):
     assert [int(r.split(",")[0]) for r in rows] == [2, 4]  # the reference run's checks
 
 
-def test_a_network_grid_that_is_not_the_datasets_is_one_line_before_training(tmp_path, synthetic_dataset,
-                                                                              training_config):
+def test_a_network_grid_that_is_not_the_datasets_is_one_line_before_training(
+    tmp_path, synthetic_dataset, training_config
+):
     # the synthetic dataset's grid is x, y in [-2, 2] m at 0.2 m; a 3 m x_max gives the network 25 rows, not 20
     with pytest.raises(InputError) as caught:
         train(training_config(tmp_path, synthetic_dataset, "bev.x_max_m=3.0"))
     assert caught.value.source == str(synthetic_dataset / "index.json")
-    assert caught.value.cause.startswith("the network's BEV grid (model.grid) is not the dataset's: x_max_m 3.0 vs 2.0;")
+    assert caught.value.cause.startswith(
+        "the network's BEV grid (model.grid) is not the dataset's: x_max_m 3.0 vs 2.0;"
+    )
     assert not (tmp_path / "data" / "models").exists()  # nothing written
 
 
@@ -452,4 +516,5 @@ def test_grid_mismatch_names_each_differing_field():
     same = {"x_min_m": -2.0, "x_max_m": 10.0, "y_min_m": -4.0, "y_max_m": 4.0, "cell_size_m": 0.2}
     assert grid_mismatch(network, same) is None  # z limits are the network's own: the index holds none
     assert grid_mismatch(network, {**same, "cell_size_m": 0.1, "y_min_m": -5.0}) == (
-        "the network's BEV grid (model.grid) is not the dataset's: y_min_m -4.0 vs -5.0, cell_size_m 0.2 vs 0.1")
+        "the network's BEV grid (model.grid) is not the dataset's: y_min_m -4.0 vs -5.0, cell_size_m 0.2 vs 0.1"
+    )

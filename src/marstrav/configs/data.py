@@ -21,7 +21,11 @@ class AccumulateConfig:
 
     def __post_init__(self) -> None:
         key = "dataset.accumulate"
-        check(self.odometer_bandwidth_s >= 0, f"{key}.odometer_bandwidth_s", f"must be >= 0, got {self.odometer_bandwidth_s}")
+        check(
+            self.odometer_bandwidth_s >= 0,
+            f"{key}.odometer_bandwidth_s",
+            f"must be >= 0, got {self.odometer_bandwidth_s}",
+        )
         check(self.window_m >= 0, f"{key}.window_m", f"must be >= 0, got {self.window_m}")
         check(self.scan_spacing_m > 0, f"{key}.scan_spacing_m", f"must be > 0, got {self.scan_spacing_m}")
         check(self.voxel_m is None or self.voxel_m > 0, f"{key}.voxel_m", f"must be null or > 0, got {self.voxel_m}")
@@ -52,10 +56,16 @@ class DatasetConfig:
         check(self.lidar_stride >= 1, "dataset.lidar_stride", f"must be >= 1, got {self.lidar_stride}")
         check(self.frames_per_shard >= 1, "dataset.frames_per_shard", f"must be >= 1, got {self.frames_per_shard}")
         check(self.max_camera_dt_s >= 0, "dataset.max_camera_dt_s", f"must be >= 0, got {self.max_camera_dt_s}")
-        check(self.max_points_per_frame is None or self.max_points_per_frame >= 1, "dataset.max_points_per_frame",
-              f"must be null or >= 1, got {self.max_points_per_frame}")
-        check(self.image_hw is None or min(self.image_hw) >= 1, "dataset.image_hw",
-              f"must be null or [H, W] >= 1, got {self.image_hw}")
+        check(
+            self.max_points_per_frame is None or self.max_points_per_frame >= 1,
+            "dataset.max_points_per_frame",
+            f"must be null or >= 1, got {self.max_points_per_frame}",
+        )
+        check(
+            self.image_hw is None or min(self.image_hw) >= 1,
+            "dataset.image_hw",
+            f"must be null or [H, W] >= 1, got {self.image_hw}",
+        )
 
 
 @dataclass
@@ -69,5 +79,8 @@ class AugmentConfig:
     image_noise_prob: float  # share of frames whose image gets noise
 
     def __post_init__(self) -> None:
-        check(0.0 <= self.image_noise_prob <= 1.0, "train.augment.image_noise_prob",
-              f"must be in [0, 1], got {self.image_noise_prob}")
+        check(
+            0.0 <= self.image_noise_prob <= 1.0,
+            "train.augment.image_noise_prob",
+            f"must be in [0, 1], got {self.image_noise_prob}",
+        )

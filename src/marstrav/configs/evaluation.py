@@ -28,19 +28,34 @@ class Corruption:
     def __post_init__(self) -> None:
         key = "eval.corruptions"
         fixed_tuples(self, key)
-        check(0.0 <= self.occlusion_fraction <= 1.0, f"{key}.occlusion_fraction",
-              f"must be in [0, 1], got {self.occlusion_fraction}")
-        check(self.occlusion_fill in OCCLUSION_FILLS, f"{key}.occlusion_fill",
-              f"must be one of {OCCLUSION_FILLS}, got {self.occlusion_fill!r}")
+        check(
+            0.0 <= self.occlusion_fraction <= 1.0,
+            f"{key}.occlusion_fraction",
+            f"must be in [0, 1], got {self.occlusion_fraction}",
+        )
+        check(
+            self.occlusion_fill in OCCLUSION_FILLS,
+            f"{key}.occlusion_fill",
+            f"must be one of {OCCLUSION_FILLS}, got {self.occlusion_fill!r}",
+        )
         low, high = self.occlusion_rect_area_range
-        check(0.0 < low <= high <= 1.0, f"{key}.occlusion_rect_area_range",
-              f"must satisfy 0 < low <= high <= 1, got {(low, high)}")
+        check(
+            0.0 < low <= high <= 1.0,
+            f"{key}.occlusion_rect_area_range",
+            f"must satisfy 0 < low <= high <= 1, got {(low, high)}",
+        )
         low, high = self.occlusion_aspect_range
         check(0.0 < low <= high, f"{key}.occlusion_aspect_range", f"must satisfy 0 < low <= high, got {(low, high)}")
-        check(0.0 <= self.sparse_keep_fraction <= 1.0, f"{key}.sparse_keep_fraction",
-              f"must be in [0, 1], got {self.sparse_keep_fraction}")
-        check(self.image_noise_sigma >= 0 and self.point_noise_sigma_m >= 0, f"{key}.image_noise_sigma",
-              "noise sigmas must be >= 0")
+        check(
+            0.0 <= self.sparse_keep_fraction <= 1.0,
+            f"{key}.sparse_keep_fraction",
+            f"must be in [0, 1], got {self.sparse_keep_fraction}",
+        )
+        check(
+            self.image_noise_sigma >= 0 and self.point_noise_sigma_m >= 0,
+            f"{key}.image_noise_sigma",
+            "noise sigmas must be >= 0",
+        )
 
 
 @dataclass

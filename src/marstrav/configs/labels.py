@@ -50,8 +50,11 @@ class TCConfig:
         check(self.cell_size_m > 0, "labels.cell_size_m", f"must be > 0, got {self.cell_size_m}")
         check(self.eps_m > 0, "labels.eps_m", f"must be > 0, got {self.eps_m}")
         check(self.domain in DOMAINS, "labels.domain", f"must be one of {DOMAINS}, got {self.domain!r}")
-        check(self.min_samples >= 2, "labels.min_samples",
-              f"must be >= 2 (one sample has no difference), got {self.min_samples}")
+        check(
+            self.min_samples >= 2,
+            "labels.min_samples",
+            f"must be >= 2 (one sample has no difference), got {self.min_samples}",
+        )
         for name in ("max_abs_accel_mps2", "max_abs_gyro_radps", "max_pose_gap_s"):
             value = getattr(self, name)
             check(value is None or value > 0, f"labels.{name}", f"must be > 0 or null, got {value!r}")
@@ -64,8 +67,11 @@ class NormalizeConfig:
     def __post_init__(self) -> None:
         fixed_tuples(self, "labels.normalize")
         low, high = self.percentiles
-        check(0.0 <= low < high <= 100.0, "labels.normalize.percentiles",
-              f"must satisfy 0 <= lo < hi <= 100, got {list(self.percentiles)}")
+        check(
+            0.0 <= low < high <= 100.0,
+            "labels.normalize.percentiles",
+            f"must satisfy 0 <= lo < hi <= 100, got {list(self.percentiles)}",
+        )
 
 
 @dataclass
@@ -79,8 +85,9 @@ class BGKConfig:
     def __post_init__(self) -> None:
         check(self.radius_m > 0, "labels.bgk.radius_m", f"must be > 0, got {self.radius_m}")
         check(self.resolution_m > 0, "labels.bgk.resolution_m", f"must be > 0, got {self.resolution_m}")
-        check(self.support_threshold >= 0, "labels.bgk.support_threshold",
-              f"must be >= 0, got {self.support_threshold}")
+        check(
+            self.support_threshold >= 0, "labels.bgk.support_threshold", f"must be >= 0, got {self.support_threshold}"
+        )
 
 
 @dataclass

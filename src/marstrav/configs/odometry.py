@@ -21,7 +21,9 @@ class MetricsConfig:
     min_distance_m: float  # below this a trajectory counts as stationary
 
     def __post_init__(self) -> None:
-        check(self.segment_length_m > 0, "odometry.metrics.segment_length_m", f"must be > 0, got {self.segment_length_m}")
+        check(
+            self.segment_length_m > 0, "odometry.metrics.segment_length_m", f"must be > 0, got {self.segment_length_m}"
+        )
         check(self.min_distance_m > 0, "odometry.metrics.min_distance_m", f"must be > 0, got {self.min_distance_m}")
 
 
@@ -46,12 +48,22 @@ class OdometryConfig:
 
     def __post_init__(self) -> None:
         check(self.source in SOURCES, "odometry.source", f"must be one of {SOURCES}, got {self.source!r}")
-        check(0 <= self.min_range_m < self.max_range_m, "odometry.min_range_m",
-              f"needs 0 <= min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}")
-        check(self.voxel_size_m is None or self.voxel_size_m > 0, "odometry.voxel_size_m",
-              f"must be > 0 or null, got {self.voxel_size_m}")
-        check(self.initial_guess in INITIAL_GUESSES, "odometry.initial_guess",
-              f"must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}")
+        check(
+            0 <= self.min_range_m < self.max_range_m,
+            "odometry.min_range_m",
+            f"needs 0 <= min_range_m < max_range_m, got {self.min_range_m}, {self.max_range_m}",
+        )
+        check(
+            self.voxel_size_m is None or self.voxel_size_m > 0,
+            "odometry.voxel_size_m",
+            f"must be > 0 or null, got {self.voxel_size_m}",
+        )
+        check(
+            self.initial_guess in INITIAL_GUESSES,
+            "odometry.initial_guess",
+            f"must be one of {INITIAL_GUESSES}, got {self.initial_guess!r}",
+        )
         check(self.gravity_init_s > 0, "odometry.gravity_init_s", f"must be > 0, got {self.gravity_init_s}")
-        check(self.min_frames >= 2, "odometry.min_frames",
-              f"must be >= 2 (one scan has no motion), got {self.min_frames}")
+        check(
+            self.min_frames >= 2, "odometry.min_frames", f"must be >= 2 (one scan has no motion), got {self.min_frames}"
+        )

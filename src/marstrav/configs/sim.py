@@ -75,8 +75,11 @@ class WorldConfig:
         check(self.timestep_s > 0, "sim.timestep_s", f"must be > 0, got {self.timestep_s}")
         check(self.gravity_mps2 > 0, "sim.gravity_mps2", f"must be > 0, got {self.gravity_mps2}")
         check(self.contact_stride >= 1, "sim.contact_stride", f"must be >= 1, got {self.contact_stride}")
-        check(self.integrator in INTEGRATORS, "sim.integrator",
-              f"{self.integrator!r} is not a MuJoCo integrator ({', '.join(INTEGRATORS)})")
+        check(
+            self.integrator in INTEGRATORS,
+            "sim.integrator",
+            f"{self.integrator!r} is not a MuJoCo integrator ({', '.join(INTEGRATORS)})",
+        )
 
 
 # ---- conf/rover -----------------------------------------------------------------
@@ -140,9 +143,12 @@ class RoverConfig:
     settle: SettleConfig
 
     def __post_init__(self) -> None:
-        for key, value in (("rover.wheels.radius_m", self.wheels.radius_m), ("rover.chassis.mass_kg", self.chassis.mass_kg),
-                           ("rover.wheels.mass_kg", self.wheels.mass_kg),
-                           ("rover.controller.lookahead_m", self.controller.lookahead_m)):
+        for key, value in (
+            ("rover.wheels.radius_m", self.wheels.radius_m),
+            ("rover.chassis.mass_kg", self.chassis.mass_kg),
+            ("rover.wheels.mass_kg", self.wheels.mass_kg),
+            ("rover.controller.lookahead_m", self.controller.lookahead_m),
+        ):
             check(value > 0, key, f"must be > 0, got {value}")
 
 
@@ -153,9 +159,13 @@ def rpy_matrix(rpy_deg) -> np.ndarray:
     """Rotation R = Rz(yaw) Ry(pitch) Rx(roll) from roll, pitch, yaw in degrees."""
     roll, pitch, yaw = np.radians(np.asarray(rpy_deg, dtype=float))
     cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-                     [-sp, cp * sr, cp * cr]])
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
 
 
 @dataclass
@@ -185,14 +195,23 @@ class LidarConfig:
     ray_backend: str  # embree | mujoco: same hits (raycast.py), embree about 10x faster
 
     def __post_init__(self) -> None:
-        check(-90 <= self.elevation_min_deg < self.elevation_max_deg <= 90, "sensors.lidar.elevation_max_deg",
-              f"limits must satisfy -90 <= min < max <= 90, got {self.elevation_min_deg}, {self.elevation_max_deg}")
-        check(0 <= self.range_min_m < self.range_max_m, "sensors.lidar.range_max_m",
-              f"ranges must satisfy 0 <= range_min_m < range_max_m, got {self.range_min_m}, {self.range_max_m}")
+        check(
+            -90 <= self.elevation_min_deg < self.elevation_max_deg <= 90,
+            "sensors.lidar.elevation_max_deg",
+            f"limits must satisfy -90 <= min < max <= 90, got {self.elevation_min_deg}, {self.elevation_max_deg}",
+        )
+        check(
+            0 <= self.range_min_m < self.range_max_m,
+            "sensors.lidar.range_max_m",
+            f"ranges must satisfy 0 <= range_min_m < range_max_m, got {self.range_min_m}, {self.range_max_m}",
+        )
         for name in ("rate_hz", "points_per_s", "slice_s"):
             check(getattr(self, name) > 0, f"sensors.lidar.{name}", f"must be > 0, got {getattr(self, name)}")
-        check(self.ray_backend in RAY_BACKENDS, "sensors.lidar.ray_backend",
-              f"must be one of {RAY_BACKENDS}, got {self.ray_backend!r}")
+        check(
+            self.ray_backend in RAY_BACKENDS,
+            "sensors.lidar.ray_backend",
+            f"must be one of {RAY_BACKENDS}, got {self.ray_backend!r}",
+        )
 
 
 @dataclass
@@ -272,5 +291,8 @@ class CollectConfig:
     jpeg_quality: int
 
     def __post_init__(self) -> None:
-        check(self.image_format in IMAGE_FORMATS, "collect.image_format",
-              f"must be one of {IMAGE_FORMATS}, got {self.image_format!r}")
+        check(
+            self.image_format in IMAGE_FORMATS,
+            "collect.image_format",
+            f"must be one of {IMAGE_FORMATS}, got {self.image_format!r}",
+        )

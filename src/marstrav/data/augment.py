@@ -38,8 +38,9 @@ def move_points(points: np.ndarray, yaw_rad: float, translation_m: np.ndarray) -
     return moved
 
 
-def move_bev(label: np.ndarray, mask: np.ndarray, grid: BevGrid, yaw_rad: float,
-             translation_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def move_bev(
+    label: np.ndarray, mask: np.ndarray, grid: BevGrid, yaw_rad: float, translation_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The label and mask after the motion, nearest-resampled on the same grid."""
     cx, cy = np.meshgrid(grid.centres_x_m(), grid.centres_y_m(), indexing="ij")
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
@@ -54,8 +55,15 @@ def move_bev(label: np.ndarray, mask: np.ndarray, grid: BevGrid, yaw_rad: float,
     return moved_label, moved_mask
 
 
-def augment_frame(points: np.ndarray, image: np.ndarray, label: np.ndarray, mask: np.ndarray,
-                  grid: BevGrid, config: AugmentConfig, rng: np.random.Generator) -> AugmentedFrame:
+def augment_frame(
+    points: np.ndarray,
+    image: np.ndarray,
+    label: np.ndarray,
+    mask: np.ndarray,
+    grid: BevGrid,
+    config: AugmentConfig,
+    rng: np.random.Generator,
+) -> AugmentedFrame:
     """One random augmentation of a frame; `image` is float in [0, 1].
 
     Draws happen in a fixed order (yaw, shift, point noise, image choice, image noise),

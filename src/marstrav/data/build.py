@@ -117,9 +117,19 @@ class Segment:
 
 def manifest_segments(layout: Layout, terrain: str) -> list[Segment]:
     """The OK segments of the terrain's manifest.json, in manifest order."""
-    return [Segment(terrain, entry.route_id, entry.base_route_id, entry.split, float(entry.speed_mps), entry.bag,
-                    layout.bag(terrain, entry.bag), layout.tc_map(terrain, entry.route_id))
-            for entry in ok_segments(layout.manifest(terrain))]
+    return [
+        Segment(
+            terrain,
+            entry.route_id,
+            entry.base_route_id,
+            entry.split,
+            float(entry.speed_mps),
+            entry.bag,
+            layout.bag(terrain, entry.bag),
+            layout.tc_map(terrain, entry.route_id),
+        )
+        for entry in ok_segments(layout.manifest(terrain))
+    ]
 
 
 def segment_poses(cfg: DictConfig, segment: Segment) -> PoseSeries:
@@ -145,8 +155,9 @@ def check_inputs(cfg: DictConfig, segments: list[Segment], topics: Topics) -> li
         scans.append(count_scans(segment, topics))
         segment_poses(cfg, segment)  # parses the TUM file: InputError naming it
         if not segment.tc_map_path.is_file():
-            raise InputError(segment.tc_map_path, f"missing TC map of ok segment {segment.route_id} "
-                                                  "(run the labels stage)")
+            raise InputError(
+                segment.tc_map_path, f"missing TC map of ok segment {segment.route_id} (run the labels stage)"
+            )
     return scans
 
 
@@ -196,8 +207,16 @@ def scan_span_ns(cloud: PointCloud, deskew: bool) -> list[int]:
     return span
 
 
-def frame_points(cloud: PointCloud, poses: PoseSeries, T_base_lidar: np.ndarray, image: CameraFrame,
-                 camera: Camera, ctx: BuildContext, frame_id: str, counts: BuildCounts) -> np.ndarray:
+def frame_points(
+    cloud: PointCloud,
+    poses: PoseSeries,
+    T_base_lidar: np.ndarray,
+    image: CameraFrame,
+    camera: Camera,
+    ctx: BuildContext,
+    frame_id: str,
+    counts: BuildCounts,
+) -> np.ndarray:
     """(n, 7) float32 x, y, z, r, g, b, colour_valid of one scan (shards.POINT_FIELDS)."""
     xyz = scan_points_base(cloud, poses, T_base_lidar, ctx.config.deskew)
     n_read = len(xyz)
@@ -211,8 +230,15 @@ def frame_points(cloud: PointCloud, poses: PoseSeries, T_base_lidar: np.ndarray,
     return np.concatenate([xyz.astype(np.float32), colours], axis=1)
 
 
-def scan_sweep(cloud: PointCloud, poses: PoseSeries, T_base_lidar: np.ndarray, image: CameraFrame, camera: Camera,
-               ctx: BuildContext, odometer_m: float) -> Sweep:
+def scan_sweep(
+    cloud: PointCloud,
+    poses: PoseSeries,
+    T_base_lidar: np.ndarray,
+    image: CameraFrame,
+    camera: Camera,
+    ctx: BuildContext,
+    odometer_m: float,
+) -> Sweep:
     """A whole scan in base_link at its stamp, coloured from its own camera frame (for accumulation)."""
     xyz = scan_points_base(cloud, poses, T_base_lidar, ctx.config.deskew)
     T_b0_bc = motion_since(poses, int(cloud.stamp_ns), [image.stamp_ns])[0]
@@ -220,8 +246,9 @@ def scan_sweep(cloud: PointCloud, poses: PoseSeries, T_base_lidar: np.ndarray, i
     return Sweep(int(cloud.stamp_ns), odometer_m, pose_matrix_at(poses, int(cloud.stamp_ns)), xyz, colours)
 
 
-def accumulated_points(sweep: Sweep, past: list[Sweep], ctx: BuildContext, frame_id: str,
-                       counts: BuildCounts) -> np.ndarray:
+def accumulated_points(
+    sweep: Sweep, past: list[Sweep], ctx: BuildContext, frame_id: str, counts: BuildCounts
+) -> np.ndarray:
     """(n, 7) float32 points of a scan and its past sweeps (newest first) in base_link at its stamp.
 
     The scan stays whole; the past fills the voxels it leaves empty, newest first (so the
@@ -235,8 +262,14 @@ def accumulated_points(sweep: Sweep, past: list[Sweep], ctx: BuildContext, frame
     n_inside = len(rows)
     if ctx.config.accumulate.voxel_m is not None:
         grid = ctx.grid
-        rows = rows[voxel_merge(xyz[rows], int(np.searchsorted(rows, n_own)), ctx.config.accumulate.voxel_m,
-                                (grid.x_min_m, grid.y_min_m, grid.z_min_m))]
+        rows = rows[
+            voxel_merge(
+                xyz[rows],
+                int(np.searchsorted(rows, n_own)),
+                ctx.config.accumulate.voxel_m,
+                (grid.x_min_m, grid.y_min_m, grid.z_min_m),
+            )
+        ]
     n_voxels = len(rows)
     rows = rows[subsample_indices(n_voxels, ctx.config.max_points_per_frame, ctx.seed, frame_id)]
     counts.count_points(n_read, n_inside, len(rows), n_voxels)
@@ -245,8 +278,9 @@ def accumulated_points(sweep: Sweep, past: list[Sweep], ctx: BuildContext, frame
     return np.concatenate([xyz[rows].astype(np.float32), colours[rows]], axis=1)
 
 
-def usable_image(nearest: CameraFrame | None, cloud: PointCloud, poses: PoseSeries,
-                 max_dt_s: float) -> CameraFrame | None:
+def usable_image(
+    nearest: CameraFrame | None, cloud: PointCloud, poses: PoseSeries, max_dt_s: float
+) -> CameraFrame | None:
     """The nearest camera frame if it is close enough in time and the poses cover its stamp."""
     if nearest is None or abs(nearest.stamp_ns - cloud.stamp_ns) > max_dt_s * 1e9:
         return None
@@ -255,12 +289,16 @@ def usable_image(nearest: CameraFrame | None, cloud: PointCloud, poses: PoseSeri
 
 def check_image(image: CameraFrame, camera: Camera, bag: Path, topic: str) -> None:
     if image.rgb.shape[:2] != (camera.height_px, camera.width_px):
-        raise InputError(bag, f"{topic} image is {image.rgb.shape[1]}x{image.rgb.shape[0]} px but camera_info says "
-                              f"{camera.width_px}x{camera.height_px}")
+        raise InputError(
+            bag,
+            f"{topic} image is {image.rgb.shape[1]}x{image.rgb.shape[0]} px but camera_info says "
+            f"{camera.width_px}x{camera.height_px}",
+        )
 
 
-def segment_frames(segment: Segment, poses: PoseSeries, tc_map: TCMap, ctx: BuildContext, base_frame: str,
-                   counts: BuildCounts) -> Iterator[tuple]:
+def segment_frames(
+    segment: Segment, poses: PoseSeries, tc_map: TCMap, ctx: BuildContext, base_frame: str, counts: BuildCounts
+) -> Iterator[tuple]:
     """(FrameMeta, points, image, label, mask, pose) of each used scan of one bag, in bag order."""
     topics, bag = ctx.topics, segment.bag_path
     rig = BagRig(bag, topics, base_frame)
@@ -305,8 +343,12 @@ def segment_frames(segment: Segment, poses: PoseSeries, tc_map: TCMap, ctx: Buil
                     history.push(sweep)
                 if not is_frame:
                     continue
-            yield (frame_meta(segment, frame_id, int(cloud.stamp_ns)), points,
-                   stored_image(image.rgb, ctx.image_hw), *frame_label(poses, tc_map, int(cloud.stamp_ns), ctx))
+            yield (
+                frame_meta(segment, frame_id, int(cloud.stamp_ns)),
+                points,
+                stored_image(image.rgb, ctx.image_hw),
+                *frame_label(poses, tc_map, int(cloud.stamp_ns), ctx),
+            )
 
 
 def frame_label(poses: PoseSeries, tc_map: TCMap, stamp_ns: int, ctx: BuildContext) -> tuple[np.ndarray, ...]:
@@ -317,9 +359,16 @@ def frame_label(poses: PoseSeries, tc_map: TCMap, stamp_ns: int, ctx: BuildConte
 
 
 def frame_meta(segment: Segment, frame_id: str, stamp_ns: int) -> FrameMeta:
-    return FrameMeta(frame_id=frame_id, split=segment.split, terrain=segment.terrain, route_id=segment.route_id,
-                     base_route_id=segment.base_route_id, speed_mps=segment.speed_mps, bag=segment.bag,
-                     stamp_ns=stamp_ns)
+    return FrameMeta(
+        frame_id=frame_id,
+        split=segment.split,
+        terrain=segment.terrain,
+        route_id=segment.route_id,
+        base_route_id=segment.base_route_id,
+        speed_mps=segment.speed_mps,
+        bag=segment.bag,
+        stamp_ns=stamp_ns,
+    )
 
 
 # ---- counts and summary ----------------------------------------------------------
@@ -395,11 +444,11 @@ class BuildCounts:
     def observed_fraction(self) -> dict:
         """Labelled cells holding a point of their frame: over all frames, per split, per x band."""
         total = _fraction(sum(self.observed_per_split.values()), sum(self.labelled_per_split.values()))
-        return {"total": total,
-                **{split: _fraction(self.observed_per_split[split], self.labelled_per_split[split])
-                   for split in SPLITS},
-                **{band: _fraction(self.observed_per_band[band], self.labelled_per_band[band])
-                   for band in X_BANDS}}
+        return {
+            "total": total,
+            **{split: _fraction(self.observed_per_split[split], self.labelled_per_split[split]) for split in SPLITS},
+            **{band: _fraction(self.observed_per_band[band], self.labelled_per_band[band]) for band in X_BANDS},
+        }
 
     @property
     def frames(self) -> int:
@@ -412,12 +461,18 @@ class BuildCounts:
             "frames": {**{split: self.frames_per_split[split] for split in SPLITS}, "total": self.frames},
             "frames_per_terrain": dict(sorted(self.frames_per_terrain.items())),
             "segments": {"ok": self.segments, "without_frames": len(self.segments_without_frames)},
-            "scans": {"read": self.scans, "strided_out": self.strided_out,
-                      "skipped_pose_not_covered": self.skipped_pose,
-                      "skipped_no_camera_frame": self.skipped_camera, "used": self.frames},
-            "points_per_frame": {"mean": round(float(points.mean()), 1) if points.size else 0.0,
-                                 "min": int(points.min()) if points.size else 0,
-                                 "max": int(points.max()) if points.size else 0},
+            "scans": {
+                "read": self.scans,
+                "strided_out": self.strided_out,
+                "skipped_pose_not_covered": self.skipped_pose,
+                "skipped_no_camera_frame": self.skipped_camera,
+                "used": self.frames,
+            },
+            "points_per_frame": {
+                "mean": round(float(points.mean()), 1) if points.size else 0.0,
+                "min": int(points.min()) if points.size else 0,
+                "max": int(points.max()) if points.size else 0,
+            },
             "points_outside_grid_fraction": _fraction(self.points_outside_grid, self.points_read),
             "points_capped_fraction": _fraction(self.points_capped, self.points_read),
             "points_voxel_merged_fraction": _fraction(self.points_voxel_merged, self.points_read),
@@ -461,18 +516,30 @@ def _image_hw(config: DatasetConfig, segments: list[Segment], topics: Topics) ->
 
 def build_context(cfg: DictConfig, segments: list[Segment], topics: Topics) -> BuildContext:
     config = to_typed(cfg.dataset, DatasetConfig, "dataset")
-    return BuildContext(config=config, grid=to_typed(cfg.bev, BevGrid, "bev"), topics=topics,
-                        sampling=str(cfg.labels.crop.sampling), fill_value=float(cfg.labels.crop.fill_value),
-                        seed=int(cfg.seed), image_hw=_image_hw(config, segments, topics))
+    return BuildContext(
+        config=config,
+        grid=to_typed(cfg.bev, BevGrid, "bev"),
+        topics=topics,
+        sampling=str(cfg.labels.crop.sampling),
+        fill_value=float(cfg.labels.crop.fill_value),
+        seed=int(cfg.seed),
+        image_hw=_image_hw(config, segments, topics),
+    )
 
 
 def _metadata(cfg: DictConfig, ctx: BuildContext, terrains: list[str]) -> dict:
     config = {k: v for k, v in asdict(ctx.config).items() if k not in ("out_dir", "metrics_path")}
     if not ctx.config.accumulate.enabled:  # single-scan frames: the index the builder wrote before accumulation
         del config["accumulate"]
-    return {"builder": "marstrav.data.build", "terrains": terrains, "dataset": config,
-            "image_hw": list(ctx.image_hw), "odometry_source": str(cfg.odometry.source),
-            "label_crop": {"sampling": ctx.sampling, "fill_value": ctx.fill_value}, "seed": ctx.seed}
+    return {
+        "builder": "marstrav.data.build",
+        "terrains": terrains,
+        "dataset": config,
+        "image_hw": list(ctx.image_hw),
+        "odometry_source": str(cfg.odometry.source),
+        "label_crop": {"sampling": ctx.sampling, "fill_value": ctx.fill_value},
+        "seed": ctx.seed,
+    }
 
 
 def _normaliser_path(cfg: DictConfig) -> str | None:
@@ -492,8 +559,9 @@ def segment_rows(cfg: DictConfig, segment: Segment, ctx: BuildContext) -> tuple[
     return rows, counts
 
 
-def write_segment(writer: ShardWriter, segment: Segment, rows: list[tuple], ctx: BuildContext,
-                  counts: BuildCounts) -> int:
+def write_segment(
+    writer: ShardWriter, segment: Segment, rows: list[tuple], ctx: BuildContext, counts: BuildCounts
+) -> int:
     """Appends the frames of one segment; returns how many."""
     for meta, points, image, label, mask, pose in rows:
         writer.append(meta, points, image, label, mask, pose)
@@ -501,8 +569,9 @@ def write_segment(writer: ShardWriter, segment: Segment, rows: list[tuple], ctx:
     counts.segments += 1
     if not rows:
         counts.segments_without_frames.append(f"{segment.terrain}/{segment.route_id}")
-        log.warning("segment %s/%s gave no frame (poses or camera never cover a scan)", segment.terrain,
-                    segment.route_id)
+        log.warning(
+            "segment %s/%s gave no frame (poses or camera never cover a scan)", segment.terrain, segment.route_id
+        )
     return len(rows)
 
 
@@ -521,18 +590,29 @@ def build_dataset(cfg: DictConfig) -> dict:
     # Segments are read in collect.n_jobs processes; their frames come back, and are
     # written, in segment order: the shards are the same bytes with any number of jobs.
     jobs = (delayed(segment_rows)(cfg, segment, ctx) for segment in segments)
-    with ShardWriter(ctx.config.out_dir, OmegaConf.to_container(cfg.bev), ctx.image_hw, _normaliser_path(cfg),
-                     ctx.config.frames_per_shard, _metadata(cfg, ctx, terrains)) as writer, \
-            tqdm(total=sum(scans), desc="dataset", unit="scan", disable=None) as bar:
+    with (
+        ShardWriter(
+            ctx.config.out_dir,
+            OmegaConf.to_container(cfg.bev),
+            ctx.image_hw,
+            _normaliser_path(cfg),
+            ctx.config.frames_per_shard,
+            _metadata(cfg, ctx, terrains),
+        ) as writer,
+        tqdm(total=sum(scans), desc="dataset", unit="scan", disable=None) as bar,
+    ):
         results = Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs)
         for segment, n_scans, (rows, read_counts) in zip(segments, scans, results):
             counts.add(read_counts)
             write_segment(writer, segment, rows, ctx, counts)
             bar.update(n_scans)
         if counts.frames == 0:  # the writer aborts: no empty dataset for training to trip on
-            raise InputError(cfg.paths.bags, f"no frame could be built from {len(segments)} ok segments "
-                                             f"({counts.skipped_pose} scans outside pose coverage, "
-                                             f"{counts.skipped_camera} without a camera frame)")
+            raise InputError(
+                cfg.paths.bags,
+                f"no frame could be built from {len(segments)} ok segments "
+                f"({counts.skipped_pose} scans outside pose coverage, "
+                f"{counts.skipped_camera} without a camera frame)",
+            )
     return counts.summary()
 
 
@@ -544,6 +624,11 @@ def run_dataset_stage(cfg: DictConfig) -> dict:
     summary["duration_s"] = round(duration_s, 2)
     summary["frames_per_s"] = round(summary["frames"]["total"] / duration_s, 2) if duration_s > 0 else None
     write_json(cfg.dataset.metrics_path, summary)
-    log.info("dataset: %d frames (%s) in %.1f s -> %s", summary["frames"]["total"],
-             ", ".join(f"{s} {summary['frames'][s]}" for s in SPLITS), duration_s, cfg.dataset.out_dir)
+    log.info(
+        "dataset: %d frames (%s) in %.1f s -> %s",
+        summary["frames"]["total"],
+        ", ".join(f"{s} {summary['frames'][s]}" for s in SPLITS),
+        duration_s,
+        cfg.dataset.out_dir,
+    )
     return summary

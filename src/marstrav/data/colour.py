@@ -47,10 +47,19 @@ class Camera:
     def from_info(cls, info: CameraInfo, T_base_optical: np.ndarray, source=None) -> Camera:
         D = np.asarray(info.D, dtype=np.float64)
         if np.any(D != 0) and info.distortion_model not in POLYNOMIAL_MODELS:
-            raise InputError(source, f"camera distortion model {info.distortion_model!r} with non-zero D is not "
-                                     f"supported (supported: {', '.join(POLYNOMIAL_MODELS)}, or D = 0)")
-        return cls(np.asarray(info.K, dtype=np.float64), D, info.distortion_model, int(info.width),
-                   int(info.height), np.asarray(T_base_optical, dtype=np.float64))
+            raise InputError(
+                source,
+                f"camera distortion model {info.distortion_model!r} with non-zero D is not "
+                f"supported (supported: {', '.join(POLYNOMIAL_MODELS)}, or D = 0)",
+            )
+        return cls(
+            np.asarray(info.K, dtype=np.float64),
+            D,
+            info.distortion_model,
+            int(info.width),
+            int(info.height),
+            np.asarray(T_base_optical, dtype=np.float64),
+        )
 
     @property
     def distorted(self) -> bool:
@@ -87,8 +96,9 @@ def _inside(u: np.ndarray, v: np.ndarray, width: int, height: int, margin: float
     return (u >= -0.5 - mu) & (u < width - 0.5 + mu) & (v >= -0.5 - mv) & (v < height - 0.5 + mv)
 
 
-def project_points(points_base: np.ndarray, camera: Camera, T_base_optical: np.ndarray,
-                   min_depth_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def project_points(
+    points_base: np.ndarray, camera: Camera, T_base_optical: np.ndarray, min_depth_m: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(row, col, valid) of each point: its pixel in the camera at pose T_base_optical.
 
     valid: in front of the camera (depth > min_depth_m) and inside the image. row and col
@@ -107,8 +117,9 @@ def project_points(points_base: np.ndarray, camera: Camera, T_base_optical: np.n
     return row, col, valid
 
 
-def point_colours(points_base: np.ndarray, rgb: np.ndarray, camera: Camera, T_b0_bc: np.ndarray,
-                  min_depth_m: float) -> np.ndarray:
+def point_colours(
+    points_base: np.ndarray, rgb: np.ndarray, camera: Camera, T_b0_bc: np.ndarray, min_depth_m: float
+) -> np.ndarray:
     """(n, 4) float32 r, g, b in [0, 1] and colour_valid (1 or 0) of points in base_link at t0.
 
     rgb: the image (H, W, 3) uint8 at t_c; T_b0_bc: the base at t_c seen from the base at

@@ -58,8 +58,8 @@ def collate_frames(samples: Sequence[Sample]) -> CostmapBatch:
     points = np.zeros((len(samples), n_max, NETWORK_POINT_FIELDS), np.float32)
     valid = np.zeros((len(samples), n_max), bool)
     for b, sample in enumerate(samples):
-        points[b, :len(sample.points)] = sample.points
-        valid[b, :len(sample.points)] = True
+        points[b, : len(sample.points)] = sample.points
+        valid[b, : len(sample.points)] = True
     cached = all(s.embedding is not None for s in samples)
     return CostmapBatch(
         points=torch.from_numpy(points),
@@ -76,8 +76,13 @@ def collate_frames(samples: Sequence[Sample]) -> CostmapBatch:
 class FrameSamples(Dataset):
     """Frames of one split as Samples; keys are (epoch, index) from EpochSampler."""
 
-    def __init__(self, frames: ShardedDataset, augment: AugmentConfig | None = None, seed: int = 0,
-                 embeddings: Mapping[str, np.ndarray] | None = None) -> None:
+    def __init__(
+        self,
+        frames: ShardedDataset,
+        augment: AugmentConfig | None = None,
+        seed: int = 0,
+        embeddings: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
         self.frames = frames
         self.augment = augment
         self.seed = seed
@@ -109,8 +114,16 @@ class EpochSampler(Sampler):
     `resume(epoch, n)` makes that epoch's next pass start after its first n keys.
     """
 
-    def __init__(self, n_items: int, shuffle: bool, seed: int = 0, num_replicas: int = 1, rank: int = 0,
-                 pad: bool = True, stride: int = 1) -> None:
+    def __init__(
+        self,
+        n_items: int,
+        shuffle: bool,
+        seed: int = 0,
+        num_replicas: int = 1,
+        rank: int = 0,
+        pad: bool = True,
+        stride: int = 1,
+    ) -> None:
         if stride < 1:
             raise ValueError(f"stride must be >= 1, got {stride}")
         self.n_items, self.shuffle, self.seed, self.stride = n_items, shuffle, seed, stride
@@ -127,11 +140,14 @@ class EpochSampler(Sampler):
         self.epoch, self.start = epoch, n_done
 
     def _keys(self) -> np.ndarray:
-        order = (np.random.default_rng((self.seed, self.epoch)).permutation(self.n_items) if self.shuffle
-                 else np.arange(0, self.n_items, self.stride))
+        order = (
+            np.random.default_rng((self.seed, self.epoch)).permutation(self.n_items)
+            if self.shuffle
+            else np.arange(0, self.n_items, self.stride)
+        )
         if self.pad and self.n_items and len(order) % self.num_replicas:
             order = np.resize(order, len(order) + self.num_replicas - len(order) % self.num_replicas)
-        return order[self.rank::self.num_replicas]
+        return order[self.rank :: self.num_replicas]
 
     def __iter__(self):
         start, self.start = self.start, 0
@@ -169,10 +185,18 @@ class CostmapDataModule(L.LightningDataModule):
     whose image was augmented are flagged so the model encodes them afresh.
     """
 
-    def __init__(self, dataset_dir: str | Path, batch_size: int = 4, num_workers: int = 0, seed: int = 0,
-                 augment: AugmentConfig | None = None, embedding_cache_dir: str | Path | None = None,
-                 image_encoder: torch.nn.Module | None = None, pin_memory: bool = False,
-                 val_frame_stride: int = 1) -> None:
+    def __init__(
+        self,
+        dataset_dir: str | Path,
+        batch_size: int = 4,
+        num_workers: int = 0,
+        seed: int = 0,
+        augment: AugmentConfig | None = None,
+        embedding_cache_dir: str | Path | None = None,
+        image_encoder: torch.nn.Module | None = None,
+        pin_memory: bool = False,
+        val_frame_stride: int = 1,
+    ) -> None:
         super().__init__()
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
@@ -236,8 +260,11 @@ class CostmapDataModule(L.LightningDataModule):
             self.splits[split] = FrameSamples(frames, augment, self.seed, cache)
         n_train = len(self.splits["train"])
         if n_train < self.batch_size:
-            raise InputError(self.dataset_dir, f"train split has {n_train} frames, fewer than batch_size "
-                                               f"{self.batch_size} (no full batch to train on)")
+            raise InputError(
+                self.dataset_dir,
+                f"train split has {n_train} frames, fewer than batch_size "
+                f"{self.batch_size} (no full batch to train on)",
+            )
         if len(self.splits["val"]) == 0:
             raise InputError(self.dataset_dir, "val split is empty (validation MAE drives early stopping)")
 
@@ -255,6 +282,13 @@ class CostmapDataModule(L.LightningDataModule):
         world, rank = (1, 0) if self.trainer is None else (self.trainer.world_size, self.trainer.global_rank)
         # Training pads so every rank steps equally; evaluation sees each frame once.
         sampler = EpochSampler(len(samples), shuffle, self.seed, world, rank, pad=shuffle, stride=stride)
-        return ResumableLoader(samples, batch_size=self.batch_size, sampler=sampler, drop_last=shuffle,
-                               collate_fn=collate_frames, num_workers=self.num_workers,
-                               persistent_workers=self.num_workers > 0, pin_memory=self.pin_memory)
+        return ResumableLoader(
+            samples,
+            batch_size=self.batch_size,
+            sampler=sampler,
+            drop_last=shuffle,
+            collate_fn=collate_frames,
+            num_workers=self.num_workers,
+            persistent_workers=self.num_workers > 0,
+            pin_memory=self.pin_memory,
+        )

@@ -30,8 +30,9 @@ def embedding_dir(cache_root: str | Path, encoder_key: str, dataset: ShardedData
     return Path(cache_root) / encoder_key / dataset.fingerprint()[:16]
 
 
-def write_embedding_cache(dataset_folder: str | Path, encoder: torch.nn.Module, cache_root: str | Path,
-                          batch_size: int = 16) -> Path:
+def write_embedding_cache(
+    dataset_folder: str | Path, encoder: torch.nn.Module, cache_root: str | Path, batch_size: int = 16
+) -> Path:
     """Encodes every clean image of the dataset once; returns the cache folder.
 
     A folder that is already complete (its meta.json names this dataset) is reused.
@@ -49,8 +50,12 @@ def write_embedding_cache(dataset_folder: str | Path, encoder: torch.nn.Module, 
             out = tmp / shard
             out.mkdir()
             np.save(out / "embeddings.npy", _encode(encoder, images, batch_size), allow_pickle=False)
-        meta = {"cache_key": key, "dataset_fingerprint": dataset.fingerprint(),
-                "embedding_dim": int(encoder.embedding_dim), "pretrained": bool(encoder.pretrained)}
+        meta = {
+            "cache_key": key,
+            "dataset_fingerprint": dataset.fingerprint(),
+            "embedding_dim": int(encoder.embedding_dim),
+            "pretrained": bool(encoder.pretrained),
+        }
         (tmp / META_NAME).write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n")
         tmp.chmod(0o755)
         try:
@@ -81,7 +86,7 @@ def _encode(encoder: torch.nn.Module, images: np.ndarray, batch_size: int) -> np
     device = next(encoder.parameters()).device
     chunks = []
     for start in range(0, len(images), batch_size):
-        batch = torch.from_numpy(image_as_float(images[start:start + batch_size])).permute(0, 3, 1, 2)
+        batch = torch.from_numpy(image_as_float(images[start : start + batch_size])).permute(0, 3, 1, 2)
         chunks.append(encoder(batch.to(device)).float().cpu().numpy())
     dim = int(encoder.embedding_dim)
     return np.concatenate(chunks, axis=0) if chunks else np.zeros((0, dim), np.float32)

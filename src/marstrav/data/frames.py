@@ -46,8 +46,9 @@ def poses_window(poses: PoseSeries, start_ns: int, end_ns: int) -> PoseSeries:
     first = max(int(np.searchsorted(poses.stamp_ns, start_ns, side="right")) - 1, 0)
     last = min(int(np.searchsorted(poses.stamp_ns, end_ns, side="left")) + 1, len(poses.stamp_ns))
     keep = slice(first, last)
-    return poses._replace(stamp_ns=poses.stamp_ns[keep], position=poses.position[keep],
-                          quaternion_xyzw=poses.quaternion_xyzw[keep])
+    return poses._replace(
+        stamp_ns=poses.stamp_ns[keep], position=poses.position[keep], quaternion_xyzw=poses.quaternion_xyzw[keep]
+    )
 
 
 def motion_since(poses: PoseSeries, ref_stamp_ns: int, stamps_ns) -> np.ndarray:
@@ -58,8 +59,9 @@ def motion_since(poses: PoseSeries, ref_stamp_ns: int, stamps_ns) -> np.ndarray:
     return invert_transforms(T_world_base[:1]) @ T_world_base[1:]
 
 
-def deskew_to_base(xyz_lidar: np.ndarray, stamps_ns: np.ndarray, ref_stamp_ns: int, poses: PoseSeries,
-                   T_base_lidar: np.ndarray) -> np.ndarray:
+def deskew_to_base(
+    xyz_lidar: np.ndarray, stamps_ns: np.ndarray, ref_stamp_ns: int, poses: PoseSeries, T_base_lidar: np.ndarray
+) -> np.ndarray:
     """(n, 3) float64 points in base_link at ref_stamp_ns: p = T_wb(t0)^-1 T_wb(t_i) T_bl p_l.
 
     xyz_lidar (n, 3) in the LiDAR frame, stamps_ns (n,) each point's time; every stamp and
@@ -83,8 +85,14 @@ def to_base(xyz_lidar: np.ndarray, T_base_lidar: np.ndarray) -> np.ndarray:
 def inside_grid_box(xyz_base: np.ndarray, grid: BevGrid) -> np.ndarray:
     """(n,) True for points inside the grid's [min, max) box on x, y and z (the pillar volume)."""
     x, y, z = xyz_base[:, 0], xyz_base[:, 1], xyz_base[:, 2]
-    return ((x >= grid.x_min_m) & (x < grid.x_max_m) & (y >= grid.y_min_m) & (y < grid.y_max_m)
-            & (z >= grid.z_min_m) & (z < grid.z_max_m))
+    return (
+        (x >= grid.x_min_m)
+        & (x < grid.x_max_m)
+        & (y >= grid.y_min_m)
+        & (y < grid.y_max_m)
+        & (z >= grid.z_min_m)
+        & (z < grid.z_max_m)
+    )
 
 
 def subsample_indices(n_points: int, max_points: int | None, seed: int, frame_id: str) -> np.ndarray:

@@ -96,9 +96,15 @@ class ShardWriter:
     Identical input gives byte-identical files.
     """
 
-    def __init__(self, folder: str | Path, bev_grid: Mapping[str, float], image_hw: Sequence[int],
-                 normaliser_path: str | None = None, frames_per_shard: int = 256,
-                 metadata: Mapping | None = None) -> None:
+    def __init__(
+        self,
+        folder: str | Path,
+        bev_grid: Mapping[str, float],
+        image_hw: Sequence[int],
+        normaliser_path: str | None = None,
+        frames_per_shard: int = 256,
+        metadata: Mapping | None = None,
+    ) -> None:
         if frames_per_shard < 1:
             raise ValueError(f"frames_per_shard must be >= 1, got {frames_per_shard}")
         self.folder = Path(folder)
@@ -133,13 +139,26 @@ class ShardWriter:
         else:
             self.abort()
 
-    def append(self, meta: FrameMeta, points: np.ndarray, image: np.ndarray, label: np.ndarray,
-               mask: np.ndarray, pose: np.ndarray) -> None:
+    def append(
+        self,
+        meta: FrameMeta,
+        points: np.ndarray,
+        image: np.ndarray,
+        label: np.ndarray,
+        mask: np.ndarray,
+        pose: np.ndarray,
+    ) -> None:
         arrays = self._checked(meta, points, image, label, mask, pose)
         self._ids.add(meta.frame_id)
         pending = self._pending.setdefault(meta.split, [])
-        self._frames.append({**asdict(meta), "shard": self._shard_name(meta.split), "row": len(pending),
-                             "n_points": int(len(arrays[0]))})
+        self._frames.append(
+            {
+                **asdict(meta),
+                "shard": self._shard_name(meta.split),
+                "row": len(pending),
+                "n_points": int(len(arrays[0])),
+            }
+        )
         pending.append(arrays)
         if len(pending) == self.frames_per_shard:
             self._flush(meta.split)
@@ -177,8 +196,10 @@ class ShardWriter:
         label = np.asarray(label, dtype=np.float32)
         mask = np.asarray(mask)
         if label.shape != self.grid.shape or mask.shape != self.grid.shape or mask.dtype != np.bool_:
-            raise ValueError(f"{where}: label/mask must be {self.grid.shape} float/bool, got "
-                             f"{label.shape} and {mask.shape} {mask.dtype}")
+            raise ValueError(
+                f"{where}: label/mask must be {self.grid.shape} float/bool, got "
+                f"{label.shape} and {mask.shape} {mask.dtype}"
+            )
         if not np.isfinite(label).all():
             raise ValueError(f"{where}: label has non-finite values (unlabelled cells hold 0)")
         pose = np.asarray(pose, dtype=np.float64)
@@ -205,8 +226,9 @@ class ShardWriter:
         for file_name, array in arrays.items():
             np.save(shard_dir / file_name, array, allow_pickle=False)
             hashes[file_name] = _sha256(shard_dir / file_name)
-        self._shards.append({"name": name, "split": split, "n_frames": len(frames),
-                             "n_points": int(offsets[-1]), "sha256": hashes})
+        self._shards.append(
+            {"name": name, "split": split, "n_frames": len(frames), "n_points": int(offsets[-1]), "sha256": hashes}
+        )
         self._shard_count[split] = self._shard_count.get(split, 0) + 1
 
 
@@ -237,10 +259,17 @@ class ShardedDataset:
         entry = self.frames[index]
         shard, row = entry["shard"], entry["row"]
         arrays = self._shard(shard)
-        start, stop = arrays["point_offsets.npy"][row:row + 2]
-        return Frame(points=arrays["points.npy"][start:stop], image=arrays["images.npy"][row],
-                     label=arrays["label.npy"][row], mask=arrays["mask.npy"][row],
-                     pose=arrays["pose.npy"][row], meta=_frame_meta(entry), shard=shard, row=row)
+        start, stop = arrays["point_offsets.npy"][row : row + 2]
+        return Frame(
+            points=arrays["points.npy"][start:stop],
+            image=arrays["images.npy"][row],
+            label=arrays["label.npy"][row],
+            mask=arrays["mask.npy"][row],
+            pose=arrays["pose.npy"][row],
+            meta=_frame_meta(entry),
+            shard=shard,
+            row=row,
+        )
 
     def __getstate__(self) -> dict:
         # Memory maps do not travel to worker processes; each one reopens its own.

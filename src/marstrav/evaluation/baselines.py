@@ -91,8 +91,18 @@ def _cell_sums(points_xyz: np.ndarray, grid: BevGrid) -> tuple[dict[str, np.ndar
     u = x[inside] - (grid.x_min_m + (i + 0.5) * grid.cell_size_m)
     v = y[inside] - (grid.y_min_m + (j + 0.5) * grid.cell_size_m)
     cell = i * ny + j
-    terms = {"n": np.ones_like(z), "u": u, "v": v, "z": z, "uu": u * u, "uv": u * v, "vv": v * v,
-             "uz": u * z, "vz": v * z, "zz": z * z}
+    terms = {
+        "n": np.ones_like(z),
+        "u": u,
+        "v": v,
+        "z": z,
+        "uu": u * u,
+        "uv": u * v,
+        "vv": v * v,
+        "uz": u * z,
+        "vz": v * z,
+        "zz": z * z,
+    }
     sums = {name: np.bincount(cell, weights=t, minlength=nx * ny).reshape(nx, ny) for name, t in terms.items()}
     z_max = np.full(nx * ny, -np.inf)
     z_min = np.full(nx * ny, np.inf)
@@ -105,8 +115,9 @@ def _shifted(a: np.ndarray, di: int, dj: int) -> np.ndarray:
     """b[i, j] = a[i + di, j + dj], zero outside the grid."""
     b = np.zeros_like(a)
     nx, ny = a.shape
-    b[max(-di, 0):nx - max(di, 0), max(-dj, 0):ny - max(dj, 0)] = a[max(di, 0):nx - max(-di, 0),
-                                                                    max(dj, 0):ny - max(-dj, 0)]
+    b[max(-di, 0) : nx - max(di, 0), max(-dj, 0) : ny - max(dj, 0)] = a[
+        max(di, 0) : nx - max(-di, 0), max(dj, 0) : ny - max(-dj, 0)
+    ]
     return b
 
 
@@ -140,8 +151,14 @@ def geometric_features(points_xyz: np.ndarray, grid: BevGrid, plane_ridge_m2: fl
     points_xyz = np.asarray(points_xyz, np.float64)[:, :3]
     sums, z_min, z_max = _cell_sums(points_xyz, grid)
     w = _window_sums(sums, grid.cell_size_m)
-    normal = np.stack([np.stack([w["uu"], w["uv"], w["u"]], -1), np.stack([w["uv"], w["vv"], w["v"]], -1),
-                       np.stack([w["u"], w["v"], w["n"]], -1)], -2)  # (H', W', 3, 3) = A^T A
+    normal = np.stack(
+        [
+            np.stack([w["uu"], w["uv"], w["u"]], -1),
+            np.stack([w["uv"], w["vv"], w["v"]], -1),
+            np.stack([w["u"], w["v"], w["n"]], -1),
+        ],
+        -2,
+    )  # (H', W', 3, 3) = A^T A
     rhs = np.stack([w["uz"], w["vz"], w["z"]], -1)  # A^T z
     occupied = sums["n"] > 0
     ridged = normal[occupied] + plane_ridge_m2 * np.diag([1.0, 1.0, 0.0])
@@ -198,8 +215,11 @@ class GeometricCostmap:
         return np.where(features.n_points > 0, cost, self.mean_tc).astype(np.float32)
 
     def to_dict(self) -> dict:
-        return {"plane_ridge_m2": self.plane_ridge_m2, "mean_tc": self.mean_tc,
-                "weights": None if self.weights is None else dict(zip(WEIGHT_NAMES, self.weights.tolist()))}
+        return {
+            "plane_ridge_m2": self.plane_ridge_m2,
+            "mean_tc": self.mean_tc,
+            "weights": None if self.weights is None else dict(zip(WEIGHT_NAMES, self.weights.tolist())),
+        }
 
     @classmethod
     def from_dict(cls, grid: BevGrid, data: Mapping) -> GeometricCostmap:
@@ -210,8 +230,9 @@ class GeometricCostmap:
         return model
 
 
-def predict_batch(baseline: ConstantPredictor | GeometricCostmap, points: np.ndarray,
-                  point_valid: np.ndarray) -> np.ndarray:
+def predict_batch(
+    baseline: ConstantPredictor | GeometricCostmap, points: np.ndarray, point_valid: np.ndarray
+) -> np.ndarray:
     """(B, H', W') costmaps of padded batches: points (B, N, C), point_valid (B, N)."""
     points, point_valid = np.asarray(points), np.asarray(point_valid, bool)
     return np.stack([baseline.predict(p, v) for p, v in zip(points, point_valid)])

@@ -29,15 +29,22 @@ import numpy as np
 import torch
 from hydra.utils import instantiate
 
-from marstrav.config_types import to_typed
 from marstrav.config import compose
+from marstrav.config_types import to_typed
 from marstrav.data.datamodule import FrameSamples, collate_frames
 from marstrav.data.shards import ShardedDataset
 from marstrav.evaluation.baselines import GeometricCostmap, predict_batch
 from marstrav.evaluation.corruptions import Corruption, apply_corruption
 from marstrav.evaluation.metrics import observed_masks
-from marstrav.evaluation.stage import (BASELINES, TEST_TIME_ROWS, TRAINED_ROWS, RowAccumulators, bev_features,
-                                       decode, predict_rows)
+from marstrav.evaluation.stage import (
+    BASELINES,
+    TEST_TIME_ROWS,
+    TRAINED_ROWS,
+    RowAccumulators,
+    bev_features,
+    decode,
+    predict_rows,
+)
 from marstrav.io.files import write_json
 from marstrav.models.variants import variant_config
 from marstrav.testing.dataset import make_synthetic_dataset
@@ -51,9 +58,11 @@ def straightforward_rows(batch, networks: dict, corruption: Corruption, rng: np.
     """The evaluate stage's rows as it computed them before sharing work: one forward per row."""
     full = networks["full"]
     clean = batch.image_embedding
-    out = {"full": full(batch.points, batch.point_valid, image_embedding=clean),
-           "no_color": networks["no_color"](batch.points, batch.point_valid, image_embedding=clean),
-           "no_image_encoder": networks["no_image_encoder"](batch.points, batch.point_valid)}
+    out = {
+        "full": full(batch.points, batch.point_valid, image_embedding=clean),
+        "no_color": networks["no_color"](batch.points, batch.point_valid, image_embedding=clean),
+        "no_image_encoder": networks["no_image_encoder"](batch.points, batch.point_valid),
+    }
     for name in TEST_TIME_ROWS:
         inputs = apply_corruption(name, batch.points, batch.point_valid, batch.image, rng, corruption)
         if inputs.image_changed:
@@ -75,8 +84,15 @@ def _best_s(fn: Callable[[], object], rounds: int) -> float:
 
 def synthetic_split(folder: Path, n_test: int, grid) -> tuple[ShardedDataset, ShardedDataset]:
     bev = {k: float(grid[k]) for k in ("x_min_m", "x_max_m", "y_min_m", "y_max_m", "cell_size_m")}
-    make_synthetic_dataset(folder, n_frames=2 * n_test, grid=bev, image_hw=IMAGE_HW,
-                           points_per_frame=POINTS_PER_FRAME, split_fractions=(0.5, 0.0, 0.5), frames_per_shard=256)
+    make_synthetic_dataset(
+        folder,
+        n_frames=2 * n_test,
+        grid=bev,
+        image_hw=IMAGE_HW,
+        points_per_frame=POINTS_PER_FRAME,
+        split_fractions=(0.5, 0.0, 0.5),
+        frames_per_shard=256,
+    )
     return ShardedDataset(folder, "train"), ShardedDataset(folder, "test")
 
 
@@ -90,8 +106,10 @@ def run(n_frames: int, batch_size: int, rounds: int, threads: int | None) -> dic
     with tempfile.TemporaryDirectory() as tmp:
         train, test = synthetic_split(Path(tmp) / "dataset", n_frames, cfg.bev)
         samples = FrameSamples(test)
-        batches = [collate_frames([samples[i] for i in range(s, min(s + batch_size, len(samples)))])
-                   for s in range(0, len(samples), batch_size)]
+        batches = [
+            collate_frames([samples[i] for i in range(s, min(s + batch_size, len(samples)))])
+            for s in range(0, len(samples), batch_size)
+        ]
         with torch.no_grad():
             for batch in batches:  # the stage reads these from the embedding cache
                 batch.image_embedding = full.encode_image(batch.image)
@@ -101,27 +119,31 @@ def run(n_frames: int, batch_size: int, rounds: int, threads: int | None) -> dic
         def per_frame_ms(fn: Callable[[object], object]) -> float:
             return 1000 * _best_s(lambda: [fn(b) for b in batches], rounds) / n
 
-        parts = {"read + collate": per_frame_ms(
-            lambda b: collate_frames([samples[int(i)] for i in b.frame_index]))}
+        parts = {"read + collate": per_frame_ms(lambda b: collate_frames([samples[int(i)] for i in b.frame_index]))}
         with torch.inference_mode():
             for name, net in networks.items():
                 parts[f"{name}: pillars + scatter"] = per_frame_ms(
-                    lambda b, net=net: net.scatter(net.vfe(b.points, b.point_valid), len(b)))
+                    lambda b, net=net: net.scatter(net.vfe(b.points, b.point_valid), len(b))
+                )
                 pseudo = {id(b): net.scatter(net.vfe(b.points, b.point_valid), len(b)) for b in batches}
                 parts[f"{name}: backbone + FPN"] = per_frame_ms(lambda b, net=net: net.backbone(pseudo[id(b)]))
                 features = {id(b): bev_features(net, b.points, b.point_valid) for b in batches}
                 parts[f"{name}: FiLM + head"] = per_frame_ms(
-                    lambda b, net=net: decode(net, features[id(b)], b.image_embedding))
+                    lambda b, net=net: decode(net, features[id(b)], b.image_embedding)
+                )
             parts["image encode (one fresh image)"] = per_frame_ms(lambda b: full.encode_image(b.image))
         corruption = to_typed(cfg.eval.corruptions, Corruption, "eval.corruptions")
         for name in TEST_TIME_ROWS:
             rng = np.random.default_rng(0)
             parts[f"draw {name}"] = per_frame_ms(
-                lambda b, name=name: apply_corruption(name, b.points, b.point_valid, b.image, rng, corruption))
+                lambda b, name=name: apply_corruption(name, b.points, b.point_valid, b.image, rng, corruption)
+            )
         parts["geometric baseline"] = per_frame_ms(
-            lambda b: predict_batch(geometric, b.points.numpy(), b.point_valid.numpy()))
+            lambda b: predict_batch(geometric, b.points.numpy(), b.point_valid.numpy())
+        )
         parts["observed masks"] = per_frame_ms(
-            lambda b: observed_masks(b.points.numpy(), b.point_valid.numpy(), test.grid))
+            lambda b: observed_masks(b.points.numpy(), b.point_valid.numpy(), test.grid)
+        )
         rows = (*TRAINED_ROWS, *TEST_TIME_ROWS, *BASELINES)
         metas = {id(b): [test[int(i)].meta for i in b.frame_index] for b in batches}
 
@@ -129,8 +151,10 @@ def run(n_frames: int, batch_size: int, rounds: int, threads: int | None) -> dic
             accumulators = RowAccumulators(rows)
             observed = np.ones(b.mask.shape, bool)
             for row in rows:
-                accumulators.add(row, b.label.numpy(), b.label.numpy(), b.mask.numpy(), observed, metas[id(b)],
-                                 "base_route_id")
+                accumulators.add(
+                    row, b.label.numpy(), b.label.numpy(), b.mask.numpy(), observed, metas[id(b)], "base_route_id"
+                )
+
         parts["accumulate (8 rows)"] = per_frame_ms(accumulate)
 
         # Before and after alternate batch by batch (the order flipping every time), so a
@@ -146,23 +170,32 @@ def run(n_frames: int, batch_size: int, rounds: int, threads: int | None) -> dic
                     wall, cpu = time.perf_counter(), time.process_time()
                     out[label] = rows_fn(batch, networks, corruption, rng)
                     spent[label] = (time.perf_counter() - wall, time.process_time() - cpu)
-                max_difference = max(max_difference, *(float(np.abs(out["after"][r] - out["before"][r]).max())
-                                                       for r in out["before"]))
+                max_difference = max(
+                    max_difference, *(float(np.abs(out["after"][r] - out["before"][r]).max()) for r in out["before"])
+                )
                 if repeat:
                     for label, (wall, cpu) in spent.items():
                         timings["wall_s"][label] += wall
                         timings["cpu_s"][label] += cpu
                     ratios.append(spent["after"][0] / spent["before"][0])
-    per_frame = {key: {label: round(1000 * t / (n * rounds), 1) for label, t in value.items()}
-                 for key, value in timings.items()}
-    return {"frames": n, "batch_size": batch_size, "threads": torch.get_num_threads(), "rounds": rounds,
-            "parts_ms_per_frame": {k: round(v, 2) for k, v in parts.items()},
-            "network_rows_ms_per_frame": {
-                "wall": per_frame["wall_s"], "cpu": per_frame["cpu_s"],
-                "after_over_before_wall": round(timings["wall_s"]["after"] / timings["wall_s"]["before"], 3),
-                "after_over_before_cpu": round(timings["cpu_s"]["after"] / timings["cpu_s"]["before"], 3),
-                "after_over_before_median_of_batches": round(float(np.median(ratios)), 3),
-                "max_abs_difference": max_difference}}
+    per_frame = {
+        key: {label: round(1000 * t / (n * rounds), 1) for label, t in value.items()} for key, value in timings.items()
+    }
+    return {
+        "frames": n,
+        "batch_size": batch_size,
+        "threads": torch.get_num_threads(),
+        "rounds": rounds,
+        "parts_ms_per_frame": {k: round(v, 2) for k, v in parts.items()},
+        "network_rows_ms_per_frame": {
+            "wall": per_frame["wall_s"],
+            "cpu": per_frame["cpu_s"],
+            "after_over_before_wall": round(timings["wall_s"]["after"] / timings["wall_s"]["before"], 3),
+            "after_over_before_cpu": round(timings["cpu_s"]["after"] / timings["cpu_s"]["before"], 3),
+            "after_over_before_median_of_batches": round(float(np.median(ratios)), 3),
+            "max_abs_difference": max_difference,
+        },
+    }
 
 
 def main() -> None:
@@ -177,12 +210,14 @@ def main() -> None:
     for name, ms in result["parts_ms_per_frame"].items():
         print(f"{name:40s} {ms:9.1f} ms/frame")
     rows = result["network_rows_ms_per_frame"]
-    print(f"network rows ({result['frames']} frames, batch {result['batch_size']}, {result['threads']} threads, "
-          f"{result['rounds']} rounds): before {rows['wall']['before']:.1f} ms/frame wall "
-          f"({rows['cpu']['before']:.1f} CPU), after {rows['wall']['after']:.1f} wall ({rows['cpu']['after']:.1f} "
-          f"CPU); after / before: wall {rows['after_over_before_wall']:.3f}, CPU {rows['after_over_before_cpu']:.3f}, "
-          f"median over batches {rows['after_over_before_median_of_batches']:.3f}; max |after - before| "
-          f"{rows['max_abs_difference']:.1e}")
+    print(
+        f"network rows ({result['frames']} frames, batch {result['batch_size']}, {result['threads']} threads, "
+        f"{result['rounds']} rounds): before {rows['wall']['before']:.1f} ms/frame wall "
+        f"({rows['cpu']['before']:.1f} CPU), after {rows['wall']['after']:.1f} wall ({rows['cpu']['after']:.1f} "
+        f"CPU); after / before: wall {rows['after_over_before_wall']:.3f}, CPU {rows['after_over_before_cpu']:.3f}, "
+        f"median over batches {rows['after_over_before_median_of_batches']:.3f}; max |after - before| "
+        f"{rows['max_abs_difference']:.1e}"
+    )
     if args.out is not None:
         write_json(args.out, result)
 

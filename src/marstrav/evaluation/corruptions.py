@@ -55,7 +55,7 @@ def occlusion_mask(height_px: int, width_px: int, config: Corruption, rng: np.ra
         rect_w = int(np.clip(round(math.sqrt(area_px / aspect)), 1, width_px))
         top = int(rng.integers(0, height_px - rect_h + 1))
         left = int(rng.integers(0, width_px - rect_w + 1))
-        rows, cols = np.nonzero(~mask[top:top + rect_h, left:left + rect_w])
+        rows, cols = np.nonzero(~mask[top : top + rect_h, left : left + rect_w])
         take = min(len(rows), target - covered)
         mask[top + rows[:take], left + cols[:take]] = True
         covered += take
@@ -76,8 +76,9 @@ def occlude_image(image: torch.Tensor, config: Corruption, rng: np.random.Genera
     return torch.where(mask, fill, image)
 
 
-def sparsify_points(points: torch.Tensor, point_valid: torch.Tensor, keep_fraction: float,
-                    rng: np.random.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+def sparsify_points(
+    points: torch.Tensor, point_valid: torch.Tensor, keep_fraction: float, rng: np.random.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Sparse-PointCloud: keep round(keep_fraction * n) of each frame's n valid points.
 
     The kept points are a uniform draw without replacement; dropped points become
@@ -94,9 +95,14 @@ def sparsify_points(points: torch.Tensor, point_valid: torch.Tensor, keep_fracti
     return torch.where(keep[..., None], points, torch.zeros((), dtype=points.dtype, device=points.device)), keep
 
 
-def add_noise(image: torch.Tensor | None, points: torch.Tensor, point_valid: torch.Tensor,
-              image_sigma: float, point_sigma_m: float,
-              rng: np.random.Generator) -> tuple[torch.Tensor | None, torch.Tensor]:
+def add_noise(
+    image: torch.Tensor | None,
+    points: torch.Tensor,
+    point_valid: torch.Tensor,
+    image_sigma: float,
+    point_sigma_m: float,
+    rng: np.random.Generator,
+) -> tuple[torch.Tensor | None, torch.Tensor]:
     """Noisy-Inputs: N(0, image_sigma) on pixels in [0, 1] (then clipped to [0, 1]) and
     N(0, point_sigma_m) on x, y, z of valid points; colours and padding stay as they were.
     """
@@ -116,8 +122,14 @@ def add_noise(image: torch.Tensor | None, points: torch.Tensor, point_valid: tor
     return noisy_image, noisy_points
 
 
-def apply_corruption(name: str, points: torch.Tensor, point_valid: torch.Tensor, image: torch.Tensor | None,
-                     rng: np.random.Generator, config: Corruption) -> ModelInputs:
+def apply_corruption(
+    name: str,
+    points: torch.Tensor,
+    point_valid: torch.Tensor,
+    image: torch.Tensor | None,
+    rng: np.random.Generator,
+    config: Corruption,
+) -> ModelInputs:
     """The inputs of one test-time row (`CORRUPTIONS`) from the clean batch tensors."""
     if name == "occluded_image":
         if image is None:
@@ -127,7 +139,8 @@ def apply_corruption(name: str, points: torch.Tensor, point_valid: torch.Tensor,
         sparse_points, sparse_valid = sparsify_points(points, point_valid, config.sparse_keep_fraction, rng)
         return ModelInputs(sparse_points, sparse_valid, image, False)
     if name == "noisy_inputs":
-        noisy_image, noisy_points = add_noise(image, points, point_valid, config.image_noise_sigma,
-                                              config.point_noise_sigma_m, rng)
+        noisy_image, noisy_points = add_noise(
+            image, points, point_valid, config.image_noise_sigma, config.point_noise_sigma_m, rng
+        )
         return ModelInputs(noisy_points, point_valid, noisy_image, image is not None)
     raise ValueError(f"unknown corruption {name!r}; expected one of {CORRUPTIONS}")

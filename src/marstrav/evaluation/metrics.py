@@ -54,17 +54,27 @@ class ErrorSums:
 
     def per_key(self) -> dict[Hashable, PooledError]:
         """The pooled metric of each key (a group such as a speed or a terrain)."""
-        return {key: ErrorSums((key,), self.sum_abs[k:k + 1], self.sum_sq[k:k + 1], self.n_cells[k:k + 1]).pooled()
-                for k, key in enumerate(self.keys)}
+        return {
+            key: ErrorSums((key,), self.sum_abs[k : k + 1], self.sum_sq[k : k + 1], self.n_cells[k : k + 1]).pooled()
+            for k, key in enumerate(self.keys)
+        }
 
     def to_dict(self) -> dict:
-        return {"keys": list(self.keys), "sum_abs": self.sum_abs.tolist(), "sum_sq": self.sum_sq.tolist(),
-                "n_cells": self.n_cells.tolist()}
+        return {
+            "keys": list(self.keys),
+            "sum_abs": self.sum_abs.tolist(),
+            "sum_sq": self.sum_sq.tolist(),
+            "n_cells": self.n_cells.tolist(),
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping) -> ErrorSums:
-        return cls(tuple(data["keys"]), np.asarray(data["sum_abs"], np.float64),
-                   np.asarray(data["sum_sq"], np.float64), np.asarray(data["n_cells"], np.int64))
+        return cls(
+            tuple(data["keys"]),
+            np.asarray(data["sum_abs"], np.float64),
+            np.asarray(data["sum_sq"], np.float64),
+            np.asarray(data["n_cells"], np.int64),
+        )
 
 
 def frame_error_sums(predicted: np.ndarray, label: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -74,8 +84,7 @@ def frame_error_sums(predicted: np.ndarray, label: np.ndarray, mask: np.ndarray)
     if error.shape != mask.shape:
         raise ValueError(f"frame_error_sums: shapes {error.shape} and {mask.shape} disagree")
     labelled = np.where(mask, error, 0.0).reshape(len(mask), -1)
-    return np.stack([np.abs(labelled).sum(1), np.square(labelled).sum(1), mask.reshape(len(mask), -1).sum(1)],
-                    axis=1)
+    return np.stack([np.abs(labelled).sum(1), np.square(labelled).sum(1), mask.reshape(len(mask), -1).sum(1)], axis=1)
 
 
 class ErrorAccumulator:
@@ -110,8 +119,7 @@ def observed_masks(points: np.ndarray, point_valid: np.ndarray, grid: BevGrid) -
     binning is the network's pillars' (`labels.bev.observed_cells`).
     """
     points, point_valid = np.asarray(points), np.asarray(point_valid, bool)
-    return np.stack([observed_cells(p[v], grid) for p, v in zip(points, point_valid)]).reshape(
-        len(points), *grid.shape)
+    return np.stack([observed_cells(p[v], grid) for p, v in zip(points, point_valid)]).reshape(len(points), *grid.shape)
 
 
 def error_sums(predicted: np.ndarray, label: np.ndarray, mask: np.ndarray, keys: Sequence[Hashable]) -> ErrorSums:
@@ -132,8 +140,13 @@ class RouteTC:
     cell_predicted: np.ndarray  # (K,) mean prediction per driven cell, NaN where no frame saw it
 
 
-def accumulated_route_tc(predicted: np.ndarray, poses_xy_yaw: np.ndarray, driven_cells_xy_m: np.ndarray,
-                         measured_tc: np.ndarray, grid: BevGrid) -> RouteTC:
+def accumulated_route_tc(
+    predicted: np.ndarray,
+    poses_xy_yaw: np.ndarray,
+    driven_cells_xy_m: np.ndarray,
+    measured_tc: np.ndarray,
+    grid: BevGrid,
+) -> RouteTC:
     """Predicted vs. measured accumulated TC of a route (paper, "Ablation Study").
 
     predicted (F, H', W'): the route's frames; poses_xy_yaw (F, 3): base_link x, y [m]
@@ -161,8 +174,13 @@ def accumulated_route_tc(predicted: np.ndarray, poses_xy_yaw: np.ndarray, driven
     n_seen = seen.sum(axis=0)
     cell_predicted = np.where(n_seen > 0, values.sum(axis=0) / np.maximum(n_seen, 1), np.nan)
     was_seen = n_seen > 0
-    return RouteTC(float(cell_predicted[was_seen].sum()), float(measured_tc[was_seen].sum()),
-                   int(was_seen.sum()), len(cells), cell_predicted)
+    return RouteTC(
+        float(cell_predicted[was_seen].sum()),
+        float(measured_tc[was_seen].sum()),
+        int(was_seen.sum()),
+        len(cells),
+        cell_predicted,
+    )
 
 
 @dataclass(frozen=True)
@@ -193,8 +211,9 @@ def _labelled_units(sums: ErrorSums) -> ErrorSums:
     keep = sums.n_cells > 0
     if not keep.any():
         raise ValueError("bootstrap: no labelled cells in any unit")
-    return ErrorSums(tuple(k for k, kept in zip(sums.keys, keep) if kept), sums.sum_abs[keep], sums.sum_sq[keep],
-                     sums.n_cells[keep])
+    return ErrorSums(
+        tuple(k for k, kept in zip(sums.keys, keep) if kept), sums.sum_abs[keep], sums.sum_sq[keep], sums.n_cells[keep]
+    )
 
 
 def _resampled(sums: ErrorSums, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,8 +234,7 @@ def bootstrap_interval(sums: ErrorSums, config: BootstrapConfig) -> BootstrapRes
     return BootstrapResult(_estimate(point.mae, mae_b, config.alpha), _estimate(point.mse, mse_b, config.alpha))
 
 
-def paired_bootstrap_delta(row: ErrorSums, reference: ErrorSums,
-                           config: BootstrapConfig) -> BootstrapResult:
+def paired_bootstrap_delta(row: ErrorSums, reference: ErrorSums, config: BootstrapConfig) -> BootstrapResult:
     """row - reference for MAE and MSE, each resample drawing the same units for both.
 
     Both rows must cover the same units with the same labelled cells (the same test
@@ -228,6 +246,7 @@ def paired_bootstrap_delta(row: ErrorSums, reference: ErrorSums,
     counts = resample_counts(len(row.keys), config.n_boot, config.seed)
     (row_mae, row_mse), (ref_mae, ref_mse) = _resampled(row, counts), _resampled(reference, counts)
     row_point, ref_point = row.pooled(), reference.pooled()
-    return BootstrapResult(_estimate(row_point.mae - ref_point.mae, row_mae - ref_mae, config.alpha),
-                           _estimate(row_point.mse - ref_point.mse, row_mse - ref_mse, config.alpha))
-
+    return BootstrapResult(
+        _estimate(row_point.mae - ref_point.mae, row_mae - ref_mae, config.alpha),
+        _estimate(row_point.mse - ref_point.mse, row_mse - ref_mse, config.alpha),
+    )

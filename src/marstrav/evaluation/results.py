@@ -53,14 +53,22 @@ class RowResult:
     n_routes: int  # bootstrap units (BootstrapConfig.resample_by)
 
     @classmethod
-    def from_error_sums(cls, row: ErrorSums, reference: ErrorSums,
-                        config: BootstrapConfig) -> RowResult:
+    def from_error_sums(cls, row: ErrorSums, reference: ErrorSums, config: BootstrapConfig) -> RowResult:
         """From per-route sums of this row and of the full model (same routes and cells)."""
         own, delta = bootstrap_interval(row, config), paired_bootstrap_delta(row, reference, config)
         pooled = row.pooled()
-        return cls(own.mae.value, (own.mae.low, own.mae.high), own.mse.value, (own.mse.low, own.mse.high),
-                   delta.mae.value, (delta.mae.low, delta.mae.high), delta.mse.value,
-                   (delta.mse.low, delta.mse.high), pooled.n_cells, int((row.n_cells > 0).sum()))
+        return cls(
+            own.mae.value,
+            (own.mae.low, own.mae.high),
+            own.mse.value,
+            (own.mse.low, own.mse.high),
+            delta.mae.value,
+            (delta.mae.low, delta.mae.high),
+            delta.mse.value,
+            (delta.mse.low, delta.mse.high),
+            pooled.n_cells,
+            int((row.n_cells > 0).sum()),
+        )
 
     def to_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -86,26 +94,39 @@ class AblationResults:
 
     def to_dict(self) -> dict:
         """ablation.json: everything but `stage_durations_s` (run-specific)."""
-        return {"format_version": FORMAT_VERSION, "rows": {k: r.to_dict() for k, r in self.rows.items()},
-                "rows_observed_cells": {k: r.to_dict() for k, r in self.observed_rows.items()},
-                "image_encoder_pretrained": self.image_encoder_pretrained, "bootstrap": asdict(self.bootstrap),
-                "corruption": dict(self.corruption),
-                "terrain_units_appearance_only": self.terrain_units_appearance_only, "notes": list(self.notes),
-                "image_encoder": dict(self.image_encoder)}
+        return {
+            "format_version": FORMAT_VERSION,
+            "rows": {k: r.to_dict() for k, r in self.rows.items()},
+            "rows_observed_cells": {k: r.to_dict() for k, r in self.observed_rows.items()},
+            "image_encoder_pretrained": self.image_encoder_pretrained,
+            "bootstrap": asdict(self.bootstrap),
+            "corruption": dict(self.corruption),
+            "terrain_units_appearance_only": self.terrain_units_appearance_only,
+            "notes": list(self.notes),
+            "image_encoder": dict(self.image_encoder),
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping, stage_durations_s: Mapping[str, float] | None = None) -> AblationResults:
         if data.get("format_version") != FORMAT_VERSION:
-            raise ValueError(f"ablation results: format_version {data.get('format_version')}, "
-                             f"expected {FORMAT_VERSION} (rerun the evaluate stage)")
+            raise ValueError(
+                f"ablation results: format_version {data.get('format_version')}, "
+                f"expected {FORMAT_VERSION} (rerun the evaluate stage)"
+            )
         unknown = (set(data["rows"]) | set(data["rows_observed_cells"])) - set(ROW_LABELS)
         if unknown:
             raise ValueError(f"ablation results: unknown rows {sorted(unknown)}")
-        return cls({k: RowResult.from_dict(r) for k, r in data["rows"].items()}, bool(data["image_encoder_pretrained"]),
-                   BootstrapConfig(**data["bootstrap"]), dict(data["corruption"]),
-                   bool(data["terrain_units_appearance_only"]), dict(stage_durations_s or {}), tuple(data["notes"]),
-                   {k: RowResult.from_dict(r) for k, r in data["rows_observed_cells"].items()},
-                   dict(data.get("image_encoder") or {}))
+        return cls(
+            {k: RowResult.from_dict(r) for k, r in data["rows"].items()},
+            bool(data["image_encoder_pretrained"]),
+            BootstrapConfig(**data["bootstrap"]),
+            dict(data["corruption"]),
+            bool(data["terrain_units_appearance_only"]),
+            dict(stage_durations_s or {}),
+            tuple(data["notes"]),
+            {k: RowResult.from_dict(r) for k, r in data["rows_observed_cells"].items()},
+            dict(data.get("image_encoder") or {}),
+        )
 
     def to_json(self, path: str | Path) -> Path:
         return write_json(path, self.to_dict())

@@ -64,8 +64,10 @@ def load_variant(cfg: DictConfig, variant: str):
 
 def fit_baselines(dataset_dir: Path, grid, plane_ridge_m2: float) -> dict:
     train = ShardedDataset(dataset_dir, split="train")
-    return {"constant": ConstantPredictor(grid).fit(train),
-            "geometric": GeometricCostmap(grid, plane_ridge_m2).fit(train)}
+    return {
+        "constant": ConstantPredictor(grid).fit(train),
+        "geometric": GeometricCostmap(grid, plane_ridge_m2).fit(train),
+    }
 
 
 class RowAccumulators:
@@ -109,9 +111,11 @@ def predict_rows(batch, networks: dict, corruption: Corruption, rng: np.random.G
         if full.image_encoder is not None:
             clean = batch.image_embedding if batch.image_embedding is not None else full.encode_image(batch.image)
         full_features = bev_features(full, points, valid)
-        out = {"full": decode(full, full_features, clean),
-               "no_color": networks["no_color"](points, valid, image_embedding=clean),
-               "no_image_encoder": networks["no_image_encoder"](points, valid)}
+        out = {
+            "full": decode(full, full_features, clean),
+            "no_color": networks["no_color"](points, valid, image_embedding=clean),
+            "no_image_encoder": networks["no_image_encoder"](points, valid),
+        }
         for name in TEST_TIME_ROWS:
             row = apply_corruption(name, points, valid, batch.image, rng, corruption)
             embedding = clean
@@ -151,8 +155,10 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     for variant, network in networks.items():
         mismatch = grid_mismatch(network.grid, test.index["bev_grid"])
         if mismatch:
-            raise InputError(dataset_dir / INDEX_NAME, f"{mismatch} (variant {variant}); rebuild the dataset "
-                                                         "or compose the bev it was trained with")
+            raise InputError(
+                dataset_dir / INDEX_NAME,
+                f"{mismatch} (variant {variant}); rebuild the dataset or compose the bev it was trained with",
+            )
     baselines = fit_baselines(dataset_dir, test.grid, float(cfg.eval.baselines.geometric.plane_ridge_m2))
     corruption = to_typed(cfg.eval.corruptions, Corruption, "eval.corruptions")
     bootstrap = to_typed(cfg.eval.bootstrap, BootstrapConfig, "eval.bootstrap")
@@ -161,8 +167,9 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
     predictions = {r: np.zeros((len(test), *test.grid.shape), np.float16) for r in rows}
     rng = np.random.default_rng(int(cfg.eval.seed))
     samples = FrameSamples(test, embeddings=clean_embeddings(cfg, networks["full"], test))
-    loader = torch.utils.data.DataLoader(samples, batch_size=int(cfg.train.batch_size),
-                                         shuffle=False, collate_fn=collate_frames)
+    loader = torch.utils.data.DataLoader(
+        samples, batch_size=int(cfg.train.batch_size), shuffle=False, collate_fn=collate_frames
+    )
     from tqdm import tqdm
 
     for batch in tqdm(loader, desc="evaluate", unit="batch"):
@@ -183,18 +190,28 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
         rows=_row_results(accumulators.by_unit, rows, bootstrap),
         image_encoder_pretrained=bool(networks["full"].image_encoder_pretrained),
         terrain_units_appearance_only=units_differ_in_appearance_only(cfg.get("terrains")),
-        bootstrap=bootstrap, corruption=OmegaConf.to_container(cfg.eval.corruptions),
+        bootstrap=bootstrap,
+        corruption=OmegaConf.to_container(cfg.eval.corruptions),
         notes=(f"{len(test)} test frames; backbone ResNet-{cfg.model.backbone_depth}",),
         observed_rows=_observed_row_results(accumulators.by_unit_observed, rows, bootstrap),
-        image_encoder={} if networks["full"].image_encoder is None else networks["full"].image_encoder.describe())
+        image_encoder={} if networks["full"].image_encoder is None else networks["full"].image_encoder.describe(),
+    )
     results.to_json(layout.metrics("ablation"))
-    groups = {row: {"per_speed": _per_key(accumulators.by_speed[row]),
-                    "per_terrain": _per_key(accumulators.by_terrain[row])} for row in rows}
+    groups = {
+        row: {"per_speed": _per_key(accumulators.by_speed[row]), "per_terrain": _per_key(accumulators.by_terrain[row])}
+        for row in rows
+    }
     duration_s = time.perf_counter() - started
-    write_json(layout.metrics("evaluate"),
-               {"duration_s": round(duration_s, 2), "ms_per_frame": round(1000 * duration_s / len(test), 1),
-                "torch_threads": torch.get_num_threads(), "test_frames": len(test),
-                "groups": groups})
+    write_json(
+        layout.metrics("evaluate"),
+        {
+            "duration_s": round(duration_s, 2),
+            "ms_per_frame": round(1000 * duration_s / len(test), 1),
+            "torch_threads": torch.get_num_threads(),
+            "test_frames": len(test),
+            "groups": groups,
+        },
+    )
     return results
 
 
@@ -211,8 +228,10 @@ def _observed_row_results(by_unit: dict[str, ErrorAccumulator], rows, bootstrap:
 
 
 def _per_key(accumulator: ErrorAccumulator) -> dict:
-    return {str(k): {"mae": v.mae, "mse": v.mse, "n_cells": v.n_cells}
-            for k, v in sorted(accumulator.sums().per_key().items(), key=lambda kv: str(kv[0]))}
+    return {
+        str(k): {"mae": v.mae, "mse": v.mse, "n_cells": v.n_cells}
+        for k, v in sorted(accumulator.sums().per_key().items(), key=lambda kv: str(kv[0]))
+    }
 
 
 def save_predictions(folder: Path, predictions: dict[str, np.ndarray]) -> None:

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import os
 from collections import deque
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -46,9 +47,7 @@ class PointCloud(NamedTuple):
     frame_id: str
     xyz: np.ndarray  # float32 (n, 3), metres, in frame_id
     intensity: np.ndarray | None  # float32 (n,); None without an intensity field
-    time_offset_s: (
-        np.ndarray | None
-    )  # float64 (n,), seconds after stamp_ns; None without a time field
+    time_offset_s: np.ndarray | None  # float64 (n,), seconds after stamp_ns; None without a time field
 
 
 class CameraFrame(NamedTuple):
@@ -126,9 +125,7 @@ def _decoded(bag, topic: str, msgtypes: tuple[str, ...], decode: Callable) -> It
             raise BagError(path, f"no topic {topic} (topics: {have})")
         for connection in connections:
             if connection.msgtype not in msgtypes:
-                raise BagError(
-                    path, f"topic {topic} is {connection.msgtype}, expected {' or '.join(msgtypes)}"
-                )
+                raise BagError(path, f"topic {topic} is {connection.msgtype}, expected {' or '.join(msgtypes)}")
         messages = reader.messages(connections=connections)
         while True:
             try:
@@ -150,9 +147,7 @@ def _decoded(bag, topic: str, msgtypes: tuple[str, ...], decode: Callable) -> It
 def bag_topics(bag) -> dict[str, tuple[str, int]]:
     """{topic: (msgtype, message count)}."""
     with _open(bag) as (_, reader):
-        return {
-            topic: (info.msgtype, info.msgcount) for topic, info in sorted(reader.topics.items())
-        }
+        return {topic: (info.msgtype, info.msgcount) for topic, info in sorted(reader.topics.items())}
 
 
 # ---- one reader per message kind ---------------------------------------------------
@@ -281,9 +276,7 @@ def _frame(frame_id: str) -> str:
     return frame_id.lstrip("/")  # ROS 1 style "/base_link" names the same frame
 
 
-def chain_transform(
-    transforms: dict[tuple[str, str], np.ndarray], parent: str, child: str
-) -> np.ndarray:
+def chain_transform(transforms: dict[tuple[str, str], np.ndarray], parent: str, child: str) -> np.ndarray:
     """T_parent_child (4x4) through the tf tree, walking edges either way.
 
     E.g. base_link -> mast -> lidar_link; the inverse where an edge points the other way.

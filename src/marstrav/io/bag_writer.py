@@ -65,9 +65,7 @@ class BagWriter:
         if self.path.exists():
             raise BagError(self.path, "exists already, not overwriting")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp_root = Path(
-            tempfile.mkdtemp(prefix=f".{self.path.name}.partial-", dir=self.path.parent)
-        )
+        self._tmp_root = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.partial-", dir=self.path.parent))
         self._spool = open(self._tmp_root / "spool.bin", "w+b")
         return self
 
@@ -90,16 +88,12 @@ class BagWriter:
     def write_image(self, topic, stamp_ns, frame_id, rgb) -> None:
         """rgb (h, w, 3) uint8 -> Image rgb8, or CompressedImage if compressed_images."""
         if self.compressed_images:
-            msg = m.compressed_image_msg(
-                stamp_ns, frame_id, rgb, self.image_format, self.jpeg_quality
-            )
+            msg = m.compressed_image_msg(stamp_ns, frame_id, rgb, self.image_format, self.jpeg_quality)
             self._put(topic, m.COMPRESSED_IMAGE, stamp_ns, msg)
         else:
             self._put(topic, m.IMAGE, stamp_ns, m.image_msg(stamp_ns, frame_id, rgb))
 
-    def write_camera_info(
-        self, topic, stamp_ns, frame_id, width, height, K, D, distortion_model="plumb_bob"
-    ) -> None:
+    def write_camera_info(self, topic, stamp_ns, frame_id, width, height, K, D, distortion_model="plumb_bob") -> None:
         msg = m.camera_info_msg(stamp_ns, frame_id, width, height, K, D, distortion_model)
         self._put(topic, m.CAMERA_INFO, stamp_ns, msg)
 
@@ -151,17 +145,11 @@ class BagWriter:
         gyro = np.asarray(angular_velocity, dtype=np.float64).reshape(-1, 3)
         n = len(stamps)
         if len(accel) != n or len(gyro) != n:
-            raise ValueError(
-                f"write_imu_batch: {n} stamps, {len(accel)} accel, {len(gyro)} gyro rows"
-            )
+            raise ValueError(f"write_imu_batch: {n} stamps, {len(accel)} accel, {len(gyro)} gyro rows")
         if n == 0:
             return
         has_orientation = orientation_xyzw is not None
-        quat = (
-            np.asarray(orientation_xyzw, dtype=np.float64).reshape(-1, 4)
-            if has_orientation
-            else None
-        )
+        quat = np.asarray(orientation_xyzw, dtype=np.float64).reshape(-1, 4) if has_orientation else None
         if has_orientation and len(quat) != n:
             raise ValueError(f"write_imu_batch: {n} stamps, {len(quat)} orientation rows")
         template = m.imu_msg(
@@ -219,9 +207,7 @@ class BagWriter:
         stamp_ns None stamps them at the bag's first message, so a player latches them
         before any data (decided when the bag is closed).
         """
-        transforms = [
-            (p, c, np.asarray(t, float), np.asarray(q, float)) for p, c, t, q in transforms
-        ]
+        transforms = [(p, c, np.asarray(t, float), np.asarray(q, float)) for p, c, t, q in transforms]
         if stamp_ns is None:
             self._register(TF_STATIC_TOPIC, m.TF_MESSAGE)  # keeps connections in first-use order
             self._pending_tf_static.append(transforms)
@@ -247,13 +233,9 @@ class BagWriter:
     def _put(self, topic: str, msgtype: str, stamp_ns: int, msg, seq: int | None = None) -> None:
         # little-endian CDR on every host: same bytes anywhere, and what write_imu_batch patches
         data = np.frombuffer(TYPESTORE.serialize_cdr(msg, msgtype, little_endian=True), np.uint8)
-        self._put_serialised(
-            topic, msgtype, np.array([stamp_ns], dtype=np.int64), data[None, :], seq
-        )
+        self._put_serialised(topic, msgtype, np.array([stamp_ns], dtype=np.int64), data[None, :], seq)
 
-    def _put_serialised(
-        self, topic, msgtype, stamps_ns: np.ndarray, rows: np.ndarray, seq=None
-    ) -> None:
+    def _put_serialised(self, topic, msgtype, stamps_ns: np.ndarray, rows: np.ndarray, seq=None) -> None:
         """rows: (n, size) uint8, one serialised message per row, appended to the spool."""
         if self._tmp_root is None:
             raise BagError(self.path, "BagWriter used outside its `with` block")
@@ -265,8 +247,7 @@ class BagWriter:
         size = rows.shape[1]
         first = len(self._index) if seq is None else seq
         self._index.extend(
-            (int(t), first + i, topic, offset + i * size, size)
-            for i, t in enumerate(stamps_ns.tolist())
+            (int(t), first + i, topic, offset + i * size, size) for i, t in enumerate(stamps_ns.tolist())
         )
 
     def _register(self, topic: str, msgtype: str) -> None:
@@ -278,17 +259,13 @@ class BagWriter:
                 qos = m.TF_QOS if msgtype == m.TF_MESSAGE else m.SENSOR_QOS
             self._topics[topic] = (msgtype, qos)
         elif known[0] != msgtype:
-            raise BagError(
-                self.path, f"topic {topic} has type {known[0]}, cannot also write {msgtype}"
-            )
+            raise BagError(self.path, f"topic {topic} has type {known[0]}, cannot also write {msgtype}")
 
     def _finish(self) -> None:
         first_ns = min((entry[0] for entry in self._index), default=0)
         for transforms in self._pending_tf_static:
             # seq -1: before the first message of the same stamp
-            self._put(
-                TF_STATIC_TOPIC, m.TF_MESSAGE, first_ns, m.tf_message(first_ns, transforms), seq=-1
-            )
+            self._put(TF_STATIC_TOPIC, m.TF_MESSAGE, first_ns, m.tf_message(first_ns, transforms), seq=-1)
         self._spool.flush()
         bag_dir = self._tmp_root / self.path.name
         self._write_sorted(bag_dir)
@@ -302,9 +279,7 @@ class BagWriter:
         try:
             with Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
                 connections = {
-                    topic: writer.add_connection(
-                        topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=[qos]
-                    )
+                    topic: writer.add_connection(topic, msgtype, typestore=TYPESTORE, offered_qos_profiles=[qos])
                     for topic, (msgtype, qos) in self._topics.items()
                 }
                 for log_ns, _, topic, offset, size in order:

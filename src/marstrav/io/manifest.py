@@ -68,8 +68,12 @@ class Manifest:
         return [s for s in self.segments if s.ok]
 
     def to_dict(self) -> dict:
-        return {"terrain": self.terrain, "unit_coverage": self.unit_coverage,
-                "unit_share_drivable": self.unit_share_drivable, "segments": [s.to_dict() for s in self.segments]}
+        return {
+            "terrain": self.terrain,
+            "unit_coverage": self.unit_coverage,
+            "unit_share_drivable": self.unit_share_drivable,
+            "segments": [s.to_dict() for s in self.segments],
+        }
 
 
 # ---- reading ------------------------------------------------------------------------
@@ -98,8 +102,13 @@ def manifest_from_dict(payload: object, path: str | Path | None = None) -> Manif
     if terrain is None and path is not None:
         terrain = Path(path).parent.name  # data/bags/<terrain>/manifest.json
     segments = tuple(_segment(entry, index, str(terrain), path) for index, entry in enumerate(payload["segments"]))
-    return Manifest(str(terrain), segments, payload.get("unit_coverage"), payload.get("unit_share_drivable"),
-                    Path(path) if path is not None else None)
+    return Manifest(
+        str(terrain),
+        segments,
+        payload.get("unit_coverage"),
+        payload.get("unit_share_drivable"),
+        Path(path) if path is not None else None,
+    )
 
 
 def _segment(entry: object, index: int, terrain: str, path) -> Segment:

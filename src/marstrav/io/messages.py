@@ -160,9 +160,7 @@ def image_msg(stamp_ns, frame_id, rgb):
     )
 
 
-def compressed_image_msg(
-    stamp_ns, frame_id, rgb, image_format: str = "png", jpeg_quality: int = 90
-):
+def compressed_image_msg(stamp_ns, frame_id, rgb, image_format: str = "png", jpeg_quality: int = 90):
     """PNG (lossless) or JPEG through OpenCV; format string as image_transport writes it."""
     bgr = cv2.cvtColor(_rgb_array(rgb), cv2.COLOR_RGB2BGR)
     if image_format == "png":
@@ -202,9 +200,7 @@ def camera_info_msg(stamp_ns, frame_id, width, height, K, D, distortion_model="p
         p=P.reshape(-1),
         binning_x=0,
         binning_y=0,
-        roi=TYPES["sensor_msgs/msg/RegionOfInterest"](
-            x_offset=0, y_offset=0, height=0, width=0, do_rectify=False
-        ),
+        roi=TYPES["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False),
     )
 
 
@@ -235,9 +231,7 @@ def imu_msg(
     )
 
 
-def odometry_msg(
-    stamp_ns, frame_id, child_frame_id, position, quaternion_xyzw, linear_velocity, angular_velocity
-):
+def odometry_msg(stamp_ns, frame_id, child_frame_id, position, quaternion_xyzw, linear_velocity, angular_velocity):
     """Pose in frame_id, twist in child_frame_id (nav_msgs/Odometry); covariances unknown."""
     g = "geometry_msgs/msg/"
     pose = TYPES[g + "Pose"](
@@ -263,9 +257,7 @@ def tf_message(stamp_ns, transforms):
         TYPES[g + "TransformStamped"](
             header=header_msg(stamp_ns, parent),
             child_frame_id=child,
-            transform=TYPES[g + "Transform"](
-                translation=_vector3(translation), rotation=_quaternion(quat)
-            ),
+            transform=TYPES[g + "Transform"](translation=_vector3(translation), rotation=_quaternion(quat)),
         )
         for parent, child, translation, quat in transforms
     ]
@@ -343,21 +335,15 @@ def _point_dtype(fields, point_step: int, is_bigendian: bool) -> np.dtype:
         if not field.name or field.name in names:
             continue  # padding, or a duplicate name a numpy dtype cannot hold
         if field.datatype not in POINTFIELD_DTYPES:
-            raise MessageLayoutError(
-                f"PointField {field.name!r} has unknown datatype {field.datatype}"
-            )
+            raise MessageLayoutError(f"PointField {field.name!r} has unknown datatype {field.datatype}")
         base = order + POINTFIELD_DTYPES[field.datatype]
         names.append(field.name)
         formats.append(base if field.count <= 1 else (base, (field.count,)))
         offsets.append(field.offset)
     try:
-        return np.dtype(
-            {"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step}
-        )
+        return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": point_step})
     except ValueError as err:
-        raise MessageLayoutError(
-            f"PointCloud2 fields do not fit point_step {point_step}: {err}"
-        ) from None
+        raise MessageLayoutError(f"PointCloud2 fields do not fit point_step {point_step}: {err}") from None
 
 
 def _structured_points(msg) -> np.ndarray:
@@ -366,9 +352,7 @@ def _structured_points(msg) -> np.ndarray:
     height, width, row_step = int(msg.height), int(msg.width), int(msg.row_step)
     packed = width * msg.point_step
     if row_step < packed or len(data) < height * row_step:
-        raise MessageLayoutError(
-            f"PointCloud2 has {len(data)} bytes for {height} rows of {row_step} (width {width})"
-        )
+        raise MessageLayoutError(f"PointCloud2 has {len(data)} bytes for {height} rows of {row_step} (width {width})")
     if row_step != packed:  # rows padded: drop the padding before viewing as points
         data = data[: height * row_step].reshape(height, row_step)[:, :packed]
     return np.frombuffer(np.ascontiguousarray(data), dtype=dtype, count=width * height)
@@ -406,19 +390,13 @@ def image_rgb(msg) -> np.ndarray:
     """sensor_msgs/Image in rgb8, bgr8, mono8, rgba8 or bgra8 -> (h, w, 3) uint8 RGB."""
     encoding = msg.encoding.lower()
     if encoding not in _IMAGE_CHANNELS:
-        raise MessageLayoutError(
-            f"Image encoding {msg.encoding!r} unsupported (expected {', '.join(_IMAGE_CHANNELS)})"
-        )
+        raise MessageLayoutError(f"Image encoding {msg.encoding!r} unsupported (expected {', '.join(_IMAGE_CHANNELS)})")
     channels = _IMAGE_CHANNELS[encoding]
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
     if step < width * channels or len(data) < height * step:
         raise MessageLayoutError(f"Image data has {len(data)} bytes for {height} rows of {step}")
-    pixels = (
-        data[: height * step]
-        .reshape(height, step)[:, : width * channels]
-        .reshape(height, width, channels)
-    )
+    pixels = data[: height * step].reshape(height, step)[:, : width * channels].reshape(height, width, channels)
     if encoding == "mono8":
         return np.repeat(pixels, 3, axis=2)
     if encoding.startswith("bgr"):
@@ -432,7 +410,5 @@ def compressed_image_rgb(msg) -> np.ndarray:
         raise MessageLayoutError(f"CompressedImage format {msg.format!r} is a depth image")
     bgr = cv2.imdecode(np.asarray(msg.data, dtype=np.uint8), cv2.IMREAD_COLOR)
     if bgr is None:
-        raise MessageLayoutError(
-            f"CompressedImage ({msg.format!r}, {len(msg.data)} bytes) does not decode"
-        )
+        raise MessageLayoutError(f"CompressedImage ({msg.format!r}, {len(msg.data)} bytes) does not decode")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)

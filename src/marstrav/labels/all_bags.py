@@ -25,8 +25,9 @@ def bag_topics_of(cfg: DictConfig) -> Topics:
     return instantiate(cfg.topics)  # conf/topics names its own _target_
 
 
-def label_all_bags(cfg: DictConfig, source: str | None = None,
-                   bandwidth_s: float | None = None) -> dict[tuple[str, str], tuple[Segment, object]]:
+def label_all_bags(
+    cfg: DictConfig, source: str | None = None, bandwidth_s: float | None = None
+) -> dict[tuple[str, str], tuple[Segment, object]]:
     """(terrain, route_id) -> (segment, BagLabels) for every OK bag, with the poses of
     `source` (default odometry.source) smoothed at `bandwidth_s` (default
     labels.pose_smoothing.bandwidth_s)."""
@@ -40,8 +41,16 @@ def label_all_bags(cfg: DictConfig, source: str | None = None,
     for terrain in cfg.terrains:
         segments = ok_segments(layout.manifest(terrain))
         # collect.n_jobs bags at once, as the odometry stage; results come back in order
-        jobs = (delayed(label_bag)(layout.bag(terrain, seg.bag), topics, tc_config,
-                                   stored_poses(cfg, terrain, seg.route_id, source), bandwidth_s) for seg in segments)
+        jobs = (
+            delayed(label_bag)(
+                layout.bag(terrain, seg.bag),
+                topics,
+                tc_config,
+                stored_poses(cfg, terrain, seg.route_id, source),
+                bandwidth_s,
+            )
+            for seg in segments
+        )
         labelled = Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs)
         for seg, labels in zip(segments, tqdm(labelled, total=len(segments), desc=f"labels {terrain}", unit="bag")):
             out[(terrain, seg.route_id)] = (seg, labels)

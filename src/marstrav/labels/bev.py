@@ -17,7 +17,6 @@ BEV array contract (labels, dataset and network all use it):
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from marstrav.bev_grid import BevGrid
@@ -83,10 +82,7 @@ def bev_label(
     # Unmasked nodes hold NaN; they only reach cells that the mask discards below.
     v = tc_map.values
     label = (
-        v[i0, j0] * (1 - ti) * (1 - tj)
-        + v[i1, j0] * ti * (1 - tj)
-        + v[i0, j1] * (1 - ti) * tj
-        + v[i1, j1] * ti * tj
+        v[i0, j0] * (1 - ti) * (1 - tj) + v[i1, j0] * ti * (1 - tj) + v[i0, j1] * (1 - ti) * tj + v[i1, j1] * ti * tj
     )
     return np.where(mask, label, fill_value).astype(np.float32), mask
 

@@ -65,8 +65,12 @@ class TCMap:
     def save_npz(self, path: str | Path) -> None:
         g = self.geometry
         np.savez_compressed(
-            path, values=self.values, mask=self.mask, support=self.support,
-            origin_xy_m=np.asarray(g.origin_xy_m), resolution_m=g.resolution_m,
+            path,
+            values=self.values,
+            mask=self.mask,
+            support=self.support,
+            origin_xy_m=np.asarray(g.origin_xy_m),
+            resolution_m=g.resolution_m,
         )
 
     @classmethod
@@ -127,7 +131,9 @@ def interpolate_tc_grid(
     cell_iy = np.asarray(cell_iy, dtype=np.int64)
     tc = np.asarray(tc, dtype=np.float64)
     if not (cell_ix.shape == cell_iy.shape == tc.shape and tc.ndim == 1):
-        raise ValueError(f"cell_ix, cell_iy, tc must be equal (N,) arrays, got {cell_ix.shape}, {cell_iy.shape}, {tc.shape}")
+        raise ValueError(
+            f"cell_ix, cell_iy, tc must be equal (N,) arrays, got {cell_ix.shape}, {cell_iy.shape}, {tc.shape}"
+        )
     if len(tc) == 0:
         raise ValueError("no TC cells to interpolate")
     if not np.isfinite(tc).all():
@@ -154,8 +160,13 @@ def interpolate_tc_grid(
     hit = np.flatnonzero((i0 < i1) & (j0 < j1))
     si, sj = i0 - (ci - h), j0 - (cj - h)
     for n, a0, a1, b0, b1, s0, t0 in zip(
-        hit.tolist(), i0[hit].tolist(), i1[hit].tolist(), j0[hit].tolist(), j1[hit].tolist(),
-        si[hit].tolist(), sj[hit].tolist(),
+        hit.tolist(),
+        i0[hit].tolist(),
+        i1[hit].tolist(),
+        j0[hit].tolist(),
+        j1[hit].tolist(),
+        si[hit].tolist(),
+        sj[hit].tolist(),
     ):
         window = stamp[s0 : s0 + a1 - a0, t0 : t0 + b1 - b0]
         den[a0:a1, b0:b1] += window

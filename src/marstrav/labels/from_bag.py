@@ -121,7 +121,9 @@ def base_to_imu_rotation(bag, topics: Topics, base_frame: str, imu_frame: str) -
     if base_frame.lstrip("/") == imu_frame.lstrip("/"):
         return np.eye(3), "identity (IMU frame is the base frame)"
     try:
-        return read_extrinsic(bag, base_frame, imu_frame, topics.tf_static)[:3, :3], f"{topics.tf_static} {base_frame}->{imu_frame}"
+        return read_extrinsic(bag, base_frame, imu_frame, topics.tf_static)[
+            :3, :3
+        ], f"{topics.tf_static} {base_frame}->{imu_frame}"
     except BagError as err:
         return np.eye(3), f"identity ({err.cause})"
 
@@ -138,8 +140,9 @@ def gravity_per_sample(poses: PoseSeries, stamps_ns, rotation_base_imu, gravity_
 # ---- the bag ----------------------------------------------------------------------
 
 
-def imu_on_trajectory(bag, topics: Topics, config: TCConfig, poses: PoseSeries,
-                      pose_bandwidth_s: float = 0.0) -> ImuOnTrajectory:
+def imu_on_trajectory(
+    bag, topics: Topics, config: TCConfig, poses: PoseSeries, pose_bandwidth_s: float = 0.0
+) -> ImuOnTrajectory:
     """Read the IMU of bag and give every sample inside the pose time span its position.
 
     config: the labels' `TCConfig`; pose_bandwidth_s smooths the
@@ -157,11 +160,19 @@ def imu_on_trajectory(bag, topics: Topics, config: TCConfig, poses: PoseSeries,
     in_gap, gaps_s = in_pose_gaps(poses, imu.stamp_ns, config.max_pose_gap_s)
     inside = in_span & ~in_gap
     if len(gaps_s):
-        log.warning("%s: %d odometry gaps longer than %.2f s (longest %.2f s); %d IMU samples in them get no label",
-                    bag, len(gaps_s), config.max_pose_gap_s, gaps_s.max(), int((in_span & in_gap).sum()))
+        log.warning(
+            "%s: %d odometry gaps longer than %.2f s (longest %.2f s); %d IMU samples in them get no label",
+            bag,
+            len(gaps_s),
+            config.max_pose_gap_s,
+            gaps_s.max(),
+            int((in_span & in_gap).sum()),
+        )
     stamps_ns = imu.stamp_ns[inside]
     if len(stamps_ns) == 0:
-        raise InputError(bag, f"every IMU sample on {topics.imu} lies in an odometry gap longer than {config.max_pose_gap_s} s")
+        raise InputError(
+            bag, f"every IMU sample on {topics.imu} lies in an odometry gap longer than {config.max_pose_gap_s} s"
+        )
     gravity, gravity_source = None, "included (specific force as recorded)"
     if not config.include_gravity:
         rotation, extrinsic_source = base_to_imu_rotation(bag, topics, poses.child_frame_id, imu.frame_id)
@@ -224,8 +235,14 @@ def label_cells_from_bag(bag, topics: Topics, config: TCConfig, poses: PoseSerie
     return label_bag(bag, topics, config, poses).cells
 
 
-_DROPPED = ("n_outside_pose_span", "n_in_pose_gaps", "n_nonfinite", "n_implausible", "n_out_of_order",
-            "n_samples_in_dropped_cells")
+_DROPPED = (
+    "n_outside_pose_span",
+    "n_in_pose_gaps",
+    "n_nonfinite",
+    "n_implausible",
+    "n_out_of_order",
+    "n_samples_in_dropped_cells",
+)
 
 
 def _counts_line(report: dict) -> str:
@@ -249,7 +266,11 @@ def tc_cells_csv(cells: CellCosts, tc) -> str:
     rows += [
         f"{x:.6f},{y:.6f},{raw:.10g},{norm:.10g},{n:d}"
         for x, y, raw, norm, n in zip(
-            cells.x_m.tolist(), cells.y_m.tolist(), cells.tc_raw.tolist(), np.asarray(tc).tolist(), cells.n_samples.tolist()
+            cells.x_m.tolist(),
+            cells.y_m.tolist(),
+            cells.tc_raw.tolist(),
+            np.asarray(tc).tolist(),
+            cells.n_samples.tolist(),
         )
     ]
     return "\n".join(rows) + "\n"

@@ -42,7 +42,8 @@ def label_map_figure(x_m, y_m, tc, cell_size_m: float, trajectory_xy_m, title: s
     return fig
 
 
-def save_label_map_png(path: str | Path, x_m, y_m, tc, cell_size_m: float, trajectory_xy_m, title: str = "",
-                       tc_label: str = "TC") -> Path:
+def save_label_map_png(
+    path: str | Path, x_m, y_m, tc, cell_size_m: float, trajectory_xy_m, title: str = "", tc_label: str = "TC"
+) -> Path:
     """Write `label_map_figure` as PNG atomically (temporary name, then rename)."""
     return save_png(label_map_figure(x_m, y_m, tc, cell_size_m, trajectory_xy_m, title, tc_label), path, dpi=110)

@@ -92,10 +92,12 @@ def cross_drive_errors(pairs: PairedValues, constant: float) -> dict:
     if len(pairs) == 0:
         return {"cross_drive_mae": None, "constant_mae": None, "cross_drive_r": None, "n_cells": 0}
     both = np.concatenate([pairs.a, pairs.b])
-    return {"cross_drive_mae": float(np.mean(np.abs(pairs.a - pairs.b))),
-            "constant_mae": float(np.mean(np.abs(both - constant))),
-            "cross_drive_r": _finite_or_none(pearson_r(pairs.a, pairs.b)),
-            "n_cells": int(len(pairs))}
+    return {
+        "cross_drive_mae": float(np.mean(np.abs(pairs.a - pairs.b))),
+        "constant_mae": float(np.mean(np.abs(both - constant))),
+        "cross_drive_r": _finite_or_none(pearson_r(pairs.a, pairs.b)),
+        "n_cells": int(len(pairs)),
+    }
 
 
 def spearman_r(x, y) -> float:
@@ -146,9 +148,12 @@ def curvature_at(cells_xy_m: np.ndarray, path_points: np.ndarray, path_curvature
 # ---- terrain ----------------------------------------------------------------------
 
 
-def dtm_feature_rasters(elevation_m: np.ndarray, resolution_m: float,
-                        scales_m: tuple[float, ...] = FEATURE_SCALES_M,
-                        micro_windows_m: tuple[float, ...] = MICRO_WINDOWS_M) -> tuple[np.ndarray, list[str]]:
+def dtm_feature_rasters(
+    elevation_m: np.ndarray,
+    resolution_m: float,
+    scales_m: tuple[float, ...] = FEATURE_SCALES_M,
+    micro_windows_m: tuple[float, ...] = MICRO_WINDOWS_M,
+) -> tuple[np.ndarray, list[str]]:
     """(rows, cols, k) features of the true DTM and their names.
 
     Per scale s (a window of side s): slope (deg) of the surface smoothed at s,
@@ -167,12 +172,16 @@ def dtm_feature_rasters(elevation_m: np.ndarray, resolution_m: float,
         gy, gx = np.gradient(smooth, resolution_m)
         layers.append(np.degrees(np.arctan(np.hypot(gx, gy))))
         residual = z - ndimage.uniform_filter(z, 2 * n + 1)
-        layers.append(np.sqrt(np.maximum(ndimage.uniform_filter(residual**2, n) - ndimage.uniform_filter(residual, n) ** 2, 0)))
+        layers.append(
+            np.sqrt(np.maximum(ndimage.uniform_filter(residual**2, n) - ndimage.uniform_filter(residual, n) ** 2, 0))
+        )
         layers.append(ndimage.maximum_filter(z, n) - ndimage.minimum_filter(z, n))
         names += [f"slope_deg_{s}m", f"roughness_m_{s}m", f"step_m_{s}m"]
     micro = z - ndimage.gaussian_filter(z, MICRO_SIGMA_M / resolution_m)
     for w in micro_windows_m:
-        layers.append(np.sqrt(np.maximum(ndimage.uniform_filter(micro**2, max(3, int(round(w / resolution_m)) | 1)), 0)))
+        layers.append(
+            np.sqrt(np.maximum(ndimage.uniform_filter(micro**2, max(3, int(round(w / resolution_m)) | 1)), 0))
+        )
         names.append(f"micro_roughness_m_{w}m")
     return np.stack(layers, axis=-1).astype(np.float32), names
 
@@ -210,8 +219,15 @@ def attitude_from_wheels(z_m: np.ndarray, wheelbase_m: float, track_m: float) ->
     return np.column_stack([pitch, roll, np.abs(fl - fr - rl + rr)])
 
 
-def wheel_features(rasters: np.ndarray, elevation_m: np.ndarray, to_rowcol, cells_xy_m: np.ndarray,
-                   yaw_rad: np.ndarray, wheelbase_m: float, track_m: float) -> np.ndarray:
+def wheel_features(
+    rasters: np.ndarray,
+    elevation_m: np.ndarray,
+    to_rowcol,
+    cells_xy_m: np.ndarray,
+    yaw_rad: np.ndarray,
+    wheelbase_m: float,
+    track_m: float,
+) -> np.ndarray:
     """(n, 2k + 3) features under the four wheels of a rover at each cell heading yaw_rad:
     each raster's max and mean over the wheels, then attitude_from_wheels. The IMU
     feels what the wheels roll over, up to half a wheelbase and half a track away from
@@ -222,8 +238,9 @@ def wheel_features(rasters: np.ndarray, elevation_m: np.ndarray, to_rowcol, cell
     elevation = np.asarray(elevation_m)[..., None]
     z = [features_at(elevation, to_rowcol(w[:, 0], w[:, 1]))[:, 0] for w in wheels]
     under = np.stack(at)
-    return np.column_stack([under.max(axis=0), under.mean(axis=0),
-                            attitude_from_wheels(np.stack(z), wheelbase_m, track_m)])
+    return np.column_stack(
+        [under.max(axis=0), under.mean(axis=0), attitude_from_wheels(np.stack(z), wheelbase_m, track_m)]
+    )
 
 
 # Base positions (m) along the driven heading, behind (> 0) and ahead (< 0) of the cell,
@@ -251,22 +268,36 @@ def features_at(rasters: np.ndarray, rowcol: tuple[np.ndarray, np.ndarray]) -> n
     return out
 
 
-def oracle_errors(train_x: np.ndarray, train_tc: np.ndarray, test_x: np.ndarray, test_tc: np.ndarray,
-                  seed: int = 0) -> dict:
+def oracle_errors(
+    train_x: np.ndarray, train_tc: np.ndarray, test_x: np.ndarray, test_tc: np.ndarray, seed: int = 0
+) -> dict:
     """A gradient-boosted regression from DTM features, fitted on training cells and
     scored on test cells (MAE), beside the training mean's MAE on the same test cells."""
     from sklearn.ensemble import HistGradientBoostingRegressor
 
     ok_train, ok_test = np.isfinite(train_x).all(1), np.isfinite(test_x).all(1)
     if ok_train.sum() < 20 or ok_test.sum() == 0:
-        return {"oracle_mae": None, "oracle_constant_mae": None, "n_train_cells": int(ok_train.sum()),
-                "n_test_cells": int(ok_test.sum())}
-    model = HistGradientBoostingRegressor(loss="absolute_error", max_iter=200, learning_rate=0.05,
-                                          max_leaf_nodes=15, min_samples_leaf=40, random_state=seed)
+        return {
+            "oracle_mae": None,
+            "oracle_constant_mae": None,
+            "n_train_cells": int(ok_train.sum()),
+            "n_test_cells": int(ok_test.sum()),
+        }
+    model = HistGradientBoostingRegressor(
+        loss="absolute_error",
+        max_iter=200,
+        learning_rate=0.05,
+        max_leaf_nodes=15,
+        min_samples_leaf=40,
+        random_state=seed,
+    )
     model.fit(train_x[ok_train], train_tc[ok_train])
     predicted = np.clip(model.predict(test_x[ok_test]), 0.0, 1.0)
     truth = test_tc[ok_test]
     constant = float(np.mean(train_tc[ok_train]))
-    return {"oracle_mae": float(np.mean(np.abs(predicted - truth))),
-            "oracle_constant_mae": float(np.mean(np.abs(truth - constant))),
-            "n_train_cells": int(ok_train.sum()), "n_test_cells": int(ok_test.sum())}
+    return {
+        "oracle_mae": float(np.mean(np.abs(predicted - truth))),
+        "oracle_constant_mae": float(np.mean(np.abs(truth - constant))),
+        "n_train_cells": int(ok_train.sum()),
+        "n_test_cells": int(ok_test.sum()),
+    }

@@ -21,9 +21,12 @@ def save_label_quality_figure(report: dict, panels: dict, path: Path) -> Path:
     axes[0].hist2d(pairs.a, pairs.b, bins=40, range=[[0, 1], [0, 1]], cmap="magma", cmin=1)
     axes[0].plot([0, 1], [0, 1], "w--", lw=1)
     d = report["default"]
-    axes[0].set_title(f"default: drive A vs drive B on {len(pairs)} shared cells\n"
-                      f"MAE {d['cross_drive_mae']:.3f} (constant {d['constant_mae']:.3f}), r {d['cross_drive_r']:.2f}"
-                      if len(pairs) else "default: no shared cells")
+    axes[0].set_title(
+        f"default: drive A vs drive B on {len(pairs)} shared cells\n"
+        f"MAE {d['cross_drive_mae']:.3f} (constant {d['constant_mae']:.3f}), r {d['cross_drive_r']:.2f}"
+        if len(pairs)
+        else "default: no shared cells"
+    )
     axes[0].set_xlabel("TC, slower drive")
     axes[0].set_ylabel("TC, faster drive")
     centres = 0.5 * (_CURVATURE_BINS_PER_M[1:] + _CURVATURE_BINS_PER_M[:-1])

@@ -24,11 +24,11 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.config_types import to_typed
+from marstrav.configs.labels import LabelsConfig
 from marstrav.io.files import write_json
 from marstrav.io.manifest import Segment, ok_segments
 from marstrav.labels import quality as q
 from marstrav.labels.bgk import BGKConfig, TCMap, interpolate_tc_grid
-from marstrav.configs.labels import LabelsConfig
 from marstrav.layout import Layout
 from marstrav.odometry.smoothing import positions_at
 from marstrav.odometry.stored import stored_poses
@@ -52,7 +52,9 @@ def _route_starts(plan_path: Path) -> dict[str, tuple[np.ndarray, float]]:
     from marstrav.sim.routes import RoutePlan
 
     plan = RoutePlan.from_json(plan_path)
-    return {r.route_id: (np.asarray(r.waypoints_xy_m[0], dtype=np.float64), float(r.start_yaw_rad)) for r in plan.routes}
+    return {
+        r.route_id: (np.asarray(r.waypoints_xy_m[0], dtype=np.float64), float(r.start_yaw_rad)) for r in plan.routes
+    }
 
 
 def to_map_frame(xy_m: np.ndarray, start_xy_m: np.ndarray, start_yaw_rad: float) -> np.ndarray:
@@ -90,8 +92,8 @@ def stored_labels(cfg: DictConfig) -> list[BagCells]:
 def relabelled(cfg: DictConfig, source: str, bandwidth_s: float) -> list[BagCells]:
     """All bags labelled afresh with other poses or smoothing, normalised on their own
     training cells (as the labels stage would)."""
-    from marstrav.labels.from_bag import valid_poses
     from marstrav.labels.all_bags import fit_normalizer, label_all_bags
+    from marstrav.labels.from_bag import valid_poses
 
     labelled = label_all_bags(cfg, source, bandwidth_s)
     normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
@@ -127,8 +129,14 @@ def terrain_features(cfg: DictConfig) -> dict[str, TerrainFeatures]:
     for terrain in cfg.terrains:
         product = read_terrain(layout.terrain_dir(terrain))
         rasters, names = q.dtm_feature_rasters(product.elevation_m, product.resolution_m)
-        out[terrain] = TerrainFeatures(rasters, names, product, _route_starts(layout.routes_plan(terrain)),
-                                       float(wheels.wheelbase_m), float(wheels.track_m))
+        out[terrain] = TerrainFeatures(
+            rasters,
+            names,
+            product,
+            _route_starts(layout.routes_plan(terrain)),
+            float(wheels.wheelbase_m),
+            float(wheels.track_m),
+        )
     return out
 
 
@@ -142,9 +150,18 @@ def _cell_features(bag: BagCells, features: TerrainFeatures, in_map_frame: bool)
     to_rowcol = features.product.xy_to_rowcol
     at_cell = q.features_at(features.rasters, to_rowcol(xy[:, 0], xy[:, 1]))
     yaw = q.heading_along_path(xy, path)
-    under_wheels = [q.wheel_features(features.rasters, features.product.elevation_m, to_rowcol,
-                                     q.along_heading_m(xy, yaw, behind_m), yaw, features.wheelbase_m, features.track_m)
-                    for behind_m in (0.0, *q.PATH_OFFSETS_M)]
+    under_wheels = [
+        q.wheel_features(
+            features.rasters,
+            features.product.elevation_m,
+            to_rowcol,
+            q.along_heading_m(xy, yaw, behind_m),
+            yaw,
+            features.wheelbase_m,
+            features.track_m,
+        )
+        for behind_m in (0.0, *q.PATH_OFFSETS_M)
+    ]
     return np.column_stack([at_cell, *under_wheels])
 
 
@@ -153,8 +170,9 @@ def smoothed_at_cells(bag: BagCells) -> np.ndarray:
     return q.sample_map(bag.tc_map, bag.xy_m[:, 0], bag.xy_m[:, 1])
 
 
-def variant_quality(bags: list[BagCells], features: dict[str, TerrainFeatures], in_map_frame: bool,
-                    cell_size_m: float, seed: int) -> tuple[dict, dict]:
+def variant_quality(
+    bags: list[BagCells], features: dict[str, TerrainFeatures], in_map_frame: bool, cell_size_m: float, seed: int
+) -> tuple[dict, dict]:
     """The JSON figures of one variant, and the arrays its figure panel draws."""
     train = [b for b in bags if b.segment.split == "train"]
     test = [b for b in bags if b.segment.split == "test"]
@@ -167,16 +185,27 @@ def variant_quality(bags: list[BagCells], features: dict[str, TerrainFeatures], 
     tc_all = np.concatenate([b.tc for b in bags])
     x_train = np.concatenate([_cell_features(b, features[b.terrain], in_map_frame) for b in train])
     x_test = np.concatenate([_cell_features(b, features[b.terrain], in_map_frame) for b in test])
-    oracle = q.oracle_errors(x_train, np.concatenate([b.tc for b in train]), x_test,
-                             np.concatenate([b.tc for b in test]), seed)
+    oracle = q.oracle_errors(
+        x_train, np.concatenate([b.tc for b in train]), x_test, np.concatenate([b.tc for b in test]), seed
+    )
     # The same regression on the BGK-smoothed labels, which the network learns and is scored on.
-    smoothed = q.oracle_errors(x_train, np.concatenate([smoothed_at_cells(b) for b in train]),
-                               x_test, np.concatenate([smoothed_at_cells(b) for b in test]), seed)
-    oracle.update(oracle_smoothed_mae=smoothed["oracle_mae"],
-                  oracle_smoothed_constant_mae=smoothed["oracle_constant_mae"])
-    report = {**q.cross_drive_errors(pairs, constant),
-              "curvature_spearman": q._finite_or_none(q.spearman_r(curvature, tc_all)),
-              **oracle, "training_mean_tc": constant, "n_labelled_cells": int(len(tc_all))}
+    smoothed = q.oracle_errors(
+        x_train,
+        np.concatenate([smoothed_at_cells(b) for b in train]),
+        x_test,
+        np.concatenate([smoothed_at_cells(b) for b in test]),
+        seed,
+    )
+    oracle.update(
+        oracle_smoothed_mae=smoothed["oracle_mae"], oracle_smoothed_constant_mae=smoothed["oracle_constant_mae"]
+    )
+    report = {
+        **q.cross_drive_errors(pairs, constant),
+        "curvature_spearman": q._finite_or_none(q.spearman_r(curvature, tc_all)),
+        **oracle,
+        "training_mean_tc": constant,
+        "n_labelled_cells": int(len(tc_all)),
+    }
     return report, {"pairs": pairs, "curvature": curvature, "tc": tc_all}
 
 
@@ -190,8 +219,8 @@ def observed_fraction(cfg: DictConfig) -> float | None:
 
 def speed_study(cfg: DictConfig) -> dict:
     """The paper's speed-invariance claim on the test routes, with the labels' own poses."""
-    from marstrav.labels.speed_invariance import Drive, speed_invariance
     from marstrav.labels.all_bags import bag_topics_of
+    from marstrav.labels.speed_invariance import Drive, speed_invariance
 
     topics, studies, layout = bag_topics_of(cfg), {}, Layout.from_cfg(cfg.paths)
     bandwidth = float(cfg.labels.pose_smoothing.bandwidth_s)
@@ -203,10 +232,13 @@ def speed_study(cfg: DictConfig) -> dict:
         for base, segs in sorted(by_route.items()):
             if len({s.speed_mps for s in segs}) < 2:
                 continue
-            drives = [Drive(s.speed_mps, layout.bag(terrain, s.bag), stored_poses(cfg, terrain, s.route_id))
-                      for s in sorted(segs, key=lambda s: s.speed_mps)]
-            studies[f"{terrain}/{base}"] = speed_invariance(drives, topics, to_typed(cfg.labels, LabelsConfig, "labels"),
-                                                             bandwidth)
+            drives = [
+                Drive(s.speed_mps, layout.bag(terrain, s.bag), stored_poses(cfg, terrain, s.route_id))
+                for s in sorted(segs, key=lambda s: s.speed_mps)
+            ]
+            studies[f"{terrain}/{base}"] = speed_invariance(
+                drives, topics, to_typed(cfg.labels, LabelsConfig, "labels"), bandwidth
+            )
     summary = {}
     for domain in ("spatial", "time"):
         r = [s[domain]["mean_pearson_r"] for s in studies.values() if s[domain]["mean_pearson_r"] is not None]
@@ -223,24 +255,41 @@ def run_label_quality_stage(cfg: DictConfig) -> dict:
     seed = int(cfg.seed)
     report, panels = {}, {}
     default_in_map = cfg.odometry.source == "ground_truth"
-    report["default"], panels["default"] = variant_quality(stored_labels(cfg), features, default_in_map, cell_size,
-                                                           seed)
-    report["default"].update(poses=cfg.odometry.source, pose_bandwidth_s=float(cfg.labels.pose_smoothing.bandwidth_s),
-                             observed_fraction=observed_fraction(cfg))
+    report["default"], panels["default"] = variant_quality(
+        stored_labels(cfg), features, default_in_map, cell_size, seed
+    )
+    report["default"].update(
+        poses=cfg.odometry.source,
+        pose_bandwidth_s=float(cfg.labels.pose_smoothing.bandwidth_s),
+        observed_fraction=observed_fraction(cfg),
+    )
     for name, variant in (cfg.label_quality.variants or {}).items():
         log.info("label variant %s: %s poses, bandwidth %.2f s", name, variant.source, variant.bandwidth_s)
         bags = relabelled(cfg, variant.source, float(variant.bandwidth_s))
-        report[name], panels[name] = variant_quality(bags, features, variant.source == "ground_truth", cell_size,
-                                                     seed)
+        report[name], panels[name] = variant_quality(bags, features, variant.source == "ground_truth", cell_size, seed)
         report[name].update(poses=variant.source, pose_bandwidth_s=float(variant.bandwidth_s))
     report["speed_invariance"] = speed_study(cfg)
     report["targets"] = dict(OmegaConf.to_container(cfg.label_quality.targets))
     layout = Layout.from_cfg(cfg.paths)
     write_json(layout.report("label_quality"), report)
     save_label_quality_figure(report, panels, layout.figure("label_quality"))
-    write_json(layout.metrics("label_quality"),
-               {"duration_s": round(time.perf_counter() - started, 2),
-                **{k: report["default"][k] for k in ("cross_drive_mae", "constant_mae", "curvature_spearman",
-                                                     "oracle_mae", "oracle_constant_mae", "oracle_smoothed_mae",
-                                                     "oracle_smoothed_constant_mae", "observed_fraction")}})
+    write_json(
+        layout.metrics("label_quality"),
+        {
+            "duration_s": round(time.perf_counter() - started, 2),
+            **{
+                k: report["default"][k]
+                for k in (
+                    "cross_drive_mae",
+                    "constant_mae",
+                    "curvature_spearman",
+                    "oracle_mae",
+                    "oracle_constant_mae",
+                    "oracle_smoothed_mae",
+                    "oracle_smoothed_constant_mae",
+                    "observed_fraction",
+                )
+            },
+        },
+    )
     return report

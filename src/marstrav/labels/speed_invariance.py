@@ -65,8 +65,13 @@ def speed_pair_correlations(cells_by_speed: dict[float, CellCosts]) -> list[dict
     rows = []
     for (speed_a, a), (speed_b, b) in itertools.combinations(sorted(cells_by_speed.items()), 2):
         tc_a, tc_b = shared_cell_tc(a, b)
-        rows.append({"speeds_mps": [speed_a, speed_b], "pearson_r": _json_number(pearson_r(tc_a, tc_b)),
-                     "n_cells": int(len(tc_a))})
+        rows.append(
+            {
+                "speeds_mps": [speed_a, speed_b],
+                "pearson_r": _json_number(pearson_r(tc_a, tc_b)),
+                "n_cells": int(len(tc_a)),
+            }
+        )
     return rows
 
 

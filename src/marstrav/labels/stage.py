@@ -43,8 +43,12 @@ def write_bag_labels(cells_path: Path, tc_map_path: Path, labels, normalizer: TC
     with atomic_path(tc_map_path) as tmp:
         with open(tmp, "wb") as handle:
             tc_map.save_npz(handle)
-    return {"cells": int(len(cells)), "tc_mean": float(np.mean(tc)),
-            "labelled_area_m2": float(tc_map.mask.sum() * bgk.resolution_m**2), **labels.report}
+    return {
+        "cells": int(len(cells)),
+        "tc_mean": float(np.mean(tc)),
+        "labelled_area_m2": float(tc_map.mask.sum() * bgk.resolution_m**2),
+        **labels.report,
+    }
 
 
 def run_labels_stage(cfg: DictConfig) -> dict:
@@ -54,14 +58,25 @@ def run_labels_stage(cfg: DictConfig) -> dict:
     layout = Layout.from_cfg(cfg.paths)
     normalizer.save(layout.tc_normalizer)
     bgk = to_typed(cfg.labels.bgk, BGKConfig, "labels.bgk")
-    bags = {f"{terrain}/{route}": write_bag_labels(layout.label_cells(terrain, route), layout.tc_map(terrain, route),
-                                                   labels, normalizer, bgk)
-            for (terrain, route), (_seg, labels) in labelled.items()}
-    report = {"normalizer": {"lo": normalizer.lo, "hi": normalizer.hi,
-                             "percentiles": list(normalizer.percentiles)},
-              "poses": cfg.odometry.source, "pose_bandwidth_s": float(cfg.labels.pose_smoothing.bandwidth_s),
-              "bags": bags}
+    bags = {
+        f"{terrain}/{route}": write_bag_labels(
+            layout.label_cells(terrain, route), layout.tc_map(terrain, route), labels, normalizer, bgk
+        )
+        for (terrain, route), (_seg, labels) in labelled.items()
+    }
+    report = {
+        "normalizer": {"lo": normalizer.lo, "hi": normalizer.hi, "percentiles": list(normalizer.percentiles)},
+        "poses": cfg.odometry.source,
+        "pose_bandwidth_s": float(cfg.labels.pose_smoothing.bandwidth_s),
+        "bags": bags,
+    }
     write_json(layout.report("labels"), report)
-    write_json(layout.metrics("labels"), {"duration_s": round(time.perf_counter() - started, 2), "bags": len(bags),
-                                          "cells": sum(b["cells"] for b in bags.values())})
+    write_json(
+        layout.metrics("labels"),
+        {
+            "duration_s": round(time.perf_counter() - started, 2),
+            "bags": len(bags),
+            "cells": sum(b["cells"] for b in bags.values()),
+        },
+    )
     return report

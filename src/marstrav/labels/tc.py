@@ -139,7 +139,9 @@ def spatial_jerk_rms(delta_accel_mps2, ds_m, eps_m=1e-4, cell=None, n_cells=None
     delta_accel_mps2: (m, 3) a_{i+1} - a_i; ds_m: (m,); cell: (m,) cell of each pair.
     Returns (n_cells,) in 1/s^2, NaN for a cell without pairs.
     """
-    jerk = np.asarray(delta_accel_mps2, dtype=np.float64) / np.maximum(np.asarray(ds_m, dtype=np.float64), eps_m)[:, None]
+    jerk = (
+        np.asarray(delta_accel_mps2, dtype=np.float64) / np.maximum(np.asarray(ds_m, dtype=np.float64), eps_m)[:, None]
+    )
     j2 = np.einsum("ij,ij->i", jerk, jerk)
     return np.sqrt(_per_cell_mean(j2, np.ones(len(j2)), cell, n_cells))
 

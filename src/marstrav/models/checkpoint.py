@@ -33,8 +33,10 @@ def restore_frozen_encoder(checkpoint: dict, network: CostmapNet, encoder_key: s
     if saved_key is None:
         return
     if saved_key != encoder_key:
-        raise ValueError("checkpoint was trained with another image encoder (weights or preprocessing "
-                         f"differ: cache key {saved_key[:12]} vs {str(encoder_key)[:12]})")
+        raise ValueError(
+            "checkpoint was trained with another image encoder (weights or preprocessing "
+            f"differ: cache key {saved_key[:12]} vs {str(encoder_key)[:12]})"
+        )
     encoder_state = {_FROZEN_PREFIX + k: v for k, v in network.image_encoder.state_dict().items()}
     for key in _WEIGHT_KEYS:
         if key in checkpoint:
@@ -51,8 +53,9 @@ def read_checkpoint(checkpoint_path: str | Path) -> dict:
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # truncated, foreign or not tensors: one line, no torch advice
-        raise InputError(path, f"cannot read the checkpoint: {unreadable_file_cause(error)}; "
-                         "retrain it (dvc repro train@<variant>)") from None
+        raise InputError(
+            path, f"cannot read the checkpoint: {unreadable_file_cause(error)}; retrain it (dvc repro train@<variant>)"
+        ) from None
 
 
 def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> CostmapNet:
@@ -62,6 +65,7 @@ def load_network_weights(network: CostmapNet, checkpoint_path: str | Path) -> Co
     key = None if network.image_encoder is None else network.image_encoder.cache_key()
     restore_frozen_encoder(checkpoint, network, key)
     prefix = "network."
-    network.load_state_dict({k[len(prefix):]: v for k, v in checkpoint["state_dict"].items()
-                             if k.startswith(prefix)}, strict=True)
+    network.load_state_dict(
+        {k[len(prefix) :]: v for k, v in checkpoint["state_dict"].items() if k.startswith(prefix)}, strict=True
+    )
     return network

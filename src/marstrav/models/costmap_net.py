@@ -63,17 +63,13 @@ class CostmapNet(nn.Module):
         self.use_color = use_color
         self.use_image_encoder = use_image_encoder
 
-        self.vfe = PillarFeatureNet(
-            self.grid, use_color, pillar_channels, max_points_per_pillar, max_pillars
-        )
+        self.vfe = PillarFeatureNet(self.grid, use_color, pillar_channels, max_points_per_pillar, max_pillars)
         self.scatter = PillarScatter(self.grid, self.vfe.out_channels)
         self.backbone = ResNetFpnBackbone(self.scatter.out_channels, backbone_depth, fpn_channels)
         level_channels = (self.backbone.out_channels,) * len(self.backbone.strides)
         if use_image_encoder:
             self.image_encoder = build_image_encoder(image_encoder)
-            self.film = FiLM(
-                self.image_encoder.embedding_dim, level_channels, film_levels, film_hidden_channels
-            )
+            self.film = FiLM(self.image_encoder.embedding_dim, level_channels, film_levels, film_hidden_channels)
         else:
             self.image_encoder = None
             self.film = None

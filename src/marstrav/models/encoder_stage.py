@@ -23,9 +23,18 @@ def run_encoder_stage(cfg: DictConfig) -> dict:
     layout = Layout.from_cfg(cfg.paths)
     layout.encoders.mkdir(parents=True, exist_ok=True)
     encoder = build_image_encoder(OmegaConf.to_container(cfg.image_encoder, resolve=True))
-    description = {**encoder.describe(), "embedding_dim": int(encoder.embedding_dim),
-                   "parameters": sum(p.numel() for p in encoder.parameters()), "cache_key": encoder.cache_key()}
+    description = {
+        **encoder.describe(),
+        "embedding_dim": int(encoder.embedding_dim),
+        "parameters": sum(p.numel() for p in encoder.parameters()),
+        "cache_key": encoder.cache_key(),
+    }
     write_json(layout.encoder_description, description)
-    log.info("image encoder %s (pretrained %s): %d parameters, cache key %s", description["name"],
-             description["pretrained"], description["parameters"], description["cache_key"][:16])
+    log.info(
+        "image encoder %s (pretrained %s): %d parameters, cache key %s",
+        description["name"],
+        description["pretrained"],
+        description["parameters"],
+        description["cache_key"][:16],
+    )
     return description

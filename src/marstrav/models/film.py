@@ -33,9 +33,7 @@ class FiLM(nn.Module):
         super().__init__()
         levels = tuple(int(level) for level in modulated_levels)
         if not levels or any(not 1 <= level <= len(level_channels) for level in levels):
-            raise ValueError(
-                f"FiLM: modulated_levels {levels} must name levels 1..{len(level_channels)}"
-            )
+            raise ValueError(f"FiLM: modulated_levels {levels} must name levels 1..{len(level_channels)}")
         self.modulated_levels = levels
         self.level_channels = tuple(level_channels)
         self._split = [2 * self.level_channels[level - 1] for level in levels]
@@ -48,9 +46,7 @@ class FiLM(nn.Module):
         nn.init.zeros_(self.mlp[-1].bias)
         self.out_channels = self.level_channels
 
-    def forward(
-        self, features: Sequence[torch.Tensor], embedding: torch.Tensor
-    ) -> tuple[torch.Tensor, ...]:
+    def forward(self, features: Sequence[torch.Tensor], embedding: torch.Tensor) -> tuple[torch.Tensor, ...]:
         modulated = list(features)
         chunks = self.mlp(embedding).split(self._split, dim=1)
         for level, params in zip(self.modulated_levels, chunks):

@@ -21,9 +21,7 @@ from torch.nn import functional as F
 class CostmapHead(nn.Module):
     """forward((p1, .., pL)) -> costmap (B, H', W') in [0, 1]."""
 
-    def __init__(
-        self, in_channels: int, output_shape: tuple[int, int], hidden_channels: int = 64
-    ) -> None:
+    def __init__(self, in_channels: int, output_shape: tuple[int, int], hidden_channels: int = 64) -> None:
         super().__init__()
         self.output_shape = (int(output_shape[0]), int(output_shape[1]))
         self.reduce = nn.Conv2d(in_channels, hidden_channels, kernel_size=3, padding=1)
@@ -57,7 +55,5 @@ def merge_pyramid(features: Sequence[torch.Tensor]) -> torch.Tensor:
     finest = features[0]
     merged = finest
     for level in features[1:]:
-        merged = merged + F.interpolate(
-            level, size=finest.shape[-2:], mode="bilinear", align_corners=False
-        )
+        merged = merged + F.interpolate(level, size=finest.shape[-2:], mode="bilinear", align_corners=False)
     return merged

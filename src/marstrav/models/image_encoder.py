@@ -44,6 +44,7 @@ class WeightsError(InputError, ValueError):
 class WeightsNotFoundError(WeightsError, FileNotFoundError):
     """The weights path does not exist."""
 
+
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 
@@ -66,8 +67,15 @@ class FrozenImageEncoder(nn.Module):
     weights ran (MLflow tags and the report); ``caveat`` is a line the report keeps.
     """
 
-    def __init__(self, vit: nn.Module, image_size_px: int, name: str, pretrained: bool,
-                 weights_sha256: str | None = None, caveat: str | None = None) -> None:
+    def __init__(
+        self,
+        vit: nn.Module,
+        image_size_px: int,
+        name: str,
+        pretrained: bool,
+        weights_sha256: str | None = None,
+        caveat: str | None = None,
+    ) -> None:
         super().__init__()
         self.vit = vit
         self.vit.requires_grad_(False)
@@ -90,9 +98,7 @@ class FrozenImageEncoder(nn.Module):
     def preprocess(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 3, H, W) RGB in [0, 1] -> normalised (B, 3, S, S) pixel values, S = image_size_px."""
         if image.ndim != 4 or image.shape[1] != 3 or not image.is_floating_point():
-            raise ValueError(
-                f"image must be float (B, 3, H, W) RGB in [0, 1], got {tuple(image.shape)} {image.dtype}"
-            )
+            raise ValueError(f"image must be float (B, 3, H, W) RGB in [0, 1], got {tuple(image.shape)} {image.dtype}")
         size = (self.image_size_px, self.image_size_px)
         if tuple(image.shape[-2:]) != size:
             image = F.interpolate(image, size=size, mode="bilinear", align_corners=False, antialias=True)
@@ -105,8 +111,13 @@ class FrozenImageEncoder(nn.Module):
 
     def describe(self) -> dict:
         """Which encoder ran, for tags and the report."""
-        return {"name": self.name, "pretrained": self.pretrained, "weights_sha256": self.weights_sha256,
-                "image_size_px": self.image_size_px, "caveat": self.caveat}
+        return {
+            "name": self.name,
+            "pretrained": self.pretrained,
+            "weights_sha256": self.weights_sha256,
+            "image_size_px": self.image_size_px,
+            "caveat": self.caveat,
+        }
 
     def cache_key(self) -> str:
         """SHA-256 over the weights and the preprocessing: a cached embedding is valid
@@ -162,8 +173,13 @@ class DinoV3ImageEncoder(FrozenImageEncoder):
         else:
             vit = load_dinov3_weights(weights_path, declared, attn_implementation)
         pretrained = weights_path is not None
-        super().__init__(vit, image_size_px, name=name or ("dinov3_local" if pretrained else "random"),
-                         pretrained=pretrained, caveat=caveat)
+        super().__init__(
+            vit,
+            image_size_px,
+            name=name or ("dinov3_local" if pretrained else "random"),
+            pretrained=pretrained,
+            caveat=caveat,
+        )
         self.weights_path = None if weights_path is None else str(weights_path)
         self.seed = seed
 

@@ -32,9 +32,7 @@ def huber_loss(
     """
     residual = predicted[label_mask] - label[label_mask]
     magnitude = residual.abs()
-    per_cell = torch.where(
-        magnitude < delta, 0.5 * residual.square(), delta * (magnitude - 0.5 * delta)
-    )
+    per_cell = torch.where(magnitude < delta, 0.5 * residual.square(), delta * (magnitude - 0.5 * delta))
     return per_cell.sum() / max(per_cell.numel(), 1)
 
 
@@ -57,9 +55,7 @@ def smoothness_loss(
         return lambda_s * (_mean_or_zero(vertical) + _mean_or_zero(horizontal))
     vertical_pairs = cell_mask[:, 1:, :] & cell_mask[:, :-1, :]
     horizontal_pairs = cell_mask[:, :, 1:] & cell_mask[:, :, :-1]
-    return lambda_s * (
-        _mean_or_zero(vertical[vertical_pairs]) + _mean_or_zero(horizontal[horizontal_pairs])
-    )
+    return lambda_s * (_mean_or_zero(vertical[vertical_pairs]) + _mean_or_zero(horizontal[horizontal_pairs]))
 
 
 def _mean_or_zero(values: torch.Tensor) -> torch.Tensor:
@@ -84,9 +80,7 @@ class CostmapLoss(nn.Module):
         self.lambda_s = lambda_s
         self.smooth_masked = smooth_masked
 
-    def forward(
-        self, predicted: torch.Tensor, label: torch.Tensor, label_mask: torch.Tensor
-    ) -> CostmapLossTerms:
+    def forward(self, predicted: torch.Tensor, label: torch.Tensor, label_mask: torch.Tensor) -> CostmapLossTerms:
         if predicted.shape != label.shape or predicted.shape != label_mask.shape:
             raise ValueError(
                 f"costmap loss: predicted {tuple(predicted.shape)}, label {tuple(label.shape)} "
@@ -94,7 +88,5 @@ class CostmapLoss(nn.Module):
             )
         label_mask = label_mask.bool()
         huber = huber_loss(predicted, label, label_mask, self.delta)
-        smooth = smoothness_loss(
-            predicted, self.lambda_s, label_mask if self.smooth_masked else None
-        )
+        smooth = smoothness_loss(predicted, self.lambda_s, label_mask if self.smooth_masked else None)
         return CostmapLossTerms(huber + smooth, huber, smooth)

@@ -39,8 +39,18 @@ WEIGHTS, NETWORK_CONFIG = "weights", "model_config"  # artifact keys
 WEIGHTS_FILE, CONFIG_FILE = "weights.safetensors", "model_config.yaml"
 # What loading imports (the marstrav package itself must be installed: `pip install -e .`).
 # Listed, not inferred: inference would load the model in a subprocess at every log.
-RUNTIME_PACKAGES = ("mlflow", "torch", "torchvision", "lightning", "torchmetrics", "hydra-core", "omegaconf",
-                    "transformers", "safetensors", "numpy")
+RUNTIME_PACKAGES = (
+    "mlflow",
+    "torch",
+    "torchvision",
+    "lightning",
+    "torchmetrics",
+    "hydra-core",
+    "omegaconf",
+    "transformers",
+    "safetensors",
+    "numpy",
+)
 
 
 def model_signature(network) -> mlflow.models.ModelSignature:
@@ -49,8 +59,10 @@ def model_signature(network) -> mlflow.models.ModelSignature:
 
     from marstrav.models.costmap_net import POINT_FIELDS
 
-    inputs = [TensorSpec(np.dtype(np.float32), (-1, -1, POINT_FIELDS), "points"),
-              TensorSpec(np.dtype(bool), (-1, -1), "point_valid")]
+    inputs = [
+        TensorSpec(np.dtype(np.float32), (-1, -1, POINT_FIELDS), "points"),
+        TensorSpec(np.dtype(bool), (-1, -1), "point_valid"),
+    ]
     if network.image_encoder is not None:
         inputs.append(TensorSpec(np.dtype(np.float32), (-1, 3, -1, -1), "image"))
     outputs = [TensorSpec(np.dtype(np.float32), (-1, *network.grid.shape), "costmap")]
@@ -116,10 +128,15 @@ def log_costmap_model(network, network_config: DictConfig | Mapping, checkpoint:
         config = Path(tmp) / CONFIG_FILE
         config.write_text(OmegaConf.to_yaml(OmegaConf.create(network_config)))
         info = mlflow.pyfunc.log_model(
-            name=MODEL_NAME, python_model=CostmapModel(),
-            artifacts={WEIGHTS: str(weights), NETWORK_CONFIG: str(config)}, signature=model_signature(network),
-            pip_requirements=_requirements(), metadata={"variant": variant}, model_config={"variant": variant},
-            registered_model_name=REGISTERED_MODEL)
+            name=MODEL_NAME,
+            python_model=CostmapModel(),
+            artifacts={WEIGHTS: str(weights), NETWORK_CONFIG: str(config)},
+            signature=model_signature(network),
+            pip_requirements=_requirements(),
+            metadata={"variant": variant},
+            model_config={"variant": variant},
+            registered_model_name=REGISTERED_MODEL,
+        )
     client = mlflow.MlflowClient()
     number = str(info.registered_model_version)
     client.set_registered_model_alias(REGISTERED_MODEL, variant, number)

@@ -117,9 +117,7 @@ class PillarFeatureNet(nn.Module):
         xyz = torch.nan_to_num(points[..., :3], nan=math.inf)  # NaN points fall outside
         x, y, z = xyz.unbind(dim=-1)
         in_grid = (
-            (x >= g.x_min_m) & (x < g.x_max_m)
-            & (y >= g.y_min_m) & (y < g.y_max_m)
-            & (z >= g.z_min_m) & (z < g.z_max_m)
+            (x >= g.x_min_m) & (x < g.x_max_m) & (y >= g.y_min_m) & (y < g.y_max_m) & (z >= g.z_min_m) & (z < g.z_max_m)
         )
         # Zero outside points before the cast to long (infinities do not cast);
         # clamp guards float rounding at the upper edge.
@@ -135,15 +133,11 @@ class PillarFeatureNet(nn.Module):
         Returns (point_keep mask over the given points, pillar index of each kept point,
         flat cell index of each kept pillar).
         """
-        cells, pillar_of_point, counts = torch.unique(
-            flat_cell, sorted=True, return_inverse=True, return_counts=True
-        )
+        cells, pillar_of_point, counts = torch.unique(flat_cell, sorted=True, return_inverse=True, return_counts=True)
         # Rank of each point inside its pillar, in input order (stable sort).
         order = torch.argsort(pillar_of_point, stable=True)
         starts = torch.cumsum(counts, 0) - counts
-        rank_sorted = torch.arange(len(order), device=flat_cell.device) - torch.repeat_interleave(
-            starts, counts
-        )
+        rank_sorted = torch.arange(len(order), device=flat_cell.device) - torch.repeat_interleave(starts, counts)
         rank = torch.empty_like(rank_sorted)
         rank[order] = rank_sorted
         point_keep = rank < self.max_points_per_pillar
@@ -232,4 +226,3 @@ class PillarScatter(nn.Module):
         canvas = pillars.features.new_zeros(batch_size * height * width, self.out_channels)
         canvas = canvas.index_copy(0, pillars.flat_cell_index, pillars.features)
         return canvas.view(batch_size, height, width, self.out_channels).permute(0, 3, 1, 2).contiguous()
-

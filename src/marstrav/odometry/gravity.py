@@ -44,9 +44,7 @@ def mean_specific_force_in_base(
     Returns the mean and the number of samples used (0: none in the window).
     """
     start_ns = int(base_motion.stamp_ns[0])
-    in_window = (imu.stamp_ns <= start_ns + int(window_s * NS_PER_S)) & covered_mask(
-        base_motion, imu.stamp_ns
-    )
+    in_window = (imu.stamp_ns <= start_ns + int(window_s * NS_PER_S)) & covered_mask(base_motion, imu.stamp_ns)
     in_window &= np.isfinite(imu.accel).all(axis=1)
     if not in_window.any():
         return np.full(3, np.nan), 0

@@ -57,18 +57,14 @@ from .trajectory import NS_PER_S, invert_transforms, path_length_m, pose_matrice
 log = logging.getLogger("marstrav")
 
 
-def trajectory_for_labels(
-    bag, topics: Topics, config: OdometryConfig
-) -> PoseSeries:
+def trajectory_for_labels(bag, topics: Topics, config: OdometryConfig) -> PoseSeries:
     """The base trajectory the labels use: ``config.source`` kiss_icp or ground_truth."""
     if config.source == "ground_truth":
         return ground_truth_trajectory(bag, topics, config)
     return kiss_icp_trajectory(bag, topics, config)
 
 
-def kiss_icp_trajectory(
-    bag, topics: Topics, config: OdometryConfig
-) -> PoseSeries:
+def kiss_icp_trajectory(bag, topics: Topics, config: OdometryConfig) -> PoseSeries:
     """KISS-ICP poses of base_frame in the gravity-aligned world_frame (see module doc)."""
     _scan_count(bag, topics.lidar, config.min_frames)  # fail on the LiDAR topic before anything else
     T_base_lidar = read_extrinsic(bag, config.base_frame, config.lidar_frame, topics.tf_static)
@@ -87,9 +83,7 @@ def kiss_icp_trajectory(
     R_world_base0 = initial_level(bag, topics.imu, T_base_imu[:3, :3], base_motion, config)
     T_world_base0 = np.eye(4)
     T_world_base0[:3, :3] = R_world_base0
-    poses = pose_series(
-        stamp_ns, T_world_base0 @ pose_matrices(base_motion), config.world_frame, config.base_frame
-    )
+    poses = pose_series(stamp_ns, T_world_base0 @ pose_matrices(base_motion), config.world_frame, config.base_frame)
     log.info(
         "KISS-ICP: %d poses over %.1f s, %.2f m travelled (%s)",
         len(stamp_ns),
@@ -100,18 +94,14 @@ def kiss_icp_trajectory(
     return poses
 
 
-def ground_truth_trajectory(
-    bag, topics: Topics, config: OdometryConfig
-) -> PoseSeries:
+def ground_truth_trajectory(bag, topics: Topics, config: OdometryConfig) -> PoseSeries:
     """The bag's nav_msgs/Odometry, as the pose of base_frame (via /tf_static if needed)."""
     poses = read_odometry(bag, topics.odometry)
     if len(poses.stamp_ns) == 0:
         raise BagError(Path(bag), f"no messages on {topics.odometry}")
     steps = np.diff(poses.stamp_ns)
     if (steps <= 0).any():
-        raise BagError(
-            Path(bag), f"{topics.odometry}: {int((steps <= 0).sum())} pose(s) not later than the one before"
-        )
+        raise BagError(Path(bag), f"{topics.odometry}: {int((steps <= 0).sum())} pose(s) not later than the one before")
     child = poses.child_frame_id.lstrip("/") or config.base_frame
     if child == config.base_frame:
         return poses._replace(child_frame_id=config.base_frame)
@@ -178,8 +168,9 @@ class LastPoseKissICP(KissICP):
         return frame, source
 
 
-def lidar_odometry(bag, topic: str, config: OdometryConfig,
-                   rotation_guess: GyroRotations | None = None) -> tuple[np.ndarray, np.ndarray]:
+def lidar_odometry(
+    bag, topic: str, config: OdometryConfig, rotation_guess: GyroRotations | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(stamp_ns (n,), T_lidar0_lidar (n, 4, 4)): KISS-ICP over every scan on topic.
 
     rotation_guess: with ``initial_guess: gyro``, the LiDAR's rotation between two
@@ -308,9 +299,7 @@ def initial_level(
         )
     magnitude = float(np.linalg.norm(force))
     if magnitude < MIN_SPECIFIC_FORCE_MPS2:
-        raise BagError(
-            Path(bag), f"mean specific force on {topic} is {magnitude:.3g} m/s^2: no gravity direction"
-        )
+        raise BagError(Path(bag), f"mean specific force on {topic} is {magnitude:.3g} m/s^2: no gravity direction")
     up = np.round(force / magnitude, 4)
     log.info("gravity: %.3f m/s^2 from %d IMU samples, up in base %s", magnitude, used, up)
     return level_rotation(force)

@@ -60,9 +60,7 @@ class TrajectoryMetrics:
         return out
 
 
-def trajectory_metrics(
-    estimated: PoseSeries, ground_truth: PoseSeries, config: MetricsConfig
-) -> TrajectoryMetrics:
+def trajectory_metrics(estimated: PoseSeries, ground_truth: PoseSeries, config: MetricsConfig) -> TrajectoryMetrics:
     """Score an estimate against ground truth (see module doc)."""
     P, G, unmatched = matched_poses(estimated, ground_truth)
     distance = path_length_m(G[:, :3, 3])
@@ -70,17 +68,12 @@ def trajectory_metrics(
     stationary = distance[-1] < config.min_distance_m
     if stationary:
         notes.append(
-            f"stationary: travelled {distance[-1]:.3f} m < {config.min_distance_m} m; "
-            "no drift or relative error"
+            f"stationary: travelled {distance[-1]:.3f} m < {config.min_distance_m} m; no drift or relative error"
         )
     R, t = rigid_alignment(P[:, :3, 3], G[:, :3, 3])
-    rpe_t, rpe_r, segments = (
-        (None, None, 0) if stationary else relative_errors(P, G, distance, config.segment_length_m)
-    )
+    rpe_t, rpe_r, segments = (None, None, 0) if stationary else relative_errors(P, G, distance, config.segment_length_m)
     if not stationary and segments == 0:
-        notes.append(
-            f"path {distance[-1]:.2f} m is shorter than one {config.segment_length_m} m segment"
-        )
+        notes.append(f"path {distance[-1]:.2f} m is shorter than one {config.segment_length_m} m segment")
     final_error = final_position_error_m(P, G)
     return TrajectoryMetrics(
         ate_rmse_m=ate_rmse_m(P[:, :3, 3] @ R.T + t, G[:, :3, 3]),
@@ -97,20 +90,15 @@ def trajectory_metrics(
     )
 
 
-def matched_poses(
-    estimated: PoseSeries, ground_truth: PoseSeries
-) -> tuple[np.ndarray, np.ndarray, int]:
+def matched_poses(estimated: PoseSeries, ground_truth: PoseSeries) -> tuple[np.ndarray, np.ndarray, int]:
     """(P, G, n_unmatched): estimated and interpolated ground-truth matrices at shared stamps."""
     if len(ground_truth.stamp_ns) < 2:
-        raise InputError(
-            None, f"ground truth has {len(ground_truth.stamp_ns)} pose(s); metrics need at least 2"
-        )
+        raise InputError(None, f"ground truth has {len(ground_truth.stamp_ns)} pose(s); metrics need at least 2")
     inside = covered_mask(ground_truth, estimated.stamp_ns)
     if inside.sum() < 2:
         raise InputError(
             None,
-            f"{int(inside.sum())} estimated pose(s) fall inside the ground truth's time range; "
-            "metrics need at least 2",
+            f"{int(inside.sum())} estimated pose(s) fall inside the ground truth's time range; metrics need at least 2",
         )
     G = pose_matrices(interpolate_poses(ground_truth, estimated.stamp_ns[inside]))
     return pose_matrices(estimated)[inside], G, int((~inside).sum())

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from marstrav.io.bags import PoseSeries
 from marstrav.figures import save_png
+from marstrav.io.bags import PoseSeries
 
 from .metrics import anchored_to_first_pose
 
@@ -54,7 +54,8 @@ def plot_trajectory_panels(path: str | Path, rows: list[list[tuple[str, PoseSeri
     figure = _figure((5.0 * n_cols, 5.0 * len(rows)))
     for i, row in enumerate(rows):
         for j, (title, estimated, ground_truth) in enumerate(row):
-            draw_trajectory_xy(figure.add_subplot(len(rows), n_cols, i * n_cols + j + 1), estimated, ground_truth,
-                               title)
+            draw_trajectory_xy(
+                figure.add_subplot(len(rows), n_cols, i * n_cols + j + 1), estimated, ground_truth, title
+            )
     figure.tight_layout()
     return save_png(figure, path)

@@ -24,8 +24,8 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from marstrav.config_types import to_typed
-from marstrav.io.bags import Topics
 from marstrav.configs.odometry import OdometryConfig
+from marstrav.io.bags import Topics
 from marstrav.io.files import atomic_dir, write_json
 from marstrav.io.manifest import ok_segments
 from marstrav.layout import Layout
@@ -37,8 +37,13 @@ KISS_ICP_TOPIC = "/odometry/kiss_icp"  # nav_msgs/Odometry in the stage's KISS-I
 
 def _odometry_one(bag: str, topics: dict, config, out: dict) -> dict:
     """Worker: both trajectories of one bag to TUM, KISS-ICP's also as a bag, and the metrics."""
-    from marstrav.odometry import (ground_truth_trajectory, kiss_icp_trajectory,
-                                   trajectory_metrics, write_odometry_bag, write_tum)
+    from marstrav.odometry import (
+        ground_truth_trajectory,
+        kiss_icp_trajectory,
+        trajectory_metrics,
+        write_odometry_bag,
+        write_tum,
+    )
 
     names = Topics(**topics)
     started = time.perf_counter()
@@ -77,16 +82,26 @@ def run_odometry_stage(cfg: DictConfig) -> dict:
                 out = {src: str(staged.odometry_poses(terrain, src, seg.route_id)) for src in SOURCES}
                 out["kiss_icp_bag"] = str(staged.kiss_icp_bag(terrain, seg.route_id))
                 jobs.append(delayed(_odometry_one)(str(layout.bag(terrain, seg.bag)), topics, odometry, out))
-            results = list(tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs),
-                                total=len(jobs), desc=f"odometry {terrain}", unit="bag"))
+            results = list(
+                tqdm(
+                    Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator")(jobs),
+                    total=len(jobs),
+                    desc=f"odometry {terrain}",
+                    unit="bag",
+                )
+            )
             per_bag = {seg.route_id: res for seg, res in zip(segments, results)}
             report["terrains"][terrain] = {"bags": per_bag, "summary": _summary(per_bag)}
             shown_of[terrain] = _bags_to_show(segments, per_bag)
     _odometry_figure(layout, shown_of)
     write_json(layout.report("odometry"), report)
-    write_json(layout.metrics("odometry"),
-               {"duration_s": round(time.perf_counter() - started, 2),
-                **{t: v["summary"] for t, v in report["terrains"].items()}})
+    write_json(
+        layout.metrics("odometry"),
+        {
+            "duration_s": round(time.perf_counter() - started, 2),
+            **{t: v["summary"] for t, v in report["terrains"].items()},
+        },
+    )
     return report
 
 
@@ -104,10 +119,17 @@ def _bags_to_show(segments, per_bag: dict) -> list[tuple[str, str]]:
 def _odometry_figure(layout: Layout, shown_of: dict) -> None:
     from marstrav.odometry import plot_trajectory_panels, read_tum
 
-    rows = [[(f"{terrain} {route} ({what}): KISS-ICP vs ground truth",
-              read_tum(layout.odometry_poses(terrain, "kiss_icp", route), "odom", "base_link"),
-              read_tum(layout.odometry_poses(terrain, "ground_truth", route), "map", "base_link"))
-             for what, route in shown] for terrain, shown in shown_of.items()]
+    rows = [
+        [
+            (
+                f"{terrain} {route} ({what}): KISS-ICP vs ground truth",
+                read_tum(layout.odometry_poses(terrain, "kiss_icp", route), "odom", "base_link"),
+                read_tum(layout.odometry_poses(terrain, "ground_truth", route), "map", "base_link"),
+            )
+            for what, route in shown
+        ]
+        for terrain, shown in shown_of.items()
+    ]
     if rows:
         plot_trajectory_panels(layout.figure("odometry"), rows)
 

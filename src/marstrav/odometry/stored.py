@@ -20,5 +20,6 @@ def stored_poses(cfg: Mapping, terrain: str, route_id: str, source: str | None =
     odometry stage wrote them (`Layout.odometry_poses`); InputError naming a bad file."""
     source = source or cfg.odometry.source
     frame = cfg.odometry.world_frame if source == "kiss_icp" else "map"
-    return read_tum(Layout.from_cfg(cfg.paths).odometry_poses(terrain, source, route_id), frame,
-                    cfg.odometry.base_frame)
+    return read_tum(
+        Layout.from_cfg(cfg.paths).odometry_poses(terrain, source, route_id), frame, cfg.odometry.base_frame
+    )

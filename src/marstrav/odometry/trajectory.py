@@ -45,9 +45,7 @@ def pose_matrices(poses: PoseSeries) -> np.ndarray:
     return T
 
 
-def pose_series(
-    stamp_ns: np.ndarray, T: np.ndarray, frame_id: str, child_frame_id: str
-) -> PoseSeries:
+def pose_series(stamp_ns: np.ndarray, T: np.ndarray, frame_id: str, child_frame_id: str) -> PoseSeries:
     """PoseSeries from (n, 4, 4) matrices; quaternions with w >= 0 (one of the two signs)."""
     T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
     quat = Rotation.from_matrix(T[:, :3, :3]).as_quat() if len(T) else np.zeros((0, 4))
@@ -160,9 +158,7 @@ def _check_increasing(poses: PoseSeries) -> None:
     steps = np.diff(poses.stamp_ns)
     if (steps <= 0).any():
         at = int(np.argmax(steps <= 0)) + 1
-        raise ValueError(
-            f"pose stamps must strictly increase; pose {at} at {poses.stamp_ns[at]} ns is not"
-        )
+        raise ValueError(f"pose stamps must strictly increase; pose {at} at {poses.stamp_ns[at]} ns is not")
 
 
 # ---- TUM files -----------------------------------------------------------------------
@@ -185,9 +181,7 @@ def _stamp_text(stamp_ns: int) -> str:
     return f"{sec}.{nanosec:09d}"
 
 
-def read_tum(
-    path: str | Path, frame_id: str = "odom", child_frame_id: str = "base_link"
-) -> PoseSeries:
+def read_tum(path: str | Path, frame_id: str = "odom", child_frame_id: str = "base_link") -> PoseSeries:
     """A TUM trajectory file as a PoseSeries; InputError names the file and the line."""
     path = Path(path)
     try:
@@ -209,9 +203,7 @@ def read_tum(
 
 def _parse_tum_line(path: Path, number: int, fields: list[str]) -> tuple[int, list[float]]:
     if len(fields) != 8:
-        raise InputError(
-            path, f"line {number}: expected 8 values (t tx ty tz qx qy qz qw), got {len(fields)}"
-        )
+        raise InputError(path, f"line {number}: expected 8 values (t tx ty tz qx qy qz qw), got {len(fields)}")
     try:
         stamp_ns = int(Decimal(fields[0]) * NS_PER_S)  # Decimal: exact to the nanosecond
         row = [float(v) for v in fields[1:]]

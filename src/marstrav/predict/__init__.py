@@ -8,9 +8,16 @@ run          predict_bag: frames -> network -> costmap bag
 """
 
 from .costmap_bag import CostmapBagWriter, occupancy_data, occupancy_grid_msg
-from .network import (ModelSource, checkpoint_path, checkpoint_variant, is_mlflow_uri, load_costmap_network,
-                      mlflow_model, predict_costmap)
-from .run import BAG_NAME, PredictOptions, Prediction, check_bag_topics, predict_bag
+from .network import (
+    ModelSource,
+    checkpoint_path,
+    checkpoint_variant,
+    is_mlflow_uri,
+    load_costmap_network,
+    mlflow_model,
+    predict_costmap,
+)
+from .run import BAG_NAME, Prediction, PredictOptions, check_bag_topics, predict_bag
 
 __all__ = [
     "BAG_NAME",

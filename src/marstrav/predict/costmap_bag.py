@@ -58,8 +58,11 @@ def occupancy_grid_msg(stamp_ns: int, frame_id: str, grid: BevGrid, data: np.nda
         orientation=TYPES[g + "Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
     )
     info = TYPES["nav_msgs/msg/MapMetaData"](
-        map_load_time=time_msg(stamp_ns), resolution=float(grid.cell_size_m),
-        width=grid.num_cells_x, height=grid.num_cells_y, origin=origin,
+        map_load_time=time_msg(stamp_ns),
+        resolution=float(grid.cell_size_m),
+        width=grid.num_cells_x,
+        height=grid.num_cells_y,
+        origin=origin,
     )
     return TYPES[OCCUPANCY_GRID](header=header_msg(stamp_ns, frame_id), info=info, data=data.copy())
 

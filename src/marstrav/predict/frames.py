@@ -33,16 +33,25 @@ def _no_labels():
     from marstrav.labels.bgk import GridGeometry, TCMap
 
     geometry = GridGeometry((0.0, 0.0), 1.0, (1, 1))
-    return TCMap(values=np.full((1, 1), np.nan), mask=np.zeros((1, 1), bool), support=np.zeros((1, 1)),
-                 geometry=geometry)
+    return TCMap(
+        values=np.full((1, 1), np.nan), mask=np.zeros((1, 1), bool), support=np.zeros((1, 1)), geometry=geometry
+    )
 
 
 def bag_segment(bag: Path):
     """The bag as the dataset's Segment (frame ids, hence any point-cap draw, name the bag)."""
     from marstrav.data.build import Segment
 
-    return Segment(terrain="bag", route_id=bag.name, base_route_id=bag.name, split="test", speed_mps=0.0,
-                   bag=bag.name, bag_path=bag, tc_map_path=Path("-"))
+    return Segment(
+        terrain="bag",
+        route_id=bag.name,
+        base_route_id=bag.name,
+        split="test",
+        speed_mps=0.0,
+        bag=bag.name,
+        bag_path=bag,
+        tc_map_path=Path("-"),
+    )
 
 
 def frame_context(cfg, bag: Path, topics: Topics, every: int):

@@ -54,7 +54,7 @@ def mlflow_model(uri: str, cfg, folder: str | Path) -> ModelSource:
     from marstrav.tracking import tracking_uri
 
     store = tracking_uri(cfg)
-    if store.startswith("sqlite:///") and not Path(store[len("sqlite:///"):]).is_file():
+    if store.startswith("sqlite:///") and not Path(store[len("sqlite:///") :]).is_file():
         raise InputError(uri, f"no MLflow store at {store} (set MLFLOW_TRACKING_URI or tracking.uri)")
     mlflow.set_tracking_uri(store)
     try:
@@ -70,8 +70,12 @@ def checkpoint_path(model: str) -> Path:
     """--model as a checkpoint file; a missing file is an InputError."""
     path = Path(model)
     if not path.is_file():
-        raise InputError(path, "checkpoint does not exist" if not path.is_dir() else
-                         "is a directory, not a checkpoint file (e.g. checkpoints/best.ckpt)")
+        raise InputError(
+            path,
+            "checkpoint does not exist"
+            if not path.is_dir()
+            else "is a directory, not a checkpoint file (e.g. checkpoints/best.ckpt)",
+        )
     return path
 
 
@@ -103,8 +107,8 @@ def load_costmap_network(cfg, checkpoint: Path, variant: str, network_config=Non
     """
     from hydra.utils import instantiate
 
-    from marstrav.models.variants import variant_config
     from marstrav.models.checkpoint import load_network_weights
+    from marstrav.models.variants import variant_config
 
     network = instantiate(variant_config(cfg, variant) if network_config is None else network_config)
     try:
@@ -114,11 +118,15 @@ def load_costmap_network(cfg, checkpoint: Path, variant: str, network_config=Non
     except (KeyError, ValueError, RuntimeError) as err:  # another shape, encoder or file layout
         cause = f"no {err} entry" if isinstance(err, KeyError) else _short(err)
         if network_config is not None:
-            raise InputError(checkpoint, f"does not fit the {variant!r} network of its logged config "
-                                         f"({cause})") from None
-        raise InputError(checkpoint, f"does not fit the {variant!r} network of the composed config ({cause}); "
-                                     "compose the config it was trained with (e.g. -- experiment=smoke "
-                                     "image_encoder=...) or pick --variant") from None
+            raise InputError(
+                checkpoint, f"does not fit the {variant!r} network of its logged config ({cause})"
+            ) from None
+        raise InputError(
+            checkpoint,
+            f"does not fit the {variant!r} network of the composed config ({cause}); "
+            "compose the config it was trained with (e.g. -- experiment=smoke "
+            "image_encoder=...) or pick --variant",
+        ) from None
     return network.eval()
 
 
@@ -134,8 +142,15 @@ def predict_costmap(network, points: np.ndarray, image: np.ndarray) -> np.ndarra
     from marstrav.data.shards import image_as_float
 
     shape = network.grid.shape
-    sample = Sample(np.asarray(points[:, :NETWORK_POINT_FIELDS], dtype=np.float32), image_as_float(image),
-                    np.zeros(shape, np.float32), np.zeros(shape, bool), None, False, 0)
+    sample = Sample(
+        np.asarray(points[:, :NETWORK_POINT_FIELDS], dtype=np.float32),
+        image_as_float(image),
+        np.zeros(shape, np.float32),
+        np.zeros(shape, bool),
+        None,
+        False,
+        0,
+    )
     batch = collate_frames([sample])
     with torch.inference_mode():
         if network.image_encoder is None:

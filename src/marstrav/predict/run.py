@@ -87,8 +87,9 @@ def _strip_row(frame, data: np.ndarray, grid, first_ns: int) -> tuple:
     return f"scan {frame.scan_index} (+{(frame.stamp_ns - first_ns) * 1e-9:.1f} s)", frame.image, frame.points, cost
 
 
-def predict_bag(bag: Path, network, poses: PoseSeries, cfg, topics: Topics, options: PredictOptions,
-                scratch: Path, n_scans: int) -> Prediction:
+def predict_bag(
+    bag: Path, network, poses: PoseSeries, cfg, topics: Topics, options: PredictOptions, scratch: Path, n_scans: int
+) -> Prediction:
     """Writes scratch/BAG_NAME (a rosbag2 folder) and returns what it holds."""
     from tqdm import tqdm
 
@@ -103,8 +104,10 @@ def predict_bag(bag: Path, network, poses: PoseSeries, cfg, topics: Topics, opti
     counts, expected = BuildCounts(), expected_frames(n_scans, options)
     shown, prediction = strip_positions(expected, options.strip_frames), Prediction(scratch / BAG_NAME, [])
     cost_sum, cost_cells, last, first_ns = 0.0, 0, None, 0
-    with CostmapBagWriter(prediction.bag_dir) as writer, \
-            tqdm(total=expected, desc="marstrav predict", unit="frame", disable=None, file=sys.stderr) as bar:
+    with (
+        CostmapBagWriter(prediction.bag_dir) as writer,
+        tqdm(total=expected, desc="marstrav predict", unit="frame", disable=None, file=sys.stderr) as bar,
+    ):
         predicted = {}  # scan index -> stamp
         with closing(input_frames(bag, poses, ctx, counts)) as frames:
             for ordinal, frame in enumerate(islice(frames, options.max_frames)):
@@ -122,10 +125,13 @@ def predict_bag(bag: Path, network, poses: PoseSeries, cfg, topics: Topics, opti
                 last = (frame, data)
                 bar.update()
         if not predicted:
-            raise InputError(bag, f"too few frames: none of {counts.scans} LiDAR scans on {topics.lidar} could be "
-                                  f"predicted ({counts.skipped_pose} outside the poses' time span, "
-                                  f"{counts.skipped_camera} without a camera frame within "
-                                  f"{ctx.config.max_camera_dt_s} s)")
+            raise InputError(
+                bag,
+                f"too few frames: none of {counts.scans} LiDAR scans on {topics.lidar} could be "
+                f"predicted ({counts.skipped_pose} outside the poses' time span, "
+                f"{counts.skipped_camera} without a camera frame within "
+                f"{ctx.config.max_camera_dt_s} s)",
+            )
         if len(prediction.strip) < min(options.strip_frames, len(predicted)) and ordinal not in shown:
             prediction.strip.append(_strip_row(*last, grid, first_ns))  # frames were skipped: show the last one too
         _copy_scans(bag, topics.lidar, predicted, writer)

@@ -9,13 +9,13 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from marstrav.config_types import to_typed
+from marstrav.configs.evaluation import FindingsConfig
 from marstrav.errors import InputError
 from marstrav.evaluation.results import ROW_LABELS, AblationResults
 from marstrav.figures import pyplot, save_png
 from marstrav.io.files import atomic_path, write_json
 from marstrav.layout import Layout
 from marstrav.models.variants import variant_names
-from marstrav.configs.evaluation import FindingsConfig
 from marstrav.reporting.findings import findings_paragraph
 from marstrav.reporting.tables import csv_table, markdown_table, report_notes
 from marstrav.training.run_state import read_run_state
@@ -25,13 +25,16 @@ def markdown_report(results: AblationResults, findings_config: FindingsConfig) -
     """reports/ablation.md: the table, the findings it supports, how to read it."""
     paragraph = findings_paragraph(results, findings_config)
     notes = "\n".join(f"- {note}" for note in report_notes(results))
-    return (f"# Ablation results\n\nOur reproduction of the paper's Table \"Ablation results\", with the paper's "
-            f"numbers beside ours.\n\n{markdown_table(results)}\n\n## Findings\n\n{paragraph}\n\n"
-            f"## Notes\n\n{notes}\n")
+    return (
+        f"# Ablation results\n\nOur reproduction of the paper's Table \"Ablation results\", with the paper's "
+        f"numbers beside ours.\n\n{markdown_table(results)}\n\n## Findings\n\n{paragraph}\n\n"
+        f"## Notes\n\n{notes}\n"
+    )
 
 
-def write_ablation_report(results: AblationResults, markdown_path: str | Path, csv_path: str | Path,
-                          findings_config: FindingsConfig) -> tuple[Path, Path]:
+def write_ablation_report(
+    results: AblationResults, markdown_path: str | Path, csv_path: str | Path, findings_config: FindingsConfig
+) -> tuple[Path, Path]:
     """reports/ablation.md and reports/ablation.csv, each written atomically."""
     for path, text in ((markdown_path, markdown_report(results, findings_config)), (csv_path, csv_table(results))):
         with atomic_path(path) as tmp:
@@ -45,8 +48,12 @@ def save_error_vs_speed(evaluate_metrics: dict, path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
     for row, groups in evaluate_metrics["groups"].items():
         speeds = sorted(groups["per_speed"], key=float)
-        ax.plot([float(s) for s in speeds], [groups["per_speed"][s]["mae"] for s in speeds], "o-",
-                label=ROW_LABELS.get(row, row))
+        ax.plot(
+            [float(s) for s in speeds],
+            [groups["per_speed"][s]["mae"] for s in speeds],
+            "o-",
+            label=ROW_LABELS.get(row, row),
+        )
     ax.set_xlabel("driving speed [m/s]")
     ax.set_ylabel("MAE on [0, 1] TC")
     ax.set_title("test error vs speed")
@@ -67,8 +74,9 @@ def save_training_curves(layout: Layout, path: Path, variants) -> Path:
         steps = [c["step"] for c in curves]
         ax_loss.plot(steps, [c.get("train_loss") for c in curves], "o-", label=variant)
         ax_mae.plot(steps, [c.get("val_mae") for c in curves], "o-", label=variant)
-    ax_loss.set(xlabel="optimiser step", ylabel="train loss (Huber + smoothness), mean since last check",
-                title="training")
+    ax_loss.set(
+        xlabel="optimiser step", ylabel="train loss (Huber + smoothness), mean since last check", title="training"
+    )
     ax_mae.set(xlabel="optimiser step", ylabel="validation MAE", title="validation")
     ax_loss.legend()
     return save_png(fig, path, dpi=110)
@@ -129,12 +137,17 @@ def write_report(cfg: DictConfig) -> None:
     if not source.is_file():
         raise InputError(source, "missing: run the evaluate stage first (dvc repro)")
     variants = variant_names(cfg)
-    results = dataclasses.replace(AblationResults.from_json(source),
-                                  stage_durations_s=stage_durations(layout, variants))
+    results = dataclasses.replace(
+        AblationResults.from_json(source), stage_durations_s=stage_durations(layout, variants)
+    )
     evaluate = layout.metrics("evaluate")
     evaluate_metrics = json.loads(evaluate.read_text()) if evaluate.is_file() else {}
-    write_ablation_report(results, layout.ablation_table("md"), layout.ablation_table("csv"),
-                          to_typed(cfg.eval.findings, FindingsConfig, "eval.findings"))
+    write_ablation_report(
+        results,
+        layout.ablation_table("md"),
+        layout.ablation_table("csv"),
+        to_typed(cfg.eval.findings, FindingsConfig, "eval.findings"),
+    )
     write_json(layout.report("summary"), run_summary(layout.metrics_dir, results))
     if evaluate_metrics:
         save_error_vs_speed(evaluate_metrics, layout.figure("error_vs_speed"))

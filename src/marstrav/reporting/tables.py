@@ -53,31 +53,72 @@ def _delta_cell(key: str, row: RowResult) -> str:
 def markdown_table(results: AblationResults) -> str:
     """The paper's columns, then MAE and ΔMAE on observed cells (labelled cells holding a point)."""
     ci = ci_label(results.bootstrap.alpha)
-    header = ["Experiment", f"MAE [{ci}]", f"MSE [{ci}]", "Paper MAE", "Paper MSE",
-              f"ΔMAE to our baseline [paired {ci}]", "Paper ΔMAE", f"MAE (observed) [{ci}]",
-              f"ΔMAE (observed) [paired {ci}]"]
+    header = [
+        "Experiment",
+        f"MAE [{ci}]",
+        f"MSE [{ci}]",
+        "Paper MAE",
+        "Paper MSE",
+        f"ΔMAE to our baseline [paired {ci}]",
+        "Paper ΔMAE",
+        f"MAE (observed) [{ci}]",
+        f"ΔMAE (observed) [paired {ci}]",
+    ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for key, label in ROW_LABELS.items():
         row, observed = results.rows.get(key), results.observed_rows.get(key)
         paper = PAPER_ABLATION.get(key)
         paper_delta = paper_delta_mae(key)
-        ours = ["not run"] * 3 if row is None else [
-            _with_interval(row.mae, row.mae_ci), _with_interval(row.mse, row.mse_ci), _delta_cell(key, row)]
-        on_observed = (["not run"] * 2 if row is None else ["—"] * 2 if observed is None else
-                       [_with_interval(observed.mae, observed.mae_ci), _delta_cell(key, observed)])
-        cells = [label, ours[0], ours[1], *(("—", "—") if paper is None else map(_number, paper)), ours[2],
-                 "—" if paper_delta is None else ("reference" if key == REFERENCE_ROW else _signed(paper_delta)),
-                 *on_observed]
+        ours = (
+            ["not run"] * 3
+            if row is None
+            else [_with_interval(row.mae, row.mae_ci), _with_interval(row.mse, row.mse_ci), _delta_cell(key, row)]
+        )
+        on_observed = (
+            ["not run"] * 2
+            if row is None
+            else ["—"] * 2
+            if observed is None
+            else [_with_interval(observed.mae, observed.mae_ci), _delta_cell(key, observed)]
+        )
+        cells = [
+            label,
+            ours[0],
+            ours[1],
+            *(("—", "—") if paper is None else map(_number, paper)),
+            ours[2],
+            "—" if paper_delta is None else ("reference" if key == REFERENCE_ROW else _signed(paper_delta)),
+            *on_observed,
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 _METRICS = ("mae", "mse", "delta_mae", "delta_mse")
-CSV_COLUMNS = ("row", "experiment", "mae", "mae_low", "mae_high", "mse", "mse_low", "mse_high", "paper_mae",
-               "paper_mse", "delta_mae", "delta_mae_low", "delta_mae_high", "paper_delta_mae", "delta_mse",
-               "delta_mse_low", "delta_mse_high", "n_cells", "n_routes",
-               *(f"{name}_observed{end}" for name in _METRICS for end in ("", "_low", "_high")),
-               "n_cells_observed", "n_routes_observed")
+CSV_COLUMNS = (
+    "row",
+    "experiment",
+    "mae",
+    "mae_low",
+    "mae_high",
+    "mse",
+    "mse_low",
+    "mse_high",
+    "paper_mae",
+    "paper_mse",
+    "delta_mae",
+    "delta_mae_low",
+    "delta_mae_high",
+    "paper_delta_mae",
+    "delta_mse",
+    "delta_mse_low",
+    "delta_mse_high",
+    "n_cells",
+    "n_routes",
+    *(f"{name}_observed{end}" for name in _METRICS for end in ("", "_low", "_high")),
+    "n_cells_observed",
+    "n_routes_observed",
+)
 
 
 def _csv_fields(row: RowResult, suffix: str = "") -> dict:
@@ -118,7 +159,8 @@ def report_notes(results: AblationResults) -> list[str]:
         "with a paired bootstrap (the same route resamples for both rows); an interval that excludes 0 is a "
         "difference the test routes support.",
         "Test-time rows run the full model's weights, as in the paper. Corruption settings: "
-        + (", ".join(f"{k} = {v}" for k, v in sorted(results.corruption.items())) or "not recorded") + ".",
+        + (", ".join(f"{k} = {v}" for k, v in sorted(results.corruption.items())) or "not recorded")
+        + ".",
         "Baselines (not in the paper): the constant predictor is the training split's mean label; the geometric "
         "costmap combines slope, step height and roughness per cell from the LiDAR points alone, linearly, with "
         "weights fitted by least squares on the training split (clipped to [0, 1]).",
@@ -126,11 +168,14 @@ def report_notes(results: AblationResults) -> list[str]:
     ]
     observed, every = results.observed_rows.get(REFERENCE_ROW), results.rows.get(REFERENCE_ROW)
     if observed is not None and every is not None and every.n_cells:
-        notes.insert(2, f"MAE (observed) and ΔMAE (observed): the same metric and intervals over the observed "
-                        f"cells only, the labelled cells that hold at least one LiDAR point of the clean frame "
-                        f"(binned as the network's pillars): {observed.n_cells} of {every.n_cells} labelled cells "
-                        f"({100 * observed.n_cells / every.n_cells:.1f} %). Every row, the corrupted ones too, is "
-                        f"scored on these same cells, so the paired ΔMAE still compares like with like.")
+        notes.insert(
+            2,
+            f"MAE (observed) and ΔMAE (observed): the same metric and intervals over the observed "
+            f"cells only, the labelled cells that hold at least one LiDAR point of the clean frame "
+            f"(binned as the network's pillars): {observed.n_cells} of {every.n_cells} labelled cells "
+            f"({100 * observed.n_cells / every.n_cells:.1f} %). Every row, the corrupted ones too, is "
+            f"scored on these same cells, so the paired ΔMAE still compares like with like.",
+        )
     if results.stage_durations_s:
         parts = ", ".join(f"{k} {v:.0f} s" for k, v in results.stage_durations_s.items())
         notes.append(f"Stage durations: {parts}; total {sum(results.stage_durations_s.values()):.0f} s.")
@@ -141,8 +186,10 @@ def image_encoder_note(results: AblationResults) -> str:
     """Which frozen image encoder the full model ran, and the caveat its weights carry."""
     encoder = results.image_encoder
     if not results.image_encoder_pretrained:
-        return ("Image encoder: random initialisation (image_encoder=random, or no pretrained weights given); "
-                "its embeddings carry no pretrained semantics.")
+        return (
+            "Image encoder: random initialisation (image_encoder=random, or no pretrained weights given); "
+            "its embeddings carry no pretrained semantics."
+        )
     name = encoder.get("name", "pretrained weights")
     size = f", {encoder['image_size_px']} px input" if encoder.get("image_size_px") else ""
     sha = f" (weights sha256 {encoder['weights_sha256'][:16]}...)" if encoder.get("weights_sha256") else ""

@@ -16,11 +16,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from marstrav.io.bags import BagWriter, Topics
 from marstrav.configs.sim import CollectConfig  # noqa: F401 - conf/collect, re-exported
+from marstrav.io.bags import BagWriter, Topics
 from marstrav.sim.recorder import BagRecorder
-from marstrav.sim.rover import PurePursuit, Rover
 from marstrav.sim.routes import Route
+from marstrav.sim.rover import PurePursuit, Rover
 from marstrav.sim.sensors import SensorsConfig, SensorSuite, state_time_s
 from marstrav.sim.world import World
 
@@ -40,9 +40,14 @@ class SegmentResult:
     counts: dict
 
     def to_dict(self) -> dict:
-        return {"route_id": self.route_id, "status": self.status, "reason": self.reason,
-                "sim_time_s": round(self.sim_time_s, 3), "distance_m": round(self.distance_m, 3),
-                "counts": self.counts}
+        return {
+            "route_id": self.route_id,
+            "status": self.status,
+            "reason": self.reason,
+            "sim_time_s": round(self.sim_time_s, 3),
+            "distance_m": round(self.distance_m, 3),
+            "counts": self.counts,
+        }
 
 
 def segment_seed(seed: int, route_id: str) -> int:
@@ -71,13 +76,23 @@ class _Watchdog:
             raise SegmentFailed(f"timed out after {t_s:.0f} s at {progress_m:.1f} m")
         if t_s - self.window_start_s >= self.cfg.stuck_window_s:
             if progress_m - self.window_progress_m < self.cfg.stuck_min_progress_m:
-                raise SegmentFailed(f"stuck: {progress_m - self.window_progress_m:.2f} m in "
-                                    f"{self.cfg.stuck_window_s:.0f} s at {progress_m:.1f} m")
+                raise SegmentFailed(
+                    f"stuck: {progress_m - self.window_progress_m:.2f} m in "
+                    f"{self.cfg.stuck_window_s:.0f} s at {progress_m:.1f} m"
+                )
             self.window_start_s, self.window_progress_m = t_s, progress_m
 
 
-def drive_route(world: World, rover: Rover, sensors: SensorsConfig, route: Route, topics: Topics,
-                cfg: CollectConfig, seed: int, bag_path: Path) -> SegmentResult:
+def drive_route(
+    world: World,
+    rover: Rover,
+    sensors: SensorsConfig,
+    route: Route,
+    topics: Topics,
+    cfg: CollectConfig,
+    seed: int,
+    bag_path: Path,
+) -> SegmentResult:
     """Place the rover at the route's start, drive it at the route's speed, record."""
     started = time.perf_counter()
     data = mujoco.MjData(world.model)
@@ -85,16 +100,27 @@ def drive_route(world: World, rover: Rover, sensors: SensorsConfig, route: Route
     # No ground patch to reset here: each segment's camera places it (RgbCamera).
     settle = rover.place(data, float(x0), float(y0), route.start_yaw_rad)
     if not settle.settled:
-        return SegmentResult(route.route_id, "failed", f"did not settle at the start ({settle.speed_mps:.2f} m/s)",
-                             0.0, time.perf_counter() - started, 0.0, {})
+        return SegmentResult(
+            route.route_id,
+            "failed",
+            f"did not settle at the start ({settle.speed_mps:.2f} m/s)",
+            0.0,
+            time.perf_counter() - started,
+            0.0,
+            {},
+        )
     data.time = 0.0  # stamps count from the end of settling
     suite = SensorSuite.create(world, sensors, segment_seed(seed, route.route_id))
     controller = PurePursuit(route.waypoints_xy_m, replace(rover.cfg.controller, speed_mps=route.speed_mps))
     watchdog = _Watchdog(world, rover, cfg, route)
     t = 0.0
     try:
-        with BagWriter(bag_path, compressed_images=cfg.compressed_images, image_format=cfg.image_format,
-                       jpeg_quality=cfg.jpeg_quality) as bag:
+        with BagWriter(
+            bag_path,
+            compressed_images=cfg.compressed_images,
+            image_format=cfg.image_format,
+            jpeg_quality=cfg.jpeg_quality,
+        ) as bag:
             recorder = BagRecorder(bag, topics, sensors, suite.camera.intrinsics, cfg.epoch_s)
             recorder.write_static_transforms()
             while True:
@@ -108,12 +134,14 @@ def drive_route(world: World, rover: Rover, sensors: SensorsConfig, route: Route
                 watchdog.check(t, data, controller.progress_m)
             recorder.flush()
     except SegmentFailed as failure:
-        return SegmentResult(route.route_id, "failed", str(failure), t, time.perf_counter() - started,
-                             controller.progress_m, {})
+        return SegmentResult(
+            route.route_id, "failed", str(failure), t, time.perf_counter() - started, controller.progress_m, {}
+        )
     finally:
         suite.camera.close()
-    return SegmentResult(route.route_id, "ok", None, t, time.perf_counter() - started,
-                         controller.progress_m, recorder.counts)
+    return SegmentResult(
+        route.route_id, "ok", None, t, time.perf_counter() - started, controller.progress_m, recorder.counts
+    )
 
 
 def _sample_sensors(suite: SensorSuite, recorder: BagRecorder, data: mujoco.MjData, t_s: float) -> None:

@@ -55,8 +55,10 @@ class RegionConfig:
         if not (0 < self.test_fraction < 1 and self.guard_band_m >= 0 and 0 <= self.val_fraction < 1):
             raise ValueError("regions: need 0 < test_fraction < 1, 0 <= val_fraction < 1 and guard_band_m >= 0")
         if self.test_fraction + self.val_fraction >= 1:
-            raise ValueError(f"regions: test_fraction + val_fraction = {self.test_fraction + self.val_fraction} "
-                             "leaves no training ground")
+            raise ValueError(
+                f"regions: test_fraction + val_fraction = {self.test_fraction + self.val_fraction} "
+                "leaves no training ground"
+            )
 
 
 @dataclass
@@ -186,11 +188,14 @@ def hazard_map(product: TerrainProduct, cfg: HazardConfig) -> HazardMap:
     # Wheels within the half width must not touch a step or nodata; the slope window
     # itself reads filled values within half a window of nodata.
     nodata_reach_m = max(cfg.rover_half_width_m, (slope_cells // 2) * res)
-    blocked = ((slope_deg > cfg.max_slope_deg) | (roughness > cfg.max_roughness_m)
-               | within_m(step > cfg.max_step_m, cfg.rover_half_width_m, res)
-               | within_m(nodata, nodata_reach_m, res)
-               | (rock_distance < rock_need_m)
-               | border_mask(product.shape, cfg.border_margin_m, res))
+    blocked = (
+        (slope_deg > cfg.max_slope_deg)
+        | (roughness > cfg.max_roughness_m)
+        | within_m(step > cfg.max_step_m, cfg.rover_half_width_m, res)
+        | within_m(nodata, nodata_reach_m, res)
+        | (rock_distance < rock_need_m)
+        | border_mask(product.shape, cfg.border_margin_m, res)
+    )
     return HazardMap(product, slope_deg, roughness, step, rock_distance, nodata, ~blocked)
 
 

@@ -40,9 +40,9 @@ def ray_mesh_world(world: World, data: mujoco.MjData) -> tuple[np.ndarray, np.nd
     mesh = model.geom_dataid[geom]
     vert0, nvert = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
     face0, nface = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
-    vertices = model.mesh_vert[vert0:vert0 + nvert].astype(np.float64)
+    vertices = model.mesh_vert[vert0 : vert0 + nvert].astype(np.float64)
     rotation = data.geom_xmat[geom].reshape(3, 3)
-    return vertices @ rotation.T + data.geom_xpos[geom], model.mesh_face[face0:face0 + nface].astype(np.int32)
+    return vertices @ rotation.T + data.geom_xpos[geom], model.mesh_face[face0 : face0 + nface].astype(np.int32)
 
 
 class Raycaster:
@@ -72,9 +72,20 @@ class Raycaster:
     def _mujoco(self, data, origin, dirs_world, mask) -> tuple[np.ndarray, np.ndarray]:
         n = len(dirs_world)
         dist, geom, normal = np.empty(n), np.empty(n, np.int32), np.empty(3 * n)
-        mujoco.mj_multiRay(self.world.model, data, np.asarray(origin, np.float64),
-                           np.ascontiguousarray(dirs_world, np.float64).ravel(), mask, 1, -1, geom, dist, normal,
-                           n, self.max_range_m)
+        mujoco.mj_multiRay(
+            self.world.model,
+            data,
+            np.asarray(origin, np.float64),
+            np.ascontiguousarray(dirs_world, np.float64).ravel(),
+            mask,
+            1,
+            -1,
+            geom,
+            dist,
+            normal,
+            n,
+            self.max_range_m,
+        )
         return dist, normal.reshape(n, 3)
 
     def _embree_ground(self, data, origin, dirs_world) -> tuple[np.ndarray, np.ndarray]:
@@ -126,8 +137,23 @@ def _embree_scene(vertices: np.ndarray, faces: np.ndarray):
 
 # unit cube corners and its 12 triangles
 _CORNERS = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], np.float64)
-_CUBE_FACES = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                        [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]], np.int32)
+_CUBE_FACES = np.array(
+    [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ],
+    np.int32,
+)
 
 
 def rock_boxes(world: World, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:

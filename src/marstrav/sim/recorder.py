@@ -5,8 +5,16 @@ from __future__ import annotations
 import numpy as np
 
 from marstrav.io.bags import BagWriter, Topics
-from marstrav.sim.sensors import (CameraFrame, CameraIntrinsics, ImuConfig, ImuSample, LidarScan, PoseSample,
-                                  SensorsConfig, static_transforms)
+from marstrav.sim.sensors import (
+    CameraFrame,
+    CameraIntrinsics,
+    ImuConfig,
+    ImuSample,
+    LidarScan,
+    PoseSample,
+    SensorsConfig,
+    static_transforms,
+)
 
 
 def stamp_ns(epoch_s: float, t_s: float) -> int:
@@ -27,8 +35,10 @@ def imu_covariances(imu: ImuConfig) -> dict[str, np.ndarray]:
     a bias does not average out), and estimators carry a bias as a state of its own.
     Orientation: none is measured, so imu_msg writes orientation_covariance[0] = -1.
     """
-    return {"linear_acceleration_covariance": np.eye(3) * imu.accel_noise_std_mps2 ** 2,
-            "angular_velocity_covariance": np.eye(3) * imu.gyro_noise_std_rps ** 2}
+    return {
+        "linear_acceleration_covariance": np.eye(3) * imu.accel_noise_std_mps2**2,
+        "angular_velocity_covariance": np.eye(3) * imu.gyro_noise_std_rps**2,
+    }
 
 
 class BagRecorder:
@@ -38,8 +48,9 @@ class BagRecorder:
     map -> base_link on topics.tf at the same stamp, so a viewer can place the scans.
     """
 
-    def __init__(self, bag: BagWriter, topics: Topics, sensors: SensorsConfig,
-                 intrinsics: CameraIntrinsics, epoch_s: float):
+    def __init__(
+        self, bag: BagWriter, topics: Topics, sensors: SensorsConfig, intrinsics: CameraIntrinsics, epoch_s: float
+    ):
         self.bag, self.topics, self.sensors, self.intrinsics, self.epoch_s = bag, topics, sensors, intrinsics, epoch_s
         self.imu_stamps: list[int] = []
         self.imu_accel: list[np.ndarray] = []
@@ -47,20 +58,28 @@ class BagRecorder:
         self.counts = {"lidar": 0, "camera": 0, "imu": 0, "odometry": 0}
 
     def write_static_transforms(self) -> None:
-        self.bag.write_tf_static([(parent, child, xyz, wxyz_to_xyzw(quat))
-                                  for parent, child, xyz, quat in static_transforms(self.sensors)])
+        self.bag.write_tf_static(
+            [(parent, child, xyz, wxyz_to_xyzw(quat)) for parent, child, xyz, quat in static_transforms(self.sensors)]
+        )
 
     def lidar(self, scan: LidarScan) -> None:
-        self.bag.write_pointcloud(self.topics.lidar, stamp_ns(self.epoch_s, scan.stamp_s), scan.frame_id,
-                                  scan.points_m, scan.intensity, scan.time_offset_s)
+        self.bag.write_pointcloud(
+            self.topics.lidar,
+            stamp_ns(self.epoch_s, scan.stamp_s),
+            scan.frame_id,
+            scan.points_m,
+            scan.intensity,
+            scan.time_offset_s,
+        )
         self.counts["lidar"] += 1
 
     def camera(self, frame: CameraFrame) -> None:
         stamp = stamp_ns(self.epoch_s, frame.stamp_s)
         self.bag.write_image(self.topics.camera, stamp, frame.frame_id, frame.rgb)
         k = self.intrinsics  # a real driver publishes CameraInfo with every image
-        self.bag.write_camera_info(self.topics.camera_info, stamp, frame.frame_id, k.width_px, k.height_px,
-                                   k.K, k.D, k.distortion_model)
+        self.bag.write_camera_info(
+            self.topics.camera_info, stamp, frame.frame_id, k.width_px, k.height_px, k.K, k.D, k.distortion_model
+        )
         self.counts["camera"] += 1
 
     def imu(self, sample: ImuSample) -> None:
@@ -73,14 +92,26 @@ class BagRecorder:
         # Covariances stay zero: this is the simulator's exact state, so a variance of 0 is
         # the truth, not "unknown"; any positive number would be invented.
         stamp, quat = stamp_ns(self.epoch_s, sample.stamp_s), wxyz_to_xyzw(sample.quat_wxyz)
-        self.bag.write_odometry(self.topics.odometry, stamp, sample.parent_frame_id, sample.frame_id,
-                                sample.position_m, quat, sample.linear_velocity_mps, sample.angular_velocity_rps)
-        self.bag.write_tf(stamp, sample.parent_frame_id, sample.frame_id, sample.position_m, quat,
-                          topic=self.topics.tf)
+        self.bag.write_odometry(
+            self.topics.odometry,
+            stamp,
+            sample.parent_frame_id,
+            sample.frame_id,
+            sample.position_m,
+            quat,
+            sample.linear_velocity_mps,
+            sample.angular_velocity_rps,
+        )
+        self.bag.write_tf(stamp, sample.parent_frame_id, sample.frame_id, sample.position_m, quat, topic=self.topics.tf)
         self.counts["odometry"] += 1
 
     def flush(self) -> None:
         if self.imu_stamps:
-            self.bag.write_imu_batch(self.topics.imu, np.array(self.imu_stamps), self.sensors.imu.frame_id,
-                                     np.array(self.imu_accel), np.array(self.imu_gyro),
-                                     **imu_covariances(self.sensors.imu))
+            self.bag.write_imu_batch(
+                self.topics.imu,
+                np.array(self.imu_stamps),
+                self.sensors.imu.frame_id,
+                np.array(self.imu_accel),
+                np.array(self.imu_gyro),
+                **imu_covariances(self.sensors.imu),
+            )

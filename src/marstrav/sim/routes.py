@@ -26,8 +26,16 @@ from marstrav.errors import InputError
 from marstrav.figures import pyplot, save_png
 from marstrav.io.files import write_json
 from marstrav.io.manifest import SPLITS
-from marstrav.sim.hazards import (GroundLookup, HazardConfig, HazardMap, RegionConfig, hazard_map,
-                                  region_boxes_m, region_ground, unit_cell_counts)
+from marstrav.sim.hazards import (
+    GroundLookup,
+    HazardConfig,
+    HazardMap,
+    RegionConfig,
+    hazard_map,
+    region_boxes_m,
+    region_ground,
+    unit_cell_counts,
+)
 from marstrav.terrain.product import TERRAIN_UNITS, TerrainProduct
 
 
@@ -103,7 +111,7 @@ class Route:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Route":
+    def from_dict(cls, data: dict) -> Route:
         return cls(**{**data, "waypoints_xy_m": np.asarray(data["waypoints_xy_m"], dtype=np.float64)})
 
 
@@ -123,18 +131,20 @@ class RoutePlan:
         return [route for route in self.routes if route.split == split]
 
     def to_dict(self) -> dict:
-        return {**{f.name: getattr(self, f.name) for f in fields(self) if f.name != "routes"},
-                "routes": [route.to_dict() for route in self.routes]}
+        return {
+            **{f.name: getattr(self, f.name) for f in fields(self) if f.name != "routes"},
+            "routes": [route.to_dict() for route in self.routes],
+        }
 
     @classmethod
-    def from_dict(cls, data: dict) -> "RoutePlan":
+    def from_dict(cls, data: dict) -> RoutePlan:
         return cls(**{**data, "routes": [Route.from_dict(r) for r in data["routes"]]})
 
     def to_json(self, path: str | Path) -> Path:
         return write_json(path, self.to_dict())
 
     @classmethod
-    def from_json(cls, path: str | Path) -> "RoutePlan":
+    def from_json(cls, path: str | Path) -> RoutePlan:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
 
@@ -183,8 +193,15 @@ def as_unit_dict(values: np.ndarray) -> dict:
     return {unit: float(v) / total if total > 0 else 0.0 for unit, v in zip(TERRAIN_UNITS, values)}
 
 
-def ramp_lookahead(xy_m: np.ndarray, yaw_rad: float, curvature_per_m: float, targets_per_m: np.ndarray,
-                   rate_per_m2: float, step_m: float, steps: int) -> tuple[np.ndarray, ...]:
+def ramp_lookahead(
+    xy_m: np.ndarray,
+    yaw_rad: float,
+    curvature_per_m: float,
+    targets_per_m: np.ndarray,
+    rate_per_m2: float,
+    step_m: float,
+    steps: int,
+) -> tuple[np.ndarray, ...]:
     """Poses every `step_m` for `steps` steps along paths whose curvature ramps from
     the current one to each target (m,) at `rate_per_m2`: (m, steps) x, y, yaw, curvature.
     Midpoint integration of the heading; exact on straight lines."""
@@ -206,8 +223,15 @@ def check_spacing(cfg: PathConfig, resolution_m: float) -> tuple[float, int, int
     return step_m, per_waypoint, max(per_waypoint, int(np.ceil(cfg.lookahead_m / step_m)))
 
 
-def grow_path(start_xy_m: np.ndarray, yaw_rad: float, length_m: float, allows: GroundLookup,
-              resolution_m: float, cfg: PathConfig, rng: np.random.Generator) -> np.ndarray:
+def grow_path(
+    start_xy_m: np.ndarray,
+    yaw_rad: float,
+    length_m: float,
+    allows: GroundLookup,
+    resolution_m: float,
+    cfg: PathConfig,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Waypoints of a path grown from a start pose until `length_m` or a dead end.
 
     A wanted curvature wanders at random (mean-reverting); each step takes the
@@ -221,12 +245,16 @@ def grow_path(start_xy_m: np.ndarray, yaw_rad: float, length_m: float, allows: G
     points = [xy]
     for _ in range(int(np.ceil(length_m / cfg.waypoint_spacing_m))):
         wanted = wanted * (1.0 - cfg.curvature_reversion_per_m * cfg.waypoint_spacing_m) + rng.normal(
-            0.0, cfg.curvature_wander_per_m * np.sqrt(cfg.waypoint_spacing_m))
+            0.0, cfg.curvature_wander_per_m * np.sqrt(cfg.waypoint_spacing_m)
+        )
         # The wanted curvature alone first (the common case), then the fan nearest first.
-        for options in (np.array([min(max(wanted, -max_curvature), max_curvature)]),
-                        fan[np.argsort(np.abs(fan - wanted), kind="stable")]):
-            x, y, yaws, curvatures = ramp_lookahead(xy, yaw, curvature, options, cfg.curvature_rate_per_m2,
-                                                    step_m, checks)
+        for options in (
+            np.array([min(max(wanted, -max_curvature), max_curvature)]),
+            fan[np.argsort(np.abs(fan - wanted), kind="stable")],
+        ):
+            x, y, yaws, curvatures = ramp_lookahead(
+                xy, yaw, curvature, options, cfg.curvature_rate_per_m2, step_m, checks
+            )
             ok = allows(x, y).all(axis=1)
             if ok.any():
                 break
@@ -242,8 +270,9 @@ def grow_path(start_xy_m: np.ndarray, yaw_rad: float, length_m: float, allows: G
     return np.array(points)
 
 
-def free_start_yaw(xy_m: np.ndarray, allows: GroundLookup, resolution_m: float, cfg: PathConfig,
-                   rng: np.random.Generator) -> float | None:
+def free_start_yaw(
+    xy_m: np.ndarray, allows: GroundLookup, resolution_m: float, cfg: PathConfig, rng: np.random.Generator
+) -> float | None:
     """A random heading, among eight, with a straight free look-ahead (None: boxed in)."""
     yaws = rng.uniform(-np.pi, np.pi) + np.arange(8) * (np.pi / 4.0)
     step_m, _per_waypoint, checks = check_spacing(cfg, resolution_m)
@@ -263,8 +292,14 @@ def route_rng(seed: int, terrain: str, stream: str) -> np.random.Generator:
     return np.random.default_rng([int(seed), zlib.crc32(terrain.encode()), zlib.crc32(stream.encode())])
 
 
-def grow_candidates(hazards: HazardMap, ground: np.ndarray, cfg: SegmentConfig, path_cfg: PathConfig,
-                    rng: np.random.Generator, kind: str) -> list:
+def grow_candidates(
+    hazards: HazardMap,
+    ground: np.ndarray,
+    cfg: SegmentConfig,
+    path_cfg: PathConfig,
+    rng: np.random.Generator,
+    kind: str,
+) -> list:
     """(waypoints, start yaw) of paths of at least `length_min_m` grown from random
     starts on the ground; InputError if fewer than `cfg.count` come out."""
     name, (x_m, y_m), res = hazards.product.name, hazards.product.cell_centres_xy_m(), hazards.product.resolution_m
@@ -288,9 +323,12 @@ def grow_candidates(hazards: HazardMap, ground: np.ndarray, cfg: SegmentConfig, 
         if polyline_length_m(path) >= cfg.length_min_m - 1e-6:
             candidates.append((path, yaw))
     if len(candidates) < cfg.count:
-        raise InputError(name, f"too little drivable ground: {len(candidates)} of {cfg.count} {kind} routes "
-                               f">= {cfg.length_min_m} m in {attempts} tries on {rows.size * res**2:.0f}"
-                               " m^2 of free ground; lower the count or length, or relax the hazard limits")
+        raise InputError(
+            name,
+            f"too little drivable ground: {len(candidates)} of {cfg.count} {kind} routes "
+            f">= {cfg.length_min_m} m in {attempts} tries on {rows.size * res**2:.0f}"
+            " m^2 of free ground; lower the count or length, or relax the hazard limits",
+        )
     return candidates
 
 
@@ -308,8 +346,9 @@ def select_by_coverage(unit_lengths: np.ndarray, target_share: np.ndarray, count
     return np.sort(chosen)
 
 
-def plan_region(hazards: HazardMap, box_m: list, cfg: SegmentConfig, path_cfg: PathConfig,
-                rng: np.random.Generator, kind: str) -> tuple[list, np.ndarray]:
+def plan_region(
+    hazards: HazardMap, box_m: list, cfg: SegmentConfig, path_cfg: PathConfig, rng: np.random.Generator, kind: str
+) -> tuple[list, np.ndarray]:
     """(waypoints, start yaw, unit lengths) of the routes kept for one region, those
     candidates whose summed unit lengths best match the units' drivable share; and
     that share."""
@@ -324,8 +363,16 @@ def plan_region(hazards: HazardMap, box_m: list, cfg: SegmentConfig, path_cfg: P
 
 def make_route(route_id: str, base_route_id: str, split: str, planned: tuple, speed_mps: float) -> Route:
     path, yaw, unit_lengths = planned
-    return Route(route_id, base_route_id, split, path, float(yaw), float(speed_mps),
-                 polyline_length_m(path), as_unit_dict(unit_lengths))
+    return Route(
+        route_id,
+        base_route_id,
+        split,
+        path,
+        float(yaw),
+        float(speed_mps),
+        polyline_length_m(path),
+        as_unit_dict(unit_lengths),
+    )
 
 
 def val_count(count: int, val_fraction: float) -> int:
@@ -346,27 +393,35 @@ def val_by_coverage(planned: list, share: np.ndarray, cfg: SegmentConfig) -> np.
     return is_val
 
 
-def training_routes(terrain: str, planned: list, is_val: np.ndarray, cfg: SegmentConfig,
-                    rng: np.random.Generator) -> list:
+def training_routes(
+    terrain: str, planned: list, is_val: np.ndarray, cfg: SegmentConfig, rng: np.random.Generator
+) -> list:
     """Training and val segments, every listed speed equally often (shuffled)."""
     count = len(planned)
     speeds = rng.permutation(np.resize(np.asarray(cfg.speeds_mps, dtype=np.float64), count))
-    return [make_route(f"{terrain}-seg{k:04d}", f"{terrain}-seg{k:04d}", "val" if is_val[k] else "train",
-                       item, speeds[k]) for k, item in enumerate(planned)]
+    return [
+        make_route(f"{terrain}-seg{k:04d}", f"{terrain}-seg{k:04d}", "val" if is_val[k] else "train", item, speeds[k])
+        for k, item in enumerate(planned)
+    ]
 
 
 def fixed_test_routes(terrain: str, planned: list, cfg: SegmentConfig) -> list:
     """Fixed test routes, each driven once at every configured speed."""
-    return [make_route(f"{terrain}-test{k:02d}-{speed:.2f}mps", f"{terrain}-test{k:02d}", "test", item, speed)
-            for k, item in enumerate(planned) for speed in cfg.speeds_mps]
+    return [
+        make_route(f"{terrain}-test{k:02d}-{speed:.2f}mps", f"{terrain}-test{k:02d}", "test", item, speed)
+        for k, item in enumerate(planned)
+        for speed in cfg.speeds_mps
+    ]
 
 
 def split_coverage(routes: list) -> dict:
     """Per split, each unit's share of the split's summed route length."""
     out = {}
     for split in SPLITS:
-        lengths = sum((np.array([r.unit_coverage[u] for u in TERRAIN_UNITS]) * r.length_m
-                       for r in routes if r.split == split), np.zeros(len(TERRAIN_UNITS)))
+        lengths = sum(
+            (np.array([r.unit_coverage[u] for u in TERRAIN_UNITS]) * r.length_m for r in routes if r.split == split),
+            np.zeros(len(TERRAIN_UNITS)),
+        )
         out[split] = as_unit_dict(lengths)
     return out
 
@@ -380,25 +435,41 @@ def plan_routes(product: TerrainProduct, cfg, seed: int, hazards: HazardMap | No
     boxes = region_boxes_m(product, cfg.regions)
     for kind in ("training", "test", "val"):
         if kind in boxes and (boxes[kind][1] <= boxes[kind][0] or boxes[kind][3] <= boxes[kind][2]):
-            raise InputError(product.name, f"the {kind} region is empty: map {product.extent_m} m too small for "
-                                           f"regions {asdict(cfg.regions)}")
+            raise InputError(
+                product.name,
+                f"the {kind} region is empty: map {product.extent_m} m too small for regions {asdict(cfg.regions)}",
+            )
     share = {}
     if "val" in boxes:  # a validation strip: val segments held out in space, as test is
         n_val = val_count(cfg.training.count, cfg.training.val_fraction)
         training, share["training"] = plan_region(
-            hazards, boxes["training"], replace(cfg.training, count=cfg.training.count - n_val), cfg.path,
-            route_rng(seed, product.name, "training"), "training")
-        val, share["val"] = plan_region(hazards, boxes["val"], replace(cfg.training, count=n_val), cfg.path,
-                                        route_rng(seed, product.name, "val"), "val")
+            hazards,
+            boxes["training"],
+            replace(cfg.training, count=cfg.training.count - n_val),
+            cfg.path,
+            route_rng(seed, product.name, "training"),
+            "training",
+        )
+        val, share["val"] = plan_region(
+            hazards,
+            boxes["val"],
+            replace(cfg.training, count=n_val),
+            cfg.path,
+            route_rng(seed, product.name, "val"),
+            "val",
+        )
         segments, is_val = training + val, np.r_[np.zeros(len(training), bool), np.ones(len(val), bool)]
     else:
-        segments, share["training"] = plan_region(hazards, boxes["training"], cfg.training, cfg.path,
-                                                  route_rng(seed, product.name, "training"), "training")
+        segments, share["training"] = plan_region(
+            hazards, boxes["training"], cfg.training, cfg.path, route_rng(seed, product.name, "training"), "training"
+        )
         is_val = val_by_coverage(segments, share["training"], cfg.training)
-    test, share["test"] = plan_region(hazards, boxes["test"], cfg.test, cfg.path,
-                                      route_rng(seed, product.name, "test"), "test")
-    routes = (training_routes(product.name, segments, is_val, cfg.training, route_rng(seed, product.name, "speeds"))
-              + fixed_test_routes(product.name, test, cfg.test))
+    test, share["test"] = plan_region(
+        hazards, boxes["test"], cfg.test, cfg.path, route_rng(seed, product.name, "test"), "test"
+    )
+    routes = training_routes(
+        product.name, segments, is_val, cfg.training, route_rng(seed, product.name, "speeds")
+    ) + fixed_test_routes(product.name, test, cfg.test)
     share = {name: as_unit_dict(values) for name, values in share.items()}
     return RoutePlan(product.name, int(seed), boxes, share, split_coverage(routes), asdict(cfg), routes)
 
@@ -406,8 +477,9 @@ def plan_routes(product: TerrainProduct, cfg, seed: int, hazards: HazardMap | No
 SPLIT_COLOURS = {"train": "tab:blue", "val": "tab:orange", "test": "magenta"}
 
 
-def save_route_figure(product: TerrainProduct, plan: RoutePlan, path: str | Path,
-                      hazards: HazardMap | None = None) -> Path:
+def save_route_figure(
+    product: TerrainProduct, plan: RoutePlan, path: str | Path, hazards: HazardMap | None = None
+) -> Path:
     """Hillshade with blocked cells in red, the region boxes and every route by split
     (reports/figures/routes_<terrain>.png); hazards rebuilt from the plan's config if None."""
     from matplotlib.colors import ListedColormap
@@ -423,10 +495,18 @@ def save_route_figure(product: TerrainProduct, plan: RoutePlan, path: str | Path
     extent = (-width / 2, width / 2, -height / 2, height / 2)
     fig, ax = plt.subplots(figsize=(9, 9.6), constrained_layout=True)
     ax.imshow(hillshade(product.elevation_m, product.resolution_m), cmap="gray", extent=extent)
-    ax.imshow(np.ma.masked_where(hazards.free, np.ones(hazards.free.shape)), cmap=ListedColormap(["red"]),
-              alpha=0.35, extent=extent)
-    for name, style in (("test", dict(ec="magenta", ls="--")), ("guard", dict(ec="white", hatch="//", ls=":")),
-                        ("val", dict(ec="tab:orange", ls="--")), ("val_guard", dict(ec="white", hatch="//", ls=":"))):
+    ax.imshow(
+        np.ma.masked_where(hazards.free, np.ones(hazards.free.shape)),
+        cmap=ListedColormap(["red"]),
+        alpha=0.35,
+        extent=extent,
+    )
+    for name, style in (
+        ("test", dict(ec="magenta", ls="--")),
+        ("guard", dict(ec="white", hatch="//", ls=":")),
+        ("val", dict(ec="tab:orange", ls="--")),
+        ("val_guard", dict(ec="white", hatch="//", ls=":")),
+    ):
         if name not in plan.regions_m:
             continue
         x0, x1, y0, y1 = plan.regions_m[name]
@@ -444,9 +524,17 @@ def save_route_figure(product: TerrainProduct, plan: RoutePlan, path: str | Path
     ax.legend(loc="upper left", fontsize=8)
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
-    rows = [f"{u:>8}: map {plan.unit_share_drivable['training'][u]:.2f} train "
-            f"{plan.unit_coverage['train'][u]:.2f} | map {plan.unit_share_drivable['test'][u]:.2f} "
-            f"test {plan.unit_coverage['test'][u]:.2f}" for u in TERRAIN_UNITS]
-    ax.set_title(f"routes on '{plan.terrain}' (seed {plan.seed}); red: blocked; unit shares, drivable map vs routes:\n"
-                 + "\n".join(rows), fontsize=8, family="monospace", loc="left")
+    rows = [
+        f"{u:>8}: map {plan.unit_share_drivable['training'][u]:.2f} train "
+        f"{plan.unit_coverage['train'][u]:.2f} | map {plan.unit_share_drivable['test'][u]:.2f} "
+        f"test {plan.unit_coverage['test'][u]:.2f}"
+        for u in TERRAIN_UNITS
+    ]
+    ax.set_title(
+        f"routes on '{plan.terrain}' (seed {plan.seed}); red: blocked; unit shares, drivable map vs routes:\n"
+        + "\n".join(rows),
+        fontsize=8,
+        family="monospace",
+        loc="left",
+    )
     return save_png(fig, path, dpi=110)

@@ -14,8 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from marstrav.configs.sim import (ChassisConfig, ControllerConfig, DriveConfig, RoverConfig,  # noqa: F401 - conf/rover
-                                 SettleConfig, WheelConfig)
+from marstrav.configs.sim import ChassisConfig, ControllerConfig, DriveConfig, RoverConfig, SettleConfig, WheelConfig  # noqa: F401 - conf/rover
 from marstrav.sim.sensors import SensorsConfig, add_sensor_mounts
 from marstrav.sim.world import GeomGroup, World, WorldConfig, WorldInputError, build_world
 from marstrav.terrain.product import TerrainProduct
@@ -26,8 +25,14 @@ WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
 def wheel_offsets_m(cfg: RoverConfig) -> np.ndarray:
     """(4, 3) wheel centres in base_link, in ``WHEELS`` order."""
     half_base, half_track = cfg.wheels.wheelbase_m / 2, cfg.wheels.track_m / 2
-    return np.array([[half_base, half_track, 0.0], [half_base, -half_track, 0.0],
-                     [-half_base, half_track, 0.0], [-half_base, -half_track, 0.0]])
+    return np.array(
+        [
+            [half_base, half_track, 0.0],
+            [half_base, -half_track, 0.0],
+            [-half_base, half_track, 0.0],
+            [-half_base, -half_track, 0.0],
+        ]
+    )
 
 
 def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
@@ -35,19 +40,31 @@ def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
     base = spec.worldbody.add_body(name="base_link", pos=[0, 0, 1])
     base.add_freejoint(name="rover_root")
     ch = cfg.chassis
-    base.add_geom(name="chassis", type=mujoco.mjtGeom.mjGEOM_BOX, pos=[0, 0, ch.offset_z_m],
-                  size=[ch.length_m / 2, ch.width_m / 2, ch.height_m / 2], mass=ch.mass_kg,
-                  group=GeomGroup.ROVER, rgba=[0.85, 0.85, 0.8, 1])
+    base.add_geom(
+        name="chassis",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        pos=[0, 0, ch.offset_z_m],
+        size=[ch.length_m / 2, ch.width_m / 2, ch.height_m / 2],
+        mass=ch.mass_kg,
+        group=GeomGroup.ROVER,
+        rgba=[0.85, 0.85, 0.8, 1],
+    )
     wh = cfg.wheels
     for name, offset in zip(WHEELS, wheel_offsets_m(cfg)):
         wheel = base.add_body(name=f"wheel_{name}", pos=list(offset))
-        wheel.add_joint(name=f"wheel_{name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0],
-                        armature=0.005, damping=0.01)
-        wheel.add_geom(name=f"wheel_{name}", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[wh.radius_m, 0, 0],
-                       mass=wh.mass_kg, friction=list(wh.friction), group=GeomGroup.ROVER,
-                       rgba=[0.15, 0.15, 0.15, 1])
-        actuator = spec.add_actuator(name=f"drive_{name}", target=f"wheel_{name}",
-                                     trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        wheel.add_joint(
+            name=f"wheel_{name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], armature=0.005, damping=0.01
+        )
+        wheel.add_geom(
+            name=f"wheel_{name}",
+            type=mujoco.mjtGeom.mjGEOM_SPHERE,
+            size=[wh.radius_m, 0, 0],
+            mass=wh.mass_kg,
+            friction=list(wh.friction),
+            group=GeomGroup.ROVER,
+            rgba=[0.15, 0.15, 0.15, 1],
+        )
+        actuator = spec.add_actuator(name=f"drive_{name}", target=f"wheel_{name}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
         actuator.set_to_velocity(kv=cfg.drive.velocity_gain_nms)
         actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.forcerange = [-cfg.drive.max_torque_nm, cfg.drive.max_torque_nm]
@@ -98,8 +115,10 @@ class PurePursuit:
         xy = np.array([x_m, y_m])
         self.progress_m = max(self.progress_m, self._closest_arc_m(xy))
         goal = self.path[-1]
-        if self.progress_m >= self.length_m - self.cfg.goal_tolerance_m and \
-                np.linalg.norm(goal - xy) <= self.cfg.goal_tolerance_m:
+        if (
+            self.progress_m >= self.length_m - self.cfg.goal_tolerance_m
+            and np.linalg.norm(goal - xy) <= self.cfg.goal_tolerance_m
+        ):
             return DriveCommand(0.0, 0.0, True)
         target = self.point_at(self.progress_m + self.cfg.lookahead_m)
         dx, dy = target - xy
@@ -107,8 +126,7 @@ class PurePursuit:
         left = -np.sin(yaw_rad) * dx + np.cos(yaw_rad) * dy
         distance_sq = max(ahead * ahead + left * left, 1e-9)
         curvature = 2.0 * left / distance_sq  # 2 sin(alpha) / L
-        yaw_rate = float(np.clip(self.cfg.speed_mps * curvature, -self.cfg.max_yaw_rate_rps,
-                                 self.cfg.max_yaw_rate_rps))
+        yaw_rate = float(np.clip(self.cfg.speed_mps * curvature, -self.cfg.max_yaw_rate_rps, self.cfg.max_yaw_rate_rps))
         return DriveCommand(self.cfg.speed_mps, yaw_rate, False)
 
 
@@ -161,7 +179,7 @@ class Rover:
         mujoco.mj_objectVelocity(self.world.model, data, mujoco.mjtObj.mjOBJ_BODY, self.body_id, velocity, 1)
         return float(velocity[3])
 
-    def place(self, data: mujoco.MjData, x_m: float, y_m: float, yaw_rad: float) -> "SettleResult":
+    def place(self, data: mujoco.MjData, x_m: float, y_m: float, yaw_rad: float) -> SettleResult:
         """Put the rover at (x, y, yaw) on the ground (rocks included), then let it settle."""
         return place_rover(self, data, x_m, y_m, yaw_rad)
 
@@ -179,8 +197,17 @@ def _ground_under_m(world: World, data: mujoco.MjData, xy: np.ndarray) -> np.nda
     heights = np.empty(len(xy))
     geom = np.zeros(1, np.int32)
     for i, (x, y) in enumerate(xy):
-        dist = mujoco.mj_ray(world.model, data, np.array([x, y, z_top]), np.array([0.0, 0.0, -1.0]),
-                             world.ray_geomgroup, 1, -1, geom, None)
+        dist = mujoco.mj_ray(
+            world.model,
+            data,
+            np.array([x, y, z_top]),
+            np.array([0.0, 0.0, -1.0]),
+            world.ray_geomgroup,
+            1,
+            -1,
+            geom,
+            None,
+        )
         heights[i] = z_top - dist if dist >= 0 else world.surface.height_m(x, y)
     return heights
 
@@ -191,8 +218,10 @@ def place_rover(rover: Rover, data: mujoco.MjData, x_m: float, y_m: float, yaw_r
     hx, hy = world.surface.half_size_m
     reach = np.hypot(cfg.wheels.wheelbase_m, cfg.wheels.track_m) / 2 + cfg.wheels.radius_m
     if abs(x_m) > hx - reach or abs(y_m) > hy - reach:
-        raise WorldInputError(None, f"start ({x_m:.2f}, {y_m:.2f}) m is off the terrain "
-                                    f"(|x| <= {hx - reach:.2f}, |y| <= {hy - reach:.2f})")
+        raise WorldInputError(
+            None,
+            f"start ({x_m:.2f}, {y_m:.2f}) m is off the terrain (|x| <= {hx - reach:.2f}, |y| <= {hy - reach:.2f})",
+        )
     model = world.model
     mujoco.mj_resetData(model, data)
     mujoco.mj_kinematics(model, data)
@@ -205,7 +234,7 @@ def place_rover(rover: Rover, data: mujoco.MjData, x_m: float, y_m: float, yaw_r
     a, slope_fwd, slope_left = np.linalg.lstsq(design, ground, rcond=None)[0]
     pitch, roll = -np.arctan(slope_fwd), np.arctan(slope_left)
     lift = np.max(ground - design @ [a, slope_fwd, slope_left])
-    q = data.qpos[rover.qpos_adr:rover.qpos_adr + 7]
+    q = data.qpos[rover.qpos_adr : rover.qpos_adr + 7]
     q[:3] = [x_m, y_m, a + lift + cfg.wheels.radius_m + cfg.settle.drop_m]
     quat = np.zeros(4)
     mujoco.mju_euler2Quat(quat, np.array([roll, pitch, yaw_rad]), "XYZ")  # R = Rz Ry Rx
@@ -213,13 +242,15 @@ def place_rover(rover: Rover, data: mujoco.MjData, x_m: float, y_m: float, yaw_r
     data.ctrl[:] = 0.0  # velocity actuators at zero hold the wheels still
     steps = max(1, int(round(cfg.settle.duration_s / model.opt.timestep)))
     mujoco.mj_step(model, data, nstep=steps)
-    speed = float(np.linalg.norm(data.qvel[rover.qvel_adr:rover.qvel_adr + 3]))
+    speed = float(np.linalg.norm(data.qvel[rover.qvel_adr : rover.qvel_adr + 3]))
     return SettleResult(speed <= cfg.settle.max_speed_mps, speed, rover.tilt_deg(data))
 
 
-def build_rover_world(terrain: TerrainProduct, sim: WorldConfig, rover: RoverConfig,
-                      sensors: SensorsConfig) -> tuple[World, Rover]:
+def build_rover_world(
+    terrain: TerrainProduct, sim: WorldConfig, rover: RoverConfig, sensors: SensorsConfig
+) -> tuple[World, Rover]:
     """The world of ``terrain`` with the rover and its sensor mounts in it."""
-    world = build_world(terrain, sim, attach=[lambda spec: add_rover(spec, rover),
-                                              lambda spec: add_sensor_mounts(spec, sensors)])
+    world = build_world(
+        terrain, sim, attach=[lambda spec: add_rover(spec, rover), lambda spec: add_sensor_mounts(spec, sensors)]
+    )
     return world, Rover(world, rover)

@@ -28,10 +28,17 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from marstrav.configs.sim import (CameraConfig, Extrinsic, GroundTruthConfig, ImuConfig,  # noqa: F401 - conf/sensors
-                                 LidarConfig, SensorsConfig, rpy_matrix)
-from marstrav.sim.world import VISIBLE_GROUPS, World, WorldInputError
+from marstrav.configs.sim import (  # noqa: F401 - conf/sensors
+    CameraConfig,
+    Extrinsic,
+    GroundTruthConfig,
+    ImuConfig,
+    LidarConfig,
+    SensorsConfig,
+    rpy_matrix,
+)
 from marstrav.sim.raycast import Raycaster
+from marstrav.sim.world import VISIBLE_GROUPS, World, WorldInputError
 
 # Camera link (x forward, y left, z up) -> optical frame (z forward, x right, y down).
 LINK_TO_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
@@ -76,14 +83,22 @@ def add_sensor_mounts(spec: mujoco.MjSpec, cfg: SensorsConfig, parent_body: str 
     if body is None:
         raise WorldInputError(None, f"no body {parent_body!r} to mount the sensors on")
     for sensor in (cfg.lidar, cfg.imu):
-        body.add_site(name=sensor.frame_id, pos=list(sensor.extrinsic.xyz_m),
-                      quat=list(matrix_quat_wxyz(sensor.extrinsic.rotation())), size=[0.02, 0, 0])
+        body.add_site(
+            name=sensor.frame_id,
+            pos=list(sensor.extrinsic.xyz_m),
+            quat=list(matrix_quat_wxyz(sensor.extrinsic.rotation())),
+            size=[0.02, 0, 0],
+        )
     cam = cfg.camera
     link = cam.extrinsic.rotation()
-    body.add_site(name=cam.link_frame_id, pos=list(cam.extrinsic.xyz_m), quat=list(matrix_quat_wxyz(link)),
-                  size=[0.02, 0, 0])
-    camera = body.add_camera(name=cam.frame_id, pos=list(cam.extrinsic.xyz_m),
-                             quat=list(matrix_quat_wxyz(link @ LINK_TO_OPTICAL @ OPTICAL_TO_MUJOCO)))
+    body.add_site(
+        name=cam.link_frame_id, pos=list(cam.extrinsic.xyz_m), quat=list(matrix_quat_wxyz(link)), size=[0.02, 0, 0]
+    )
+    camera = body.add_camera(
+        name=cam.frame_id,
+        pos=list(cam.extrinsic.xyz_m),
+        quat=list(matrix_quat_wxyz(link @ LINK_TO_OPTICAL @ OPTICAL_TO_MUJOCO)),
+    )
     k = camera_matrix(cam)
     pitch_m = 1e-6  # any pixel pitch: MuJoCo only uses focal length / sensor size
     camera.resolution = [cam.width_px, cam.height_px]
@@ -91,7 +106,10 @@ def add_sensor_mounts(spec: mujoco.MjSpec, cfg: SensorsConfig, parent_body: str 
     camera.focal_pixel = [k[0, 0], k[1, 1]]
     spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, cam.width_px)
     spec.visual.global_.offheight = max(spec.visual.global_.offheight, cam.height_px)
-    for kind, name in ((mujoco.mjtSensor.mjSENS_ACCELEROMETER, "imu_accel"), (mujoco.mjtSensor.mjSENS_GYRO, "imu_gyro")):
+    for kind, name in (
+        (mujoco.mjtSensor.mjSENS_ACCELEROMETER, "imu_accel"),
+        (mujoco.mjtSensor.mjSENS_GYRO, "imu_gyro"),
+    ):
         spec.add_sensor(name=name, type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=cfg.imu.frame_id)
 
 
@@ -113,6 +131,7 @@ class RateClock:
 
 
 # ---------------------------------------------------------------- LiDAR
+
 
 @dataclass(frozen=True)
 class LidarScan:
@@ -231,15 +250,19 @@ class Lidar:
         stamp = self.start_s + buf.index * self.scan_period_s
         times = np.concatenate(buf.times) if buf.times else np.zeros(0)
         scan = LidarScan(
-            stamp_s=float(stamp), frame_id=self.cfg.frame_id,
+            stamp_s=float(stamp),
+            frame_id=self.cfg.frame_id,
             points_m=np.concatenate(buf.points) if buf.points else np.zeros((0, 3), np.float32),
             intensity=np.concatenate(buf.intensity) if buf.intensity else np.zeros(0, np.float32),
-            time_offset_s=(times - stamp).astype(np.float32), rays_cast=buf.rays)
+            time_offset_s=(times - stamp).astype(np.float32),
+            rays_cast=buf.rays,
+        )
         self.buffer = _ScanBuffer(buf.index + 1)
         return scan
 
 
 # ---------------------------------------------------------------- IMU
+
 
 @dataclass(frozen=True)
 class ImuSample:
@@ -274,15 +297,18 @@ class Imu:
     def sample(self, data: mujoco.MjData) -> ImuSample:
         t = state_time_s(self.world.model, data)
         self.clock.tick(t)
-        accel = data.sensordata[self.accel_adr:self.accel_adr + 3]
-        gyro = data.sensordata[self.gyro_adr:self.gyro_adr + 3]
+        accel = data.sensordata[self.accel_adr : self.accel_adr + 3]
+        gyro = data.sensordata[self.gyro_adr : self.gyro_adr + 3]
         return ImuSample(
-            stamp_s=t, frame_id=self.cfg.frame_id,
+            stamp_s=t,
+            frame_id=self.cfg.frame_id,
             specific_force_mps2=accel + self.accel_bias + self.rng.normal(0.0, self.cfg.accel_noise_std_mps2, 3),
-            angular_rate_rps=gyro + self.gyro_bias + self.rng.normal(0.0, self.cfg.gyro_noise_std_rps, 3))
+            angular_rate_rps=gyro + self.gyro_bias + self.rng.normal(0.0, self.cfg.gyro_noise_std_rps, 3),
+        )
 
 
 # ---------------------------------------------------------------- camera
+
 
 @dataclass(frozen=True)
 class CameraIntrinsics:
@@ -372,6 +398,7 @@ class RgbCamera:
 
 # ---------------------------------------------------------------- ground truth
 
+
 @dataclass(frozen=True)
 class PoseSample:
     stamp_s: float
@@ -401,8 +428,15 @@ class GroundTruth:
         self.clock.tick(t)
         velocity = np.zeros(6)  # [angular, linear], local frame
         mujoco.mj_objectVelocity(self.world.model, data, mujoco.mjtObj.mjOBJ_BODY, self.body_id, velocity, 1)
-        return PoseSample(t, self.cfg.frame_id, self.cfg.parent_frame_id, data.xpos[self.body_id].copy(),
-                          data.xquat[self.body_id].copy(), velocity[3:].copy(), velocity[:3].copy())
+        return PoseSample(
+            t,
+            self.cfg.frame_id,
+            self.cfg.parent_frame_id,
+            data.xpos[self.body_id].copy(),
+            data.xquat[self.body_id].copy(),
+            velocity[3:].copy(),
+            velocity[:3].copy(),
+        )
 
 
 @dataclass
@@ -413,11 +447,15 @@ class SensorSuite:
     ground_truth: GroundTruth
 
     @classmethod
-    def create(cls, world: World, cfg: SensorsConfig, seed: int) -> "SensorSuite":
+    def create(cls, world: World, cfg: SensorsConfig, seed: int) -> SensorSuite:
         """Independent seeded noise streams per sensor: same seed, same samples."""
         lidar_rng, imu_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
-        return cls(Lidar(world, cfg.lidar, lidar_rng), RgbCamera(world, cfg.camera),
-                   Imu(world, cfg.imu, imu_rng), GroundTruth(world, cfg.ground_truth))
+        return cls(
+            Lidar(world, cfg.lidar, lidar_rng),
+            RgbCamera(world, cfg.camera),
+            Imu(world, cfg.imu, imu_rng),
+            GroundTruth(world, cfg.ground_truth),
+        )
 
     def close(self) -> None:
         self.camera.close()

@@ -72,8 +72,7 @@ def _world(terrain_dir: str, sim, rover_cfg, sensors):
     return _WORLDS[key]
 
 
-def _drive_one(terrain_dir: str, configs: tuple, collect, topics: dict,
-               route: dict, seed: int, bag_path: str) -> dict:
+def _drive_one(terrain_dir: str, configs: tuple, collect, topics: dict, route: dict, seed: int, bag_path: str) -> dict:
     """Worker: one segment -> bag + result dict (runs in a joblib process)."""
     import numpy as np
 
@@ -96,8 +95,12 @@ def sim_configs(cfg: DictConfig) -> tuple:
     from marstrav.config_types import to_typed
     from marstrav.configs.sim import CollectConfig, RoverConfig, SensorsConfig, WorldConfig
 
-    return (to_typed(cfg.sim, WorldConfig, "sim"), to_typed(cfg.rover, RoverConfig, "rover"),
-            to_typed(cfg.sensors, SensorsConfig, "sensors"), to_typed(cfg.collect, CollectConfig, "collect"))
+    return (
+        to_typed(cfg.sim, WorldConfig, "sim"),
+        to_typed(cfg.rover, RoverConfig, "rover"),
+        to_typed(cfg.sensors, SensorsConfig, "sensors"),
+        to_typed(cfg.collect, CollectConfig, "collect"),
+    )
 
 
 def remove_partial_bags(out_dir: Path, routes: list) -> int:
@@ -137,16 +140,31 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
     mine = shard_routes(plan.routes, int(cfg.collect.shard.index), int(cfg.collect.shard.count))
     todo = _pending(mine, layout, name)
     remove_partial_bags(out_dir, todo)
-    log.info("terrain %s: %d segments planned, %d in this shard, %d to drive", name, len(plan.routes), len(mine),
-             len(todo))
+    log.info(
+        "terrain %s: %d segments planned, %d in this shard, %d to drive", name, len(plan.routes), len(mine), len(todo)
+    )
     container = OmegaConf.to_container(cfg, resolve=True)
     topics = {k: v for k, v in container["topics"].items() if not k.startswith("_")}
-    jobs = (delayed(_drive_one)(str(terrain_dir), (sim, rover, sensors), collect, topics, _route_dict(r), int(cfg.seed),
-                                str(layout.bag(name, r.route_id))) for r in todo)
+    jobs = (
+        delayed(_drive_one)(
+            str(terrain_dir),
+            (sim, rover, sensors),
+            collect,
+            topics,
+            _route_dict(r),
+            int(cfg.seed),
+            str(layout.bag(name, r.route_id)),
+        )
+        for r in todo
+    )
     wall_s = sim_s = 0.0
     try:
-        for result in tqdm(Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator_unordered")(jobs),
-                           total=len(todo), desc=f"simulate {name}", unit="segment"):
+        for result in tqdm(
+            Parallel(n_jobs=int(cfg.collect.n_jobs), return_as="generator_unordered")(jobs),
+            total=len(todo),
+            desc=f"simulate {name}",
+            unit="segment",
+        ):
             wall_s += result.pop("wall_time_s")
             sim_s += result["sim_time_s"]
             write_json(layout.segment_result(name, result["route_id"]), result)
@@ -159,11 +177,15 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
             raise InputError(err.filename or out_dir, f"cannot write the bags: {os.strerror(err.errno)}") from None
         raise
     manifest = write_manifest_if_complete(plan, layout, name)
-    return {"segments_planned": len(plan.routes), "segments_driven": len(todo),
-            "segments_ok": len(manifest.ok_segments()) if manifest else None,
-            "segments_failed": len(manifest.segments) - len(manifest.ok_segments()) if manifest else None,
-            "sim_time_driven_s": round(sim_s, 2), "wall_time_s_per_process": round(wall_s, 2),
-            "real_time_factor_per_process": round(sim_s / wall_s, 2) if wall_s else None}
+    return {
+        "segments_planned": len(plan.routes),
+        "segments_driven": len(todo),
+        "segments_ok": len(manifest.ok_segments()) if manifest else None,
+        "segments_failed": len(manifest.segments) - len(manifest.ok_segments()) if manifest else None,
+        "sim_time_driven_s": round(sim_s, 2),
+        "wall_time_s_per_process": round(wall_s, 2),
+        "real_time_factor_per_process": round(sim_s / wall_s, 2) if wall_s else None,
+    }
 
 
 def _route_dict(route) -> dict:
@@ -181,14 +203,30 @@ def write_manifest_if_complete(plan, layout: Layout, terrain: str) -> Manifest |
             log.info("manifest for %s waits for the other shards (%s missing)", terrain, route.route_id)
             return None
         result = json.loads(result_path.read_text())
-        entries.append({"terrain": terrain, "route_id": route.route_id, "base_route_id": route.base_route_id,
-                        "split": route.split, "speed_mps": route.speed_mps, "length_m": route.length_m,
-                        "unit_coverage": route.unit_coverage,
-                        "bag": route.route_id if result["status"] == "ok" else None, **result})
+        entries.append(
+            {
+                "terrain": terrain,
+                "route_id": route.route_id,
+                "base_route_id": route.base_route_id,
+                "split": route.split,
+                "speed_mps": route.speed_mps,
+                "length_m": route.length_m,
+                "unit_coverage": route.unit_coverage,
+                "bag": route.route_id if result["status"] == "ok" else None,
+                **result,
+            }
+        )
     summary = plan.to_dict()
     path = layout.manifest(terrain)
-    manifest = manifest_from_dict({"terrain": terrain, "unit_coverage": summary["unit_coverage"],
-                                   "unit_share_drivable": summary["unit_share_drivable"], "segments": entries}, path)
+    manifest = manifest_from_dict(
+        {
+            "terrain": terrain,
+            "unit_coverage": summary["unit_coverage"],
+            "unit_share_drivable": summary["unit_share_drivable"],
+            "segments": entries,
+        },
+        path,
+    )
     write_manifest(path, manifest)
     return manifest
 
@@ -219,5 +257,9 @@ def _draw_a_segment(cfg: DictConfig, name: str) -> None:
         return
     ok = read_manifest(layout.manifest(name)).ok_segments()
     if ok:
-        save_sensor_figure(layout.bag(name, ok[0].bag), instantiate(cfg.topics),
-                           layout.figure(f"sim_{name}"), f"{name}: segment {ok[0].route_id}")
+        save_sensor_figure(
+            layout.bag(name, ok[0].bag),
+            instantiate(cfg.topics),
+            layout.figure(f"sim_{name}"),
+            f"{name}: segment {ok[0].route_id}",
+        )

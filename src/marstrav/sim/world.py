@@ -26,16 +26,16 @@ the world body is avoided for ray geoms for the same reason.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Callable, Iterable
 
 import mujoco
 import numpy as np
 from scipy import ndimage
 
-from marstrav.errors import InputError
 from marstrav.configs.sim import ContactConfig, VisualConfig, WorldConfig  # noqa: F401 - conf/sim, re-exported
+from marstrav.errors import InputError
 from marstrav.terrain.product import TerrainProduct
 
 log = logging.getLogger(__name__)
@@ -105,7 +105,7 @@ class World:
     surface: SurfaceGrid
     texture_rgb: np.ndarray  # (rows, cols, 3) uint8, row 0 north (MuJoCo's texture order)
     rock_geom_ids: np.ndarray
-    visual_ground: "VisualGround"
+    visual_ground: VisualGround
     config: WorldConfig
     name: str = "world"
     build_light_spec: Callable[[], mujoco.MjSpec] | None = field(default=None, repr=False)
@@ -128,8 +128,9 @@ class World:
             for name in ("ground_far", "ground_near"):
                 sim, own = (mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_HFIELD, name) for m in (self.model, model))
                 n = self.model.hfield_nrow[sim] * self.model.hfield_ncol[sim]
-                model.hfield_data[model.hfield_adr[own]:model.hfield_adr[own] + n] = \
-                    self.model.hfield_data[self.model.hfield_adr[sim]:self.model.hfield_adr[sim] + n]
+                model.hfield_data[model.hfield_adr[own] : model.hfield_adr[own] + n] = self.model.hfield_data[
+                    self.model.hfield_adr[sim] : self.model.hfield_adr[sim] + n
+                ]
             model.geom_pos[:] = self.model.geom_pos
             model.vis.map.znear = self.model.vis.map.znear
             self._render_model = model
@@ -147,8 +148,9 @@ class World:
         return float(-self.model.opt.gravity[2])
 
 
-def build_world(terrain: TerrainProduct, cfg: WorldConfig,
-                attach: Iterable[Callable[[mujoco.MjSpec], None]] = ()) -> World:
+def build_world(
+    terrain: TerrainProduct, cfg: WorldConfig, attach: Iterable[Callable[[mujoco.MjSpec], None]] = ()
+) -> World:
     """Compile the MuJoCo world of ``terrain``; ``attach`` callables add the rover etc."""
     surface = SurfaceGrid(_filled_elevation(terrain), float(terrain.resolution_m))
     texture = _checked_texture(terrain)
@@ -160,10 +162,17 @@ def build_world(terrain: TerrainProduct, cfg: WorldConfig,
     visual.write_far(model)
     visual.recentre(model, None, 0.0, 0.0)  # valid near patch before any renderer uploads it
     model.vis.map.znear = cfg.visual.camera_near_m / max(model.stat.extent, 1e-6)
-    rock_ids = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"rock_{i}")
-                         for i in range(len(rocks))], dtype=int)
-    log.info("world %s: %dx%d grid at %.3f m, %d rocks, %d geoms", terrain.name, *surface.shape,
-             surface.resolution_m, len(rocks), model.ngeom)
+    rock_ids = np.array(
+        [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"rock_{i}") for i in range(len(rocks))], dtype=int
+    )
+    log.info(
+        "world %s: %dx%d grid at %.3f m, %d rocks, %d geoms",
+        terrain.name,
+        *surface.shape,
+        surface.resolution_m,
+        len(rocks),
+        model.ngeom,
+    )
 
     def light_spec() -> mujoco.MjSpec:
         return _world_spec(terrain.name, surface, texture, rocks, cfg, attach, light=True)[0]
@@ -171,8 +180,9 @@ def build_world(terrain: TerrainProduct, cfg: WorldConfig,
     return World(model, surface, texture, rock_ids, visual, cfg, terrain.name, light_spec)
 
 
-def _world_spec(name: str, surface: SurfaceGrid, texture: np.ndarray, rocks: np.ndarray, cfg: WorldConfig,
-                attach: list, light: bool) -> tuple[mujoco.MjSpec, "VisualGround"]:
+def _world_spec(
+    name: str, surface: SurfaceGrid, texture: np.ndarray, rocks: np.ndarray, cfg: WorldConfig, attach: list, light: bool
+) -> tuple[mujoco.MjSpec, VisualGround]:
     """The world's spec; ``light`` swaps the hidden contact hfield and ray mesh for stand-ins."""
     spec = mujoco.MjSpec()
     spec.modelname = name
@@ -189,12 +199,14 @@ def _world_spec(name: str, surface: SurfaceGrid, texture: np.ndarray, rocks: np.
 
 # ---------------------------------------------------------------- input checks
 
+
 def _filled_elevation(terrain: TerrainProduct) -> np.ndarray:
     """Elevation in hfield order (row 0 south); NaN holes take the nearest valid value."""
     elevation = np.asarray(terrain.elevation_m)
     if elevation.ndim != 2 or min(elevation.shape) < 2:
-        raise WorldInputError(terrain.name, f"elevation_m must be a 2-D grid of at least 2x2, "
-                                            f"got shape {elevation.shape}")
+        raise WorldInputError(
+            terrain.name, f"elevation_m must be a 2-D grid of at least 2x2, got shape {elevation.shape}"
+        )
     if not np.issubdtype(elevation.dtype, np.floating):
         raise WorldInputError(terrain.name, f"elevation_m must be floating point, got {elevation.dtype}")
     if not (np.isfinite(terrain.resolution_m) and terrain.resolution_m > 0):
@@ -204,8 +216,7 @@ def _filled_elevation(terrain: TerrainProduct) -> np.ndarray:
         raise WorldInputError(terrain.name, "elevation_m has no finite value (all NaN/nodata)")
     if not valid.all():
         # Holes would be cliffs or spikes; the nearest valid height is the least surprising.
-        log.warning("terrain %s: filling %d NaN cells with the nearest valid height",
-                    terrain.name, int((~valid).sum()))
+        log.warning("terrain %s: filling %d NaN cells with the nearest valid height", terrain.name, int((~valid).sum()))
         _, (ri, ci) = ndimage.distance_transform_edt(~valid, return_indices=True)
         elevation = elevation[ri, ci]
     return np.ascontiguousarray(np.flipud(elevation), dtype=np.float32)
@@ -214,8 +225,11 @@ def _filled_elevation(terrain: TerrainProduct) -> np.ndarray:
 def _checked_texture(terrain: TerrainProduct) -> np.ndarray:
     texture = np.asarray(terrain.texture_rgb)
     if texture.shape != (*terrain.elevation_m.shape, 3):
-        raise WorldInputError(terrain.name, f"texture_rgb must have shape {(*terrain.elevation_m.shape, 3)} "
-                                            f"(the elevation grid, RGB), got {texture.shape}")
+        raise WorldInputError(
+            terrain.name,
+            f"texture_rgb must have shape {(*terrain.elevation_m.shape, 3)} "
+            f"(the elevation grid, RGB), got {texture.shape}",
+        )
     if texture.dtype != np.uint8:
         raise WorldInputError(terrain.name, f"texture_rgb must be uint8, got {texture.dtype}")
     return np.ascontiguousarray(texture)
@@ -226,14 +240,16 @@ def _checked_rocks(terrain: TerrainProduct) -> np.ndarray:
     if rocks.size == 0:
         return np.zeros((0, 4))
     if rocks.ndim != 2 or rocks.shape[1] != 4:
-        raise WorldInputError(terrain.name, f"rocks must be (n, 4) [x_m, y_m, diameter_m, height_m], "
-                                            f"got shape {rocks.shape}")
+        raise WorldInputError(
+            terrain.name, f"rocks must be (n, 4) [x_m, y_m, diameter_m, height_m], got shape {rocks.shape}"
+        )
     if not np.isfinite(rocks).all() or (rocks[:, 2:] <= 0).any():
         raise WorldInputError(terrain.name, "rocks need finite positions and positive diameter and height")
     return rocks
 
 
 # ---------------------------------------------------------------- spec pieces
+
 
 def _set_options(spec: mujoco.MjSpec, cfg: WorldConfig) -> None:
     spec.option.timestep = cfg.timestep_s
@@ -259,14 +275,24 @@ def _add_contact_ground(spec: mujoco.MjSpec, surface: SurfaceGrid, cfg: WorldCon
     hx, hy = surface.half_size_m
     # A stride that does not divide the grid drops the far edge; centre on what is kept.
     centre = (-hx + (cols - 1) * res / 2, -hy + (rows - 1) * res / 2)
-    hfield = spec.add_hfield(name="ground_contact", nrow=2 if light else rows, ncol=2 if light else cols,
-                             size=[(cols - 1) * res / 2, (rows - 1) * res / 2, z_span, cfg.hfield_base_m])
+    hfield = spec.add_hfield(
+        name="ground_contact",
+        nrow=2 if light else rows,
+        ncol=2 if light else cols,
+        size=[(cols - 1) * res / 2, (rows - 1) * res / 2, z_span, cfg.hfield_base_m],
+    )
     hfield.userdata = np.array([0, 0, 0, 1], np.float32) if light else _hfield_normalised(z, z_min, z_span)
-    spec.worldbody.add_geom(name="ground_contact", type=mujoco.mjtGeom.mjGEOM_HFIELD,
-                            hfieldname="ground_contact", pos=[centre[0], centre[1], z_min],
-                            group=GeomGroup.CONTACT_GROUND, friction=list(cfg.contact.friction),
-                            solref=list(cfg.contact.solref), solimp=list(cfg.contact.solimp),
-                            rgba=[0.5, 0.4, 0.3, 1.0])
+    spec.worldbody.add_geom(
+        name="ground_contact",
+        type=mujoco.mjtGeom.mjGEOM_HFIELD,
+        hfieldname="ground_contact",
+        pos=[centre[0], centre[1], z_min],
+        group=GeomGroup.CONTACT_GROUND,
+        friction=list(cfg.contact.friction),
+        solref=list(cfg.contact.solref),
+        solimp=list(cfg.contact.solimp),
+        rgba=[0.5, 0.4, 0.3, 1.0],
+    )
 
 
 def _add_ray_mesh(spec: mujoco.MjSpec, surface: SurfaceGrid, light: bool = False) -> None:
@@ -280,16 +306,22 @@ def _add_ray_mesh(spec: mujoco.MjSpec, surface: SurfaceGrid, light: bool = False
     idx = np.arange(rows * cols, dtype=np.int32).reshape(rows, cols)
     a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, :-1], idx[1:, 1:]
     # Same two triangles per cell as MuJoCo's hfield, counter-clockwise seen from above.
-    faces = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3),
-                            np.stack([a, d, c], -1).reshape(-1, 3)]).ravel()
+    faces = np.concatenate([np.stack([a, b, d], -1).reshape(-1, 3), np.stack([a, d, c], -1).reshape(-1, 3)]).ravel()
     mesh = spec.add_mesh(name="ground_rays")
     mesh.uservert = vertices
     mesh.userface = faces
     mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # an open surface has no volume
     # Static body: give it a unit inertia rather than one computed from a flat, massless shell.
     body = spec.worldbody.add_body(name="ground_rays", explicitinertial=True, mass=1.0, inertia=[1, 1, 1])
-    body.add_geom(name="ground_rays", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="ground_rays",
-                  contype=0, conaffinity=0, group=GeomGroup.RAY_TERRAIN, rgba=[0.5, 0.5, 0.5, 1.0])
+    body.add_geom(
+        name="ground_rays",
+        type=mujoco.mjtGeom.mjGEOM_MESH,
+        meshname="ground_rays",
+        contype=0,
+        conaffinity=0,
+        group=GeomGroup.RAY_TERRAIN,
+        rgba=[0.5, 0.5, 0.5, 1.0],
+    )
 
 
 def rock_centre_z_m(surface: SurfaceGrid, rocks: np.ndarray) -> np.ndarray:
@@ -315,44 +347,67 @@ def _add_rocks(spec: mujoco.MjSpec, surface: SurfaceGrid, rocks: np.ndarray, cfg
     cell = np.floor((rocks[:, :2] + [hx, hy]) / cfg.rock_cell_m).astype(int)
     bodies: dict[tuple[int, int], mujoco.MjsBody] = {}
     contact = cfg.contact
-    for i, ((x, y, diameter, height), z, key) in enumerate(zip(rocks, rock_centre_z_m(surface, rocks), map(tuple, cell))):
+    for i, ((x, y, diameter, height), z, key) in enumerate(
+        zip(rocks, rock_centre_z_m(surface, rocks), map(tuple, cell))
+    ):
         if key not in bodies:
-            bodies[key] = spec.worldbody.add_body(name=f"rocks_{key[0]}_{key[1]}", explicitinertial=True,
-                                                  mass=1.0, inertia=[1, 1, 1])
-        bodies[key].add_geom(name=f"rock_{i}", type=mujoco.mjtGeom.mjGEOM_ELLIPSOID,
-                             size=[diameter / 2, diameter / 2, height], pos=[x, y, z],
-                             group=GeomGroup.ROCKS, friction=list(contact.friction),
-                             solref=list(contact.solref), solimp=list(contact.solimp),
-                             rgba=[0.42, 0.3, 0.24, 1.0])
+            bodies[key] = spec.worldbody.add_body(
+                name=f"rocks_{key[0]}_{key[1]}", explicitinertial=True, mass=1.0, inertia=[1, 1, 1]
+            )
+        bodies[key].add_geom(
+            name=f"rock_{i}",
+            type=mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+            size=[diameter / 2, diameter / 2, height],
+            pos=[x, y, z],
+            group=GeomGroup.ROCKS,
+            friction=list(contact.friction),
+            solref=list(contact.solref),
+            solimp=list(contact.solimp),
+            rgba=[0.42, 0.3, 0.24, 1.0],
+        )
 
 
 def _add_light_and_sky(spec: mujoco.MjSpec, visual: VisualConfig) -> None:
     az, el = np.radians(visual.sun_azimuth_deg), np.radians(visual.sun_elevation_deg)
     towards_sun = np.array([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)])
-    spec.worldbody.add_light(name="sun", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
-                             pos=list(100 * towards_sun), dir=list(-towards_sun), castshadow=False,
-                             diffuse=list(visual.sun_diffuse), specular=[0.1, 0.1, 0.1], ambient=[0, 0, 0])
+    spec.worldbody.add_light(
+        name="sun",
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        pos=list(100 * towards_sun),
+        dir=list(-towards_sun),
+        castshadow=False,
+        diffuse=list(visual.sun_diffuse),
+        specular=[0.1, 0.1, 0.1],
+        ambient=[0, 0, 0],
+    )
     spec.visual.headlight.ambient = list(visual.ambient)
     spec.visual.headlight.diffuse = [0.15, 0.15, 0.15]
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]
     spec.visual.rgba.haze = [*visual.sky_horizon_rgb, 1.0]
     spec.visual.quality.numslices = visual.sphere_slices
     spec.visual.quality.numstacks = max(4, visual.sphere_slices // 2)
-    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=64, height=64,
-                     rgb1=list(visual.sky_zenith_rgb), rgb2=list(visual.sky_horizon_rgb))
+    spec.add_texture(
+        name="sky",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        width=64,
+        height=64,
+        rgb1=list(visual.sky_zenith_rgb),
+        rgb2=list(visual.sky_horizon_rgb),
+    )
 
 
 def _write_ground_data(model: mujoco.MjModel, surface: SurfaceGrid, cfg: WorldConfig) -> None:
     """Rewrite the contact hfield as normalised heights (the compiler rescales userdata)."""
     hid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "ground_contact")
-    z = surface.elevation_m[::cfg.contact_stride, ::cfg.contact_stride]
+    z = surface.elevation_m[:: cfg.contact_stride, :: cfg.contact_stride]
     z_min, z_span = _z_span(surface)
     adr = model.hfield_adr[hid]
-    model.hfield_data[adr:adr + z.size] = _hfield_normalised(z, z_min, z_span)
+    model.hfield_data[adr : adr + z.size] = _hfield_normalised(z, z_min, z_span)
 
 
 # ---------------------------------------------------------------- what the camera sees
+
 
 def _far_ground(surface: SurfaceGrid, cfg: VisualConfig) -> np.ndarray:
     """Coarse ground: each vertex at the lowest DTM height around it, minus a drop.
@@ -387,8 +442,9 @@ class VisualGround:
     near_origin_rc: tuple[int, int] | None = None  # (row, col) of the patch's first DTM vertex
 
     @classmethod
-    def add_to(cls, spec: mujoco.MjSpec, surface: SurfaceGrid, texture_rgb: np.ndarray,
-               cfg: VisualConfig) -> "VisualGround":
+    def add_to(
+        cls, spec: mujoco.MjSpec, surface: SurfaceGrid, texture_rgb: np.ndarray, cfg: VisualConfig
+    ) -> VisualGround:
         rows, cols = surface.shape
         k = cfg.near_stride
         wanted = int(np.ceil(cfg.near_size_m / (surface.resolution_m * k))) + 1
@@ -399,19 +455,32 @@ class VisualGround:
         hx, hy = surface.half_size_m
         near_half = (near_n - 1) * k * surface.resolution_m / 2
         for name, shape, size, z0, tex_shape in (
-                ("ground_far", ground.far_z_m.shape, [hx, hy, far_span], far_min, (rows, cols)),
-                ("ground_near", (near_n, near_n), [near_half, near_half, z_span], z_min,
-                 (ground.near_texels,) * 2)):
+            ("ground_far", ground.far_z_m.shape, [hx, hy, far_span], far_min, (rows, cols)),
+            ("ground_near", (near_n, near_n), [near_half, near_half, z_span], z_min, (ground.near_texels,) * 2),
+        ):
             hfield = spec.add_hfield(name=name, nrow=shape[0], ncol=shape[1], size=[*size, 0.1])
             hfield.userdata = np.linspace(0, 1, shape[0] * shape[1], dtype=np.float32)  # replaced after compile
-            spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D,
-                             builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT, width=tex_shape[1],
-                             height=tex_shape[0], rgb1=[0.6, 0.45, 0.35], rgb2=[0.6, 0.45, 0.35])
+            spec.add_texture(
+                name=name,
+                type=mujoco.mjtTexture.mjTEXTURE_2D,
+                builtin=mujoco.mjtBuiltin.mjBUILTIN_FLAT,
+                width=tex_shape[1],
+                height=tex_shape[0],
+                rgb1=[0.6, 0.45, 0.35],
+                rgb2=[0.6, 0.45, 0.35],
+            )
             material = spec.add_material(name=name, texrepeat=[1, 1], specular=0.05, shininess=0.1)
             material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
-            spec.worldbody.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname=name,
-                                    material=name, pos=[0, 0, z0], contype=0, conaffinity=0,
-                                    group=GeomGroup.VISUAL_GROUND)
+            spec.worldbody.add_geom(
+                name=name,
+                type=mujoco.mjtGeom.mjGEOM_HFIELD,
+                hfieldname=name,
+                material=name,
+                pos=[0, 0, z0],
+                contype=0,
+                conaffinity=0,
+                group=GeomGroup.VISUAL_GROUND,
+            )
         return ground
 
     @property
@@ -423,10 +492,10 @@ class VisualGround:
         far_min, far_span = float(self.far_z_m.min()), max(float(np.ptp(self.far_z_m)), 1e-3)
         hid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "ground_far")
         adr = model.hfield_adr[hid]
-        model.hfield_data[adr:adr + self.far_z_m.size] = _hfield_normalised(self.far_z_m, far_min, far_span)
+        model.hfield_data[adr : adr + self.far_z_m.size] = _hfield_normalised(self.far_z_m, far_min, far_span)
         tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "ground_far")
         adr = model.tex_adr[tid]
-        model.tex_data[adr:adr + self.texture_rgb.size] = self.texture_rgb.ravel()
+        model.tex_data[adr : adr + self.texture_rgb.size] = self.texture_rgb.ravel()
 
     def recentre(self, model: mujoco.MjModel, data: mujoco.MjData | None, x_m: float, y_m: float) -> bool:
         """Move the fine patch under (x, y) if it drifted off; True when model data changed."""
@@ -442,15 +511,15 @@ class VisualGround:
         c0 = int(np.clip(round((x_m + hx) / res - span / 2), 0, cols - 1 - span))
         r0 = int(np.clip(round((y_m + hy) / res - span / 2), 0, rows - 1 - span))
         self.near_origin_rc = (r0, c0)
-        z = self.surface.elevation_m[r0:r0 + span + 1:k, c0:c0 + span + 1:k]
+        z = self.surface.elevation_m[r0 : r0 + span + 1 : k, c0 : c0 + span + 1 : k]
         z_min, z_span = _z_span(self.surface)
         hid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "ground_near")
-        model.hfield_data[model.hfield_adr[hid]:model.hfield_adr[hid] + z.size] = _hfield_normalised(z, z_min, z_span)
+        model.hfield_data[model.hfield_adr[hid] : model.hfield_adr[hid] + z.size] = _hfield_normalised(z, z_min, z_span)
         # Texture rows run north to south, hfield rows south to north.
         top = rows - 1 - (r0 + span)
-        crop = self.texture_rgb[top:top + span + 1, c0:c0 + span + 1]
+        crop = self.texture_rgb[top : top + span + 1, c0 : c0 + span + 1]
         tid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "ground_near")
-        model.tex_data[model.tex_adr[tid]:model.tex_adr[tid] + crop.size] = crop.ravel()
+        model.tex_data[model.tex_adr[tid] : model.tex_adr[tid] + crop.size] = crop.ravel()
         gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground_near")
         pos = [-hx + (c0 + span / 2) * res, -hy + (r0 + span / 2) * res, z_min]
         model.geom_pos[gid] = pos

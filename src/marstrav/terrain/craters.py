@@ -37,9 +37,14 @@ def crater_profile_m(r_m: np.ndarray, diameter_m: float, ejecta_extent_radii: fl
     return np.where(rho <= 1.0, inside, outside)
 
 
-def sample_crater_diameters_m(area_m2: float, density_per_km2: float, diameter_min_m: float,
-                              diameter_max_m: float, cumulative_exponent: float,
-                              rng: np.random.Generator) -> np.ndarray:
+def sample_crater_diameters_m(
+    area_m2: float,
+    density_per_km2: float,
+    diameter_min_m: float,
+    diameter_max_m: float,
+    cumulative_exponent: float,
+    rng: np.random.Generator,
+) -> np.ndarray:
     """Diameters from a truncated power-law SFD, N(>D) ∝ D^-b, D in [Dmin, Dmax].
 
     `density_per_km2` is the number of craters with D >= Dmin per km^2; the count in
@@ -66,8 +71,14 @@ class CraterField:
     def sample(self, extent_m: tuple[float, float], rng: np.random.Generator) -> np.ndarray:
         """Craters as (n, 3): x_m, y_m, diameter_m, centres uniform over the extent."""
         width, height = extent_m
-        diameters = sample_crater_diameters_m(width * height, self.density_per_km2, self.diameter_min_m,
-                                              self.diameter_max_m, self.cumulative_exponent, rng)
+        diameters = sample_crater_diameters_m(
+            width * height,
+            self.density_per_km2,
+            self.diameter_min_m,
+            self.diameter_max_m,
+            self.cumulative_exponent,
+            rng,
+        )
         x = rng.uniform(-width / 2, width / 2, size=diameters.size)
         y = rng.uniform(-height / 2, height / 2, size=diameters.size)
         order = np.argsort(-diameters, kind="stable")  # big first: small ones overprint

@@ -35,17 +35,29 @@ def centre_easting_northing_m(lon_deg: float, lat_deg: float) -> tuple[float, fl
     return MARS_RADIUS_M * np.radians(lon_deg), MARS_RADIUS_M * np.radians(lat_deg)
 
 
-def write_dtm_geotiff(path: Path, elevation_m: np.ndarray, resolution_m: float,
-                      centre_en_m: tuple[float, float], crs: str = MARS_EQC_CRS) -> None:
+def write_dtm_geotiff(
+    path: Path, elevation_m: np.ndarray, resolution_m: float, centre_en_m: tuple[float, float], crs: str = MARS_EQC_CRS
+) -> None:
     """Float32 GeoTIFF in a Mars equirectangular CRS; NaN cells are written as NODATA."""
     rows, cols = elevation_m.shape
     west = centre_en_m[0] - cols / 2 * resolution_m
     north = centre_en_m[1] + rows / 2 * resolution_m
     data = np.where(np.isfinite(elevation_m), elevation_m, NODATA).astype(np.float32)
-    profile = dict(driver="GTiff", width=cols, height=rows, count=1, dtype="float32",
-                   crs=crs, transform=from_origin(west, north, resolution_m, resolution_m),
-                   nodata=NODATA, compress="deflate", predictor=3, tiled=True,
-                   blockxsize=256, blockysize=256)
+    profile = dict(
+        driver="GTiff",
+        width=cols,
+        height=rows,
+        count=1,
+        dtype="float32",
+        crs=crs,
+        transform=from_origin(west, north, resolution_m, resolution_m),
+        nodata=NODATA,
+        compress="deflate",
+        predictor=3,
+        tiled=True,
+        blockxsize=256,
+        blockysize=256,
+    )
     with rasterio.open(path, "w", **profile) as dst:
         dst.write(data, 1)
 
@@ -68,17 +80,30 @@ def write_terrain(product: TerrainProduct, out_dir: Path, statistics: dict | Non
         # real DTMs keep their own projection; generated ones are placed by lon/lat
         crs = product.meta.get("crs") or MARS_EQC_CRS
         centre = product.meta.get("centre_easting_northing_m") or centre_easting_northing_m(
-            product.meta.get("centre_lon_deg", 0.0), product.meta.get("centre_lat_deg", 0.0))
+            product.meta.get("centre_lon_deg", 0.0), product.meta.get("centre_lat_deg", 0.0)
+        )
         write_dtm_geotiff(tmp / "dtm.tif", product.elevation_m, product.resolution_m, centre, crs)
         cv2.imwrite(str(tmp / "texture.png"), cv2.cvtColor(product.texture_rgb, cv2.COLOR_RGB2BGR))
         cv2.imwrite(str(tmp / "classes.png"), product.classes)
-        np.savetxt(tmp / "rocks.csv", product.rocks.reshape(-1, 4), fmt="%.4f", delimiter=",",
-                   header=",".join(ROCK_COLUMNS), comments="")
+        np.savetxt(
+            tmp / "rocks.csv",
+            product.rocks.reshape(-1, 4),
+            fmt="%.4f",
+            delimiter=",",
+            header=",".join(ROCK_COLUMNS),
+            comments="",
+        )
         width, height = product.extent_m
-        meta = {"name": product.name, "resolution_m": product.resolution_m,
-                "shape": list(product.shape), "extent_m": [width, height],
-                "terrain_units": list(TERRAIN_UNITS), **product.meta,
-                "crs": crs, "centre_easting_northing_m": [float(c) for c in centre]}
+        meta = {
+            "name": product.name,
+            "resolution_m": product.resolution_m,
+            "shape": list(product.shape),
+            "extent_m": [width, height],
+            "terrain_units": list(TERRAIN_UNITS),
+            **product.meta,
+            "crs": crs,
+            "centre_easting_northing_m": [float(c) for c in centre],
+        }
         if statistics is not None:
             meta["statistics"] = statistics
         (tmp / "meta.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
@@ -109,5 +134,6 @@ def read_terrain(folder: Path) -> TerrainProduct:
     rock_lines = (folder / "rocks.csv").read_text().splitlines()[1:]
     rocks = (np.loadtxt(rock_lines, delimiter=",", ndmin=2) if rock_lines else np.zeros((0, 4))).reshape(-1, 4)
     meta = json.loads((folder / "meta.json").read_text())
-    return TerrainProduct(meta["name"], elevation, resolution_m,
-                          cv2.cvtColor(texture_bgr, cv2.COLOR_BGR2RGB), classes, rocks, meta)
+    return TerrainProduct(
+        meta["name"], elevation, resolution_m, cv2.cvtColor(texture_bgr, cv2.COLOR_BGR2RGB), classes, rocks, meta
+    )

@@ -10,8 +10,9 @@ from marstrav.figures import pyplot, save_png
 from marstrav.terrain.product import TERRAIN_UNITS, TerrainProduct
 
 
-def hillshade(elevation_m: np.ndarray, resolution_m: float, azimuth_deg: float = 315.0,
-              altitude_deg: float = 30.0) -> np.ndarray:
+def hillshade(
+    elevation_m: np.ndarray, resolution_m: float, azimuth_deg: float = 315.0, altitude_deg: float = 30.0
+) -> np.ndarray:
     """Lambertian hillshade in [0, 1] with light from the given azimuth/altitude."""
     surface = np.nan_to_num(elevation_m.astype(np.float64), nan=float(np.nanmean(elevation_m)))
     dz_dy, dz_dx = np.gradient(surface, resolution_m)
@@ -45,6 +46,8 @@ def save_terrain_figure(product: TerrainProduct, path: Path, statistics: dict) -
     for ax in axes:
         ax.set_xlabel("x east [m]")
         ax.set_ylabel("y north [m]")
-    fig.suptitle(f"terrain '{product.name}' ({product.meta.get('source')}), "
-                 f"{width:.0f} x {height:.0f} m at {product.resolution_m} m")
+    fig.suptitle(
+        f"terrain '{product.name}' ({product.meta.get('source')}), "
+        f"{width:.0f} x {height:.0f} m at {product.resolution_m} m"
+    )
     return save_png(fig, path, dpi=110)

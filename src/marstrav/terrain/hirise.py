@@ -38,13 +38,13 @@ class DtmProductId:
     lat_2: str
 
     @staticmethod
-    def parse(product_id: str) -> "DtmProductId":
+    def parse(product_id: str) -> DtmProductId:
         match = PRODUCT_ID_RE.match(product_id)
         if match is None:
-            raise InputError(None, f"HiRISE product ID {product_id!r} is not of the form "
-                                   "DTEEC_048842_1985_048908_1985_U01")
-        return DtmProductId(product_id, int(match.group(4)), match.group(5),
-                            int(match.group(6)), match.group(7))
+            raise InputError(
+                None, f"HiRISE product ID {product_id!r} is not of the form DTEEC_048842_1985_048908_1985_U01"
+            )
+        return DtmProductId(product_id, int(match.group(4)), match.group(5), int(match.group(6)), match.group(7))
 
     @staticmethod
     def phase(orbit: int) -> str:
@@ -57,8 +57,10 @@ class DtmProductId:
     def archive_path(self) -> str:
         """Path of the `.IMG` below the archive root."""
         hundred = self.orbit_1 // 100 * 100
-        return (f"PDS/DTM/{self.phase(self.orbit_1)}/ORB_{hundred:06d}_{hundred + 99:06d}/"
-                f"{self.image_id(1)}_{self.image_id(2)}/{self.product_id}.IMG")
+        return (
+            f"PDS/DTM/{self.phase(self.orbit_1)}/ORB_{hundred:06d}_{hundred + 99:06d}/"
+            f"{self.image_id(1)}_{self.image_id(2)}/{self.product_id}.IMG"
+        )
 
     def url(self, base_url: str = DEFAULT_ARCHIVE_URL) -> str:
         return f"{base_url.rstrip('/')}/{self.archive_path()}"
@@ -83,8 +85,14 @@ def _problem(path: Path, validate: Callable[[Path], None] | None) -> str | None:
     return None
 
 
-def download(url: str, target: Path, sha256: str | None = None, timeout_s: float = 30.0,
-             chunk_bytes: int = 1 << 20, validate: Callable[[Path], None] | None = None) -> Path:
+def download(
+    url: str,
+    target: Path,
+    sha256: str | None = None,
+    timeout_s: float = 30.0,
+    chunk_bytes: int = 1 << 20,
+    validate: Callable[[Path], None] | None = None,
+) -> Path:
     """Download `url` to `target` with resume, a progress bar and verification.
 
     Bytes go to ``target.part``; a rerun continues it with an HTTP Range request. The
@@ -116,23 +124,31 @@ def download(url: str, target: Path, sha256: str | None = None, timeout_s: float
     try:
         response = requests.get(url, headers=headers, stream=True, timeout=timeout_s)
     except requests.exceptions.RequestException as err:
-        raise InputError(url, "cannot reach the HiRISE archive (offline?): download the file by "
-                              "hand and use terrain=hirise terrain.path=FILE "
-                              f"[{type(err).__name__}]") from None
+        raise InputError(
+            url,
+            "cannot reach the HiRISE archive (offline?): download the file by "
+            "hand and use terrain=hirise terrain.path=FILE "
+            f"[{type(err).__name__}]",
+        ) from None
     with response:
         if response.status_code == 416 and have:  # nothing left to fetch
             total = have
         elif response.status_code in (200, 206):
             if "text/html" in response.headers.get("Content-Type", ""):
-                raise InputError(url, "the archive answered with an HTML page, not the product (moved, or an "
-                                      "error page?); nothing was cached")
+                raise InputError(
+                    url,
+                    "the archive answered with an HTML page, not the product (moved, or an "
+                    "error page?); nothing was cached",
+                )
             if response.status_code == 200:
                 have = 0  # server ignored the range: start over
             length = int(response.headers.get("Content-Length", 0))
             total = have + length if length else None
             mode = "ab" if have else "wb"
-            with open(part, mode) as out, tqdm(total=total, initial=have, unit="B", unit_scale=True,
-                                               desc=target.name) as bar:
+            with (
+                open(part, mode) as out,
+                tqdm(total=total, initial=have, unit="B", unit_scale=True, desc=target.name) as bar,
+            ):
                 for chunk in response.iter_content(chunk_bytes):
                     out.write(chunk)
                     bar.update(len(chunk))
@@ -153,6 +169,7 @@ def download(url: str, target: Path, sha256: str | None = None, timeout_s: float
 
 
 # --------------------------------------------------------------------------- sources
+
 
 def _fill_small_holes(elevation_m: np.ndarray, resolution_m: float, max_hole_m2: float) -> np.ndarray:
     """Fill nodata regions up to `max_hole_m2` from the nearest valid cell."""
@@ -185,8 +202,10 @@ def _resample(native: np.ndarray, origin_px: tuple[int, int], factor: float, siz
         _, (near_r, near_c) = ndimage.distance_transform_edt(~valid, return_indices=True)
         bridged = native[near_r, near_c]
     values = ndimage.map_coordinates(bridged.astype(np.float64), [rows, cols], order=3, mode="nearest")
-    nearest_valid = valid[np.clip(np.rint(rows).astype(int), 0, native.shape[0] - 1),
-                          np.clip(np.rint(cols).astype(int), 0, native.shape[1] - 1)]
+    nearest_valid = valid[
+        np.clip(np.rint(rows).astype(int), 0, native.shape[0] - 1),
+        np.clip(np.rint(cols).astype(int), 0, native.shape[1] - 1),
+    ]
     values[~nearest_valid] = np.nan
     return values
 
@@ -232,11 +251,13 @@ class HiriseTerrain:
         native, margin_px, native_res_m, centre_en, crs = self._read_crop(path)
         top, left = margin_px
         crop_px = int(round(self.crop_size_m / native_res_m))
-        crop = native[top:top + crop_px, left:left + crop_px]
+        crop = native[top : top + crop_px, left : left + crop_px]
         nodata_fraction = float(np.mean(~np.isfinite(crop)))
         if nodata_fraction > self.max_nodata_fraction:
-            raise InputError(path, f"crop is mostly nodata ({nodata_fraction:.0%} > "
-                                   f"max_nodata_fraction {self.max_nodata_fraction:.0%})")
+            raise InputError(
+                path,
+                f"crop is mostly nodata ({nodata_fraction:.0%} > max_nodata_fraction {self.max_nodata_fraction:.0%})",
+            )
         native = _fill_small_holes(native, native_res_m, self.max_hole_m2)
         size_px = int(round(self.crop_size_m / self.resolution_m))
         elevation = _resample(native, (top, left), native_res_m / self.resolution_m, size_px)
@@ -257,15 +278,20 @@ class HiriseTerrain:
             texture = self._read_texture(Path(self.texture_path), path, (size_px, size_px))
         else:
             texture = self.texture.colourise(classes, rng)
-        meta = {"source": "hirise", "source_path": str(path), "native_resolution_m": native_res_m,
-                "crs": crs, "centre_easting_northing_m": list(centre_en),
-                "crop_size_m": self.crop_size_m, "crop_centre_offset_m": list(self.crop_centre_offset_m),
-                "nodata_fraction_before_fill": nodata_fraction,
-                "texture_source": str(self.texture_path) if self.texture_path else "terrain units",
-                "rock_abundance_k": getattr(self.rocks, "abundance_k", None),
-                "unit_roughness_rms_m": None if self.roughness is None else dict(self.roughness.rms_m)}
-        return TerrainProduct(self.name, elevation.astype(np.float32), self.resolution_m, texture,
-                              classes, rocks, meta)
+        meta = {
+            "source": "hirise",
+            "source_path": str(path),
+            "native_resolution_m": native_res_m,
+            "crs": crs,
+            "centre_easting_northing_m": list(centre_en),
+            "crop_size_m": self.crop_size_m,
+            "crop_centre_offset_m": list(self.crop_centre_offset_m),
+            "nodata_fraction_before_fill": nodata_fraction,
+            "texture_source": str(self.texture_path) if self.texture_path else "terrain units",
+            "rock_abundance_k": getattr(self.rocks, "abundance_k", None),
+            "unit_roughness_rms_m": None if self.roughness is None else dict(self.roughness.rms_m),
+        }
+        return TerrainProduct(self.name, elevation.astype(np.float32), self.resolution_m, texture, classes, rocks, meta)
 
     def _crop_window(self, width_px: int, height_px: int, res_m: float, path: Path):
         from rasterio.windows import Window
@@ -274,8 +300,11 @@ class HiriseTerrain:
         col0 = width_px / 2 + self.crop_centre_offset_m[0] / res_m - size_px / 2
         row0 = height_px / 2 - self.crop_centre_offset_m[1] / res_m - size_px / 2
         if col0 < 0 or row0 < 0 or col0 + size_px > width_px or row0 + size_px > height_px:
-            raise InputError(path, f"crop of {self.crop_size_m} m at offset {list(self.crop_centre_offset_m)} m "
-                                   f"leaves the DTM ({width_px * res_m:.0f} x {height_px * res_m:.0f} m)")
+            raise InputError(
+                path,
+                f"crop of {self.crop_size_m} m at offset {list(self.crop_centre_offset_m)} m "
+                f"leaves the DTM ({width_px * res_m:.0f} x {height_px * res_m:.0f} m)",
+            )
         return Window(int(round(col0)), int(round(row0)), int(round(size_px)), int(round(size_px)))
 
     def _read_crop(self, path: Path, margin_px: int = 4):
@@ -291,8 +320,12 @@ class HiriseTerrain:
                 top, left = min(margin_px, window.row_off), min(margin_px, window.col_off)
                 bottom = min(margin_px, src.height - window.row_off - window.height)
                 right = min(margin_px, src.width - window.col_off - window.width)
-                padded = Window(window.col_off - left, window.row_off - top,
-                                window.width + left + right, window.height + top + bottom)
+                padded = Window(
+                    window.col_off - left,
+                    window.row_off - top,
+                    window.width + left + right,
+                    window.height + top + bottom,
+                )
                 data = src.read(1, window=padded, masked=True).astype(np.float64)
                 centre_en = src.window_transform(window) * (window.width / 2, window.height / 2)
                 crs = src.crs.to_proj4() if src.crs else None
@@ -309,8 +342,14 @@ class HiriseTerrain:
         with np.errstate(invalid="ignore"):
             implausible = (values < lo) | (values > hi)
         if implausible.any():
-            log.warning("%s: %d elevations outside the plausible %g to %g m (e.g. %.4g m) taken as nodata",
-                        path, int(implausible.sum()), lo, hi, float(values[implausible][0]))
+            log.warning(
+                "%s: %d elevations outside the plausible %g to %g m (e.g. %.4g m) taken as nodata",
+                path,
+                int(implausible.sum()),
+                lo,
+                hi,
+                float(values[implausible][0]),
+            )
             values[implausible] = np.nan
         return values, (top, left), res_m, centre_en, crs
 
@@ -330,10 +369,12 @@ class HiriseTerrain:
                     tex_window = rasterio.windows.from_bounds(*bounds, transform=src.transform)
                 else:  # plain image covering the whole DTM
                     sy, sx = src.height / dtm_shape[0], src.width / dtm_shape[1]
-                    tex_window = rasterio.windows.Window(window.col_off * sx, window.row_off * sy,
-                                                         window.width * sx, window.height * sy)
-                bands = src.read(window=tex_window, out_shape=(src.count, *out_shape),
-                                 resampling=rasterio.enums.Resampling.bilinear)
+                    tex_window = rasterio.windows.Window(
+                        window.col_off * sx, window.row_off * sy, window.width * sx, window.height * sy
+                    )
+                bands = src.read(
+                    window=tex_window, out_shape=(src.count, *out_shape), resampling=rasterio.enums.Resampling.bilinear
+                )
         except rasterio.errors.RasterioError as err:
             raise InputError(texture_path, f"unreadable texture ({err})") from None
         if bands.shape[0] >= 3:

@@ -14,9 +14,18 @@ import numpy as np
 from marstrav.errors import InputError
 
 # SAMPLE_TYPE values GDAL's PDS driver decodes, by byte order.
-KNOWN_SAMPLE_TYPES = {"PC_REAL": "<", "IEEE_REAL": ">", "REAL": ">", "FLOAT": ">",
-                      "LSB_INTEGER": "<", "MSB_INTEGER": ">", "INTEGER": ">",
-                      "LSB_UNSIGNED_INTEGER": "<", "MSB_UNSIGNED_INTEGER": ">", "UNSIGNED_INTEGER": ">"}
+KNOWN_SAMPLE_TYPES = {
+    "PC_REAL": "<",
+    "IEEE_REAL": ">",
+    "REAL": ">",
+    "FLOAT": ">",
+    "LSB_INTEGER": "<",
+    "MSB_INTEGER": ">",
+    "INTEGER": ">",
+    "LSB_UNSIGNED_INTEGER": "<",
+    "MSB_UNSIGNED_INTEGER": ">",
+    "UNSIGNED_INTEGER": ">",
+}
 _MAX_LABEL_BYTES = 1 << 20
 
 
@@ -100,9 +109,17 @@ def read_pds3_label(path: Path) -> Pds3ImageLabel:
         value = float(getattr(scale, "value", scale))
         unit = str(getattr(scale, "units", "METERS/PIXEL")).upper()
         scale_m = value * 1000.0 if unit.startswith("KM") else value
-    parsed = Pds3ImageLabel(lines, samples, sample_type, bits, record_bytes, offset,
-                            _missing_constant(image.get("MISSING_CONSTANT"), sample_type), scale_m,
-                            str(projection.get("MAP_PROJECTION_TYPE", "")) or None)
+    parsed = Pds3ImageLabel(
+        lines,
+        samples,
+        sample_type,
+        bits,
+        record_bytes,
+        offset,
+        _missing_constant(image.get("MISSING_CONSTANT"), sample_type),
+        scale_m,
+        str(projection.get("MAP_PROJECTION_TYPE", "")) or None,
+    )
     actual = path.stat().st_size
     if actual < parsed.expected_size_bytes:
         raise InputError(path, f"truncated: {actual} bytes, the label needs {parsed.expected_size_bytes}")

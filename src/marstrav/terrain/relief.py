@@ -12,8 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def fbm_surface(shape: tuple[int, int], resolution_m: float, hurst: float,
-                rng: np.random.Generator, min_wavelength_m: float = 0.0) -> np.ndarray:
+def fbm_surface(
+    shape: tuple[int, int], resolution_m: float, hurst: float, rng: np.random.Generator, min_wavelength_m: float = 0.0
+) -> np.ndarray:
     """Zero-mean fBm surface by spectral synthesis, arbitrary amplitude.
 
     For a self-affine surface with Hurst exponent H the 2-D power spectrum falls as
@@ -36,8 +37,7 @@ def fbm_surface(shape: tuple[int, int], resolution_m: float, hurst: float,
     return surface - surface.mean()
 
 
-def slope_differences(elevation_m: np.ndarray, resolution_m: float,
-                      baseline_m: float) -> tuple[np.ndarray, np.ndarray]:
+def slope_differences(elevation_m: np.ndarray, resolution_m: float, baseline_m: float) -> tuple[np.ndarray, np.ndarray]:
     """Height differences over `baseline_m` along columns (x) and rows (y), divided by it."""
     lag = max(1, int(round(baseline_m / resolution_m)))
     dx = (elevation_m[:, lag:] - elevation_m[:, :-lag]) / (lag * resolution_m)
@@ -57,8 +57,9 @@ def rms_slope_deg(elevation_m: np.ndarray, resolution_m: float, baseline_m: floa
     return float(np.degrees(np.arctan(np.sqrt(np.mean(diffs**2)))))
 
 
-def amplitude_for_rms_slope(base: np.ndarray, rest: np.ndarray, resolution_m: float,
-                            baseline_m: float, target_deg: float) -> float:
+def amplitude_for_rms_slope(
+    base: np.ndarray, rest: np.ndarray, resolution_m: float, baseline_m: float, target_deg: float
+) -> float:
     """Scale `a` such that `a * base + rest` has the target RMS slope.
 
     mean((a dB + dR)^2) = tan(target)^2 is a quadratic in `a`; we take its positive

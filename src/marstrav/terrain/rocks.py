@@ -24,8 +24,9 @@ def cumulative_fractional_area(diameter_m: np.ndarray | float, abundance_k: floa
     return abundance_k * np.exp(-golombek_q(abundance_k) * np.asarray(diameter_m))
 
 
-def sample_rock_diameters_m(area_m2: float, abundance_k: float, diameter_min_m: float,
-                            diameter_max_m: float, rng: np.random.Generator) -> np.ndarray:
+def sample_rock_diameters_m(
+    area_m2: float, abundance_k: float, diameter_min_m: float, diameter_max_m: float, rng: np.random.Generator
+) -> np.ndarray:
     """Diameters whose summed footprint follows F_k between Dmin and Dmax.
 
     The area density is -dF/dD = k q exp(-qD); dividing by the footprint pi D^2 / 4
@@ -59,15 +60,17 @@ class RockField:
     def sample(self, extent_m: tuple[float, float], rng: np.random.Generator) -> np.ndarray:
         """Rocks as (n, 4): x_m, y_m, diameter_m, height_m; largest first."""
         width, height = extent_m
-        diameters = sample_rock_diameters_m(width * height, self.abundance_k, self.diameter_min_m,
-                                            self.diameter_max_m, rng)
+        diameters = sample_rock_diameters_m(
+            width * height, self.abundance_k, self.diameter_min_m, self.diameter_max_m, rng
+        )
         diameters = np.sort(diameters)[::-1]
         x = rng.uniform(-width / 2, width / 2, size=diameters.size)
         y = rng.uniform(-height / 2, height / 2, size=diameters.size)
         return np.column_stack([x, y, diameters, self.height_ratio * diameters])
 
-    def bake(self, elevation_m: np.ndarray, rocks: np.ndarray, x_m: np.ndarray,
-             y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def bake(
+        self, elevation_m: np.ndarray, rocks: np.ndarray, x_m: np.ndarray, y_m: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Raise the surface to each rock's cap (union of rocks, resting on the ground).
 
         Returns the new elevation and a boolean mask of cells a rock covers.

@@ -33,8 +33,9 @@ class UnitRoughness:
     def __post_init__(self) -> None:
         missing = [u for u in TERRAIN_UNITS if u not in self.rms_m]
         if missing or any(float(v) < 0 for v in self.rms_m.values()):
-            raise InputError(None, f"terrain roughness.rms_m needs a value >= 0 for each of {TERRAIN_UNITS}, "
-                                   f"got {dict(self.rms_m)}")
+            raise InputError(
+                None, f"terrain roughness.rms_m needs a value >= 0 for each of {TERRAIN_UNITS}, got {dict(self.rms_m)}"
+            )
         if self.correlation_m <= 0 or self.blend_m < 0:
             raise InputError(None, "terrain roughness: correlation_m must be > 0 and blend_m >= 0")
 
@@ -54,8 +55,9 @@ class UnitRoughness:
     def relief_m(self, classes: np.ndarray, resolution_m: float, rng: np.random.Generator) -> np.ndarray:
         """(rows, cols) heights to add to the DTM: unit-variance correlated noise times
         the unit amplitude."""
-        noise = ndimage.gaussian_filter(rng.standard_normal(classes.shape), self.correlation_m / resolution_m,
-                                        mode="wrap")
+        noise = ndimage.gaussian_filter(
+            rng.standard_normal(classes.shape), self.correlation_m / resolution_m, mode="wrap"
+        )
         noise /= noise.std() + 1e-12
         return self.amplitude_m(classes, resolution_m) * noise
 

@@ -32,10 +32,14 @@ def measure(folder: Path, spec: DictConfig) -> dict:
     """Statistics of the terrain as written (re-read from disk, not from memory)."""
     product = read_terrain(folder)
     rocks = spec.get("rocks")
-    return terrain_statistics(product.elevation_m, product.resolution_m, product.rocks,
-                              abundance_k=rocks.abundance_k if rocks else None,
-                              rock_diameter_min_m=rocks.diameter_min_m if rocks else 0.1,
-                              rock_bake_max_m=rocks.body_diameter_min_m if rocks else 1.0)
+    return terrain_statistics(
+        product.elevation_m,
+        product.resolution_m,
+        product.rocks,
+        abundance_k=rocks.abundance_k if rocks else None,
+        rock_diameter_min_m=rocks.diameter_min_m if rocks else 0.1,
+        rock_bake_max_m=rocks.body_diameter_min_m if rocks else 1.0,
+    )
 
 
 def build_terrain(name: str, spec: DictConfig, layout: Layout) -> dict:
@@ -45,11 +49,20 @@ def build_terrain(name: str, spec: DictConfig, layout: Layout) -> dict:
     stats = measure(folder, spec)
     write_terrain(product, folder, statistics=stats)  # meta.json carries them too
     save_terrain_figure(product, layout.figure(f"terrain_{name}"), stats)
-    log.info("terrain %s: %s cells, RMS slope %.2f deg, %d rock bodies", name,
-             "x".join(map(str, product.shape)), stats["rms_slope_deg"], stats["rock_bodies"])
-    return {"source": product.meta["source"], "shape": list(product.shape),
-            "resolution_m": product.resolution_m, "craters_placed": product.meta.get("craters_placed"),
-            **stats}
+    log.info(
+        "terrain %s: %s cells, RMS slope %.2f deg, %d rock bodies",
+        name,
+        "x".join(map(str, product.shape)),
+        stats["rms_slope_deg"],
+        stats["rock_bodies"],
+    )
+    return {
+        "source": product.meta["source"],
+        "shape": list(product.shape),
+        "resolution_m": product.resolution_m,
+        "craters_placed": product.meta.get("craters_placed"),
+        **stats,
+    }
 
 
 def run_terrain_stage(cfg: DictConfig) -> dict[str, dict]:
@@ -74,7 +87,11 @@ def write_terrain_report(cfg: DictConfig) -> Path:
         if not meta_path.is_file():
             raise InputError(meta_path, "missing: run the terrain stage for this terrain first")
         meta = json.loads(meta_path.read_text())
-        terrains[name] = {"source": meta["source"], "resolution_m": meta["resolution_m"],
-                          "extent_m": meta["extent_m"], "craters_placed": meta.get("craters_placed"),
-                          **meta["statistics"]}
+        terrains[name] = {
+            "source": meta["source"],
+            "resolution_m": meta["resolution_m"],
+            "extent_m": meta["extent_m"],
+            "craters_placed": meta.get("craters_placed"),
+            **meta["statistics"],
+        }
     return write_json(layout.report("terrain"), {"terrains": terrains})

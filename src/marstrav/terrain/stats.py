@@ -15,8 +15,9 @@ _WINDOW_PER_DIAMETER = 1.3
 _THRESHOLD_PER_DIAMETER = 0.1
 
 
-def rock_mask_from_dtm(elevation_m: np.ndarray, resolution_m: float, diameter_min_m: float,
-                       diameter_max_m: float) -> np.ndarray:
+def rock_mask_from_dtm(
+    elevation_m: np.ndarray, resolution_m: float, diameter_min_m: float, diameter_max_m: float
+) -> np.ndarray:
     """Cells covered by rocks between the two diameters, found by multi-scale top-hat."""
     surface = np.nan_to_num(elevation_m.astype(np.float64), nan=float(np.nanmin(elevation_m)))
     mask = np.zeros(surface.shape, dtype=bool)
@@ -30,8 +31,9 @@ def rock_mask_from_dtm(elevation_m: np.ndarray, resolution_m: float, diameter_mi
         scale_m = min(scale_m * 1.5, diameter_max_m)
 
 
-def rock_area_curve(rock_mask: np.ndarray, resolution_m: float, bodies: np.ndarray,
-                    diameters_m: np.ndarray) -> np.ndarray:
+def rock_area_curve(
+    rock_mask: np.ndarray, resolution_m: float, bodies: np.ndarray, diameters_m: np.ndarray
+) -> np.ndarray:
     """Measured cumulative fractional area F(D) for each D of `diameters_m`.
 
     DTM rocks count by the equivalent diameter of their connected region; separate
@@ -50,9 +52,15 @@ def rock_area_curve(rock_mask: np.ndarray, resolution_m: float, bodies: np.ndarr
     return np.asarray(out)
 
 
-def terrain_statistics(elevation_m: np.ndarray, resolution_m: float, bodies: np.ndarray,
-                       abundance_k: float | None, rock_diameter_min_m: float,
-                       rock_bake_max_m: float, baseline_m: float = 1.0) -> dict:
+def terrain_statistics(
+    elevation_m: np.ndarray,
+    resolution_m: float,
+    bodies: np.ndarray,
+    abundance_k: float | None,
+    rock_diameter_min_m: float,
+    rock_bake_max_m: float,
+    baseline_m: float = 1.0,
+) -> dict:
     """RMS slope, rock area against Golombek-Rapp (when k is known), elevation range."""
     diameters = np.array([0.1, 0.2, 0.5, 1.0, 2.0])
     diameters = diameters[diameters >= rock_diameter_min_m - 1e-9]

@@ -45,8 +45,9 @@ class ProceduralTerrain:
     def build(self) -> TerrainProduct:
         size_px = int(round(self.extent_m / self.resolution_m))
         if size_px < 16:
-            raise InputError(None, f"terrain {self.name}: extent {self.extent_m} m at "
-                                   f"{self.resolution_m} m is under 16 cells")
+            raise InputError(
+                None, f"terrain {self.name}: extent {self.extent_m} m at {self.resolution_m} m is under 16 cells"
+            )
         rng = terrain_rng(self.seed, self.name)
         shape = (size_px, size_px)
         x_m = (np.arange(size_px) + 0.5 - size_px / 2) * self.resolution_m
@@ -62,8 +63,9 @@ class ProceduralTerrain:
 
         # Rocks change the slope statistics: fit the base amplitude with them in place,
         # then bake again on the final surface so rocks rest on the ground they see.
-        first_guess = amplitude_for_rms_slope(base, crater_relief, self.resolution_m,
-                                              self.relief.baseline_m, self.relief.rms_slope_deg)
+        first_guess = amplitude_for_rms_slope(
+            base, crater_relief, self.resolution_m, self.relief.baseline_m, self.relief.rms_slope_deg
+        )
         if not np.isfinite(first_guess):
             first_guess = 0.0
         surface = first_guess * base + crater_relief
@@ -72,17 +74,20 @@ class ProceduralTerrain:
         # Units come from this surface (rocks sit where they will), so that each unit's
         # micro-relief can join the part of the relief the amplitude fit holds fixed.
         classes = self.texture.classify(with_rocks, self.resolution_m, rock_mask | body_mask, rng)
-        micro = (np.zeros(shape) if self.roughness is None
-                 else self.roughness.relief_m(classes, self.resolution_m, rng))
+        micro = np.zeros(shape) if self.roughness is None else self.roughness.relief_m(classes, self.resolution_m, rng)
         fixed = with_rocks - first_guess * base + micro
-        amplitude = amplitude_for_rms_slope(base, fixed, self.resolution_m,
-                                            self.relief.baseline_m, self.relief.rms_slope_deg)
+        amplitude = amplitude_for_rms_slope(
+            base, fixed, self.resolution_m, self.relief.baseline_m, self.relief.rms_slope_deg
+        )
         if not np.isfinite(amplitude):
             alone = rms_slope_deg(fixed, self.resolution_m, self.relief.baseline_m)
-            raise InputError(None, f"terrain {self.name}: craters, rocks and unit roughness alone have an RMS "
-                                   f"slope of {alone:.2f} deg, above relief.rms_slope_deg="
-                                   f"{self.relief.rms_slope_deg}: raise it or lower rock abundance / crater "
-                                   "density / roughness")
+            raise InputError(
+                None,
+                f"terrain {self.name}: craters, rocks and unit roughness alone have an RMS "
+                f"slope of {alone:.2f} deg, above relief.rms_slope_deg="
+                f"{self.relief.rms_slope_deg}: raise it or lower rock abundance / crater "
+                "density / roughness",
+            )
         elevation, _ = self.rocks.bake(amplitude * base + crater_relief + micro, baked_rocks, x_m, y_m)
         texture = self.texture.colourise(classes, rng)
         meta = {
@@ -98,8 +103,9 @@ class ProceduralTerrain:
             "relief_amplitude": amplitude,
             "unit_roughness_rms_m": None if self.roughness is None else dict(self.roughness.rms_m),
         }
-        return TerrainProduct(self.name, elevation.astype(np.float32), self.resolution_m,
-                              texture, classes, body_rocks, meta)
+        return TerrainProduct(
+            self.name, elevation.astype(np.float32), self.resolution_m, texture, classes, body_rocks, meta
+        )
 
     @staticmethod
     def _body_footprints(bodies: np.ndarray, x_m: np.ndarray, y_m: np.ndarray) -> np.ndarray:

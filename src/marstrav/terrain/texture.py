@@ -34,12 +34,18 @@ class TerrainTexture:
     bedrock_fraction: float = 0.15
     patch_scale_m: float = 4.0
     grain: float = 12.0
-    colours: dict = field(default_factory=lambda: {
-        "bedrock": [196, 150, 112], "regolith": [178, 112, 74],
-        "sand": [112, 72, 52], "rock": [88, 70, 60]})
+    colours: dict = field(
+        default_factory=lambda: {
+            "bedrock": [196, 150, 112],
+            "regolith": [178, 112, 74],
+            "sand": [112, 72, 52],
+            "rock": [88, 70, 60],
+        }
+    )
 
-    def classify(self, elevation_m: np.ndarray, resolution_m: float, rock_mask: np.ndarray,
-                 rng: np.random.Generator) -> np.ndarray:
+    def classify(
+        self, elevation_m: np.ndarray, resolution_m: float, rock_mask: np.ndarray, rng: np.random.Generator
+    ) -> np.ndarray:
         """Class map (uint8, TERRAIN_UNITS indices) from local relief and noise."""
         sigma_px = self.patch_scale_m / resolution_m
         surface = np.nan_to_num(elevation_m.astype(np.float64), nan=float(np.nanmean(elevation_m)))

@@ -17,10 +17,17 @@ _MARS_RGB = np.array([0.72, 0.45, 0.30])
 _VARIATION_WINDOW_CELLS = 7
 
 
-def make_synthetic_dataset(folder: str | Path, n_frames: int = 24, grid: Mapping[str, float] | None = None,
-                           image_hw: Sequence[int] = (32, 32), seed: int = 0, frames_per_shard: int = 8,
-                           points_per_frame: int = 1500, split_fractions: Sequence[float] = (0.6, 0.2, 0.2),
-                           step_m: float = 0.3) -> Path:
+def make_synthetic_dataset(
+    folder: str | Path,
+    n_frames: int = 24,
+    grid: Mapping[str, float] | None = None,
+    image_hw: Sequence[int] = (32, 32),
+    seed: int = 0,
+    frames_per_shard: int = 8,
+    points_per_frame: int = 1500,
+    split_fractions: Sequence[float] = (0.6, 0.2, 0.2),
+    step_m: float = 0.3,
+) -> Path:
     """Writes a small dataset whose label is a deterministic function of the geometry.
 
     Every frame is a field of Gaussian mounds h(x, y) (0.05-0.5 m high, sigma 0.4-1.0 m)
@@ -35,13 +42,26 @@ def make_synthetic_dataset(folder: str | Path, n_frames: int = 24, grid: Mapping
     bev = index_grid(grid)
     rng = np.random.default_rng(seed)
     splits = _split_names(n_frames, split_fractions)
-    with ShardWriter(folder, grid, image_hw, None, frames_per_shard,
-                     metadata={"generator": "make_synthetic_dataset", "seed": seed, "step_m": step_m}) as writer:
+    with ShardWriter(
+        folder,
+        grid,
+        image_hw,
+        None,
+        frames_per_shard,
+        metadata={"generator": "make_synthetic_dataset", "seed": seed, "step_m": step_m},
+    ) as writer:
         for k in range(n_frames):
             arrays = _synthetic_frame(rng, bev, tuple(image_hw), points_per_frame, step_m)
-            meta = FrameMeta(frame_id=f"synthetic_{k:05d}", split=splits[k], terrain="synthetic",
-                             route_id=f"route_{k // 4:03d}", base_route_id=f"route_{k // 4:03d}",
-                             speed_mps=(0.2, 0.4, 0.6)[k % 3], bag="synthetic", stamp_ns=k * 100_000_000)
+            meta = FrameMeta(
+                frame_id=f"synthetic_{k:05d}",
+                split=splits[k],
+                terrain="synthetic",
+                route_id=f"route_{k // 4:03d}",
+                base_route_id=f"route_{k // 4:03d}",
+                speed_mps=(0.2, 0.4, 0.6)[k % 3],
+                bag="synthetic",
+                stamp_ns=k * 100_000_000,
+            )
             writer.append(meta, *arrays)
     return Path(folder)
 
@@ -52,13 +72,19 @@ def _split_names(n_frames: int, fractions: Sequence[float]) -> list[str]:
     return ["train"] * n_train + ["val"] * n_val + ["test"] * (n_frames - n_train - n_val)
 
 
-def _synthetic_frame(rng: np.random.Generator, bev: BevGrid, image_hw: tuple[int, int],
-                     n_points: int, step_m: float) -> tuple[np.ndarray, ...]:
+def _synthetic_frame(
+    rng: np.random.Generator, bev: BevGrid, image_hw: tuple[int, int], n_points: int, step_m: float
+) -> tuple[np.ndarray, ...]:
     from scipy import ndimage
 
     n_bumps = int(rng.integers(2, 7))
-    centres = np.stack([rng.uniform(bev.x_min_m - 0.5, bev.x_max_m + 0.5, n_bumps),
-                        rng.uniform(bev.y_min_m - 0.5, bev.y_max_m + 0.5, n_bumps)], axis=1)
+    centres = np.stack(
+        [
+            rng.uniform(bev.x_min_m - 0.5, bev.x_max_m + 0.5, n_bumps),
+            rng.uniform(bev.y_min_m - 0.5, bev.y_max_m + 0.5, n_bumps),
+        ],
+        axis=1,
+    )
     heights_m = rng.uniform(0.05, 0.5, n_bumps) * rng.uniform(0.1, 1.0)  # terrains differ in roughness
     widths_m = rng.uniform(0.4, 1.0, n_bumps)
 
@@ -80,8 +106,9 @@ def _synthetic_frame(rng: np.random.Generator, bev: BevGrid, image_hw: tuple[int
     cx, cy = np.meshgrid(bev.centres_x_m(), bev.centres_y_m(), indexing="ij")
     cell_h = height_m(cx, cy)
     window = _VARIATION_WINDOW_CELLS
-    variation = (ndimage.maximum_filter(cell_h, window, mode="nearest")
-                 - ndimage.minimum_filter(cell_h, window, mode="nearest"))
+    variation = ndimage.maximum_filter(cell_h, window, mode="nearest") - ndimage.minimum_filter(
+        cell_h, window, mode="nearest"
+    )
     label = np.clip(variation / step_m, 0.0, 1.0).astype(np.float32)
     corridor_y = rng.uniform(-0.25, 0.25) * (bev.y_max_m - bev.y_min_m)
     half_width_m = rng.uniform(0.2, 0.4) * (bev.y_max_m - bev.y_min_m)

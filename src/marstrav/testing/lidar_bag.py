@@ -22,7 +22,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from marstrav.io.bags import TOPICS, BagWriter, Topics
-
 from marstrav.odometry.trajectory import NS_PER_S
 
 MARS_GRAVITY_MPS2 = np.array([0.0, 0.0, -3.721])
@@ -303,6 +302,4 @@ def _write_ground_truth(bag, topic, drive, rate_hz) -> None:
     velocity_base = base.rotation.inv().apply(base.velocity)
     omega_base = base.rotation.inv().apply(base.omega_world)
     for i, stamp in enumerate(_stamp(drive, t).tolist()):
-        bag.write_odometry(
-            topic, stamp, "map", "base_link", base.position[i], quat[i], velocity_base[i], omega_base[i]
-        )
+        bag.write_odometry(topic, stamp, "map", "base_link", base.position[i], quat[i], velocity_base[i], omega_base[i])

@@ -7,8 +7,13 @@ import numpy as np
 from marstrav.terrain.product import TerrainProduct
 
 
-def terrain_from_elevation(name: str, elevation_m: np.ndarray, resolution_m: float,
-                           rocks: np.ndarray | None = None, texture_rgb: np.ndarray | None = None) -> TerrainProduct:
+def terrain_from_elevation(
+    name: str,
+    elevation_m: np.ndarray,
+    resolution_m: float,
+    rocks: np.ndarray | None = None,
+    texture_rgb: np.ndarray | None = None,
+) -> TerrainProduct:
     """A terrain product from a bare height grid (row 0 north), e.g. for tests and demos.
 
     Without a texture the ground gets a regolith colour with a faint checker (0.5 m),
@@ -21,5 +26,11 @@ def terrain_from_elevation(name: str, elevation_m: np.ndarray, resolution_m: flo
         checker = ((rows // cell + cols // cell) % 2)[..., None]
         texture_rgb = np.where(checker, [176, 120, 84], [150, 100, 70]).astype(np.uint8)
     classes = np.full(elevation.shape, 1, np.uint8)  # regolith
-    return TerrainProduct(name, elevation, float(resolution_m), np.asarray(texture_rgb), classes,
-                          np.zeros((0, 4)) if rocks is None else np.asarray(rocks, dtype=float))
+    return TerrainProduct(
+        name,
+        elevation,
+        float(resolution_m),
+        np.asarray(texture_rgb),
+        classes,
+        np.zeros((0, 4)) if rocks is None else np.asarray(rocks, dtype=float),
+    )

@@ -84,10 +84,17 @@ class ValidationCurves(Callback):
         def value(key):
             return float(metrics[key]) if key in metrics else None
 
-        self.rows.append({"step": trainer.global_step, "epoch": trainer.current_epoch,
-                          "train_loss": math.fsum(self._losses) / len(self._losses) if self._losses else None,
-                          "val_loss": value("val/loss"), "val_mae": value("val/mae"), "val_mse": value("val/mse"),
-                          "lr": trainer.optimizers[0].param_groups[0]["lr"] if trainer.optimizers else None})
+        self.rows.append(
+            {
+                "step": trainer.global_step,
+                "epoch": trainer.current_epoch,
+                "train_loss": math.fsum(self._losses) / len(self._losses) if self._losses else None,
+                "val_loss": value("val/loss"),
+                "val_mae": value("val/mae"),
+                "val_mse": value("val/mse"),
+                "lr": trainer.optimizers[0].param_groups[0]["lr"] if trainer.optimizers else None,
+            }
+        )
         self._losses = []
         if trainer.is_global_zero:
             self._write()
@@ -95,8 +102,9 @@ class ValidationCurves(Callback):
     def _write(self) -> None:
         write_json(self.folder / "curves.json", self.rows)
         with atomic_path(self.folder / "curves.csv") as tmp:
-            lines = [",".join(self.rows[0])] + [",".join("" if v is None else str(v) for v in r.values())
-                                                for r in self.rows]
+            lines = [",".join(self.rows[0])] + [
+                ",".join("" if v is None else str(v) for v in r.values()) for r in self.rows
+            ]
             tmp.write_text("\n".join(lines) + "\n")
 
     def state_dict(self) -> dict:
@@ -115,8 +123,9 @@ class ValidateLastStep(Callback):
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         last_epoch = trainer.max_epochs not in (None, -1) and trainer.current_epoch + 1 >= trainer.max_epochs
-        if (0 < trainer.max_steps <= trainer.global_step
-                or (last_epoch and trainer.fit_loop.epoch_loop.batch_progress.is_last_batch)):
+        if 0 < trainer.max_steps <= trainer.global_step or (
+            last_epoch and trainer.fit_loop.epoch_loop.batch_progress.is_last_batch
+        ):
             trainer.should_stop = True
 
 

@@ -13,9 +13,14 @@ from marstrav.figures import pyplot, save_png
 from marstrav.models.checkpoint import load_network_weights
 
 
-def save_costmap_figure(predicted: np.ndarray, label: np.ndarray, mask: np.ndarray,
-                        titles: Sequence[str], extent_m: tuple[float, float, float, float],
-                        path: str | Path) -> Path:
+def save_costmap_figure(
+    predicted: np.ndarray,
+    label: np.ndarray,
+    mask: np.ndarray,
+    titles: Sequence[str],
+    extent_m: tuple[float, float, float, float],
+    path: str | Path,
+) -> Path:
     """One row per frame: label (unlabelled cells blank), prediction, |error| on labels.
 
     Arrays are (F, nx, ny) on the BEV grid (axis 0 along x forward, axis 1 along y
@@ -32,8 +37,11 @@ def save_costmap_figure(predicted: np.ndarray, label: np.ndarray, mask: np.ndarr
         labelled = mask[row]
         error = np.where(labelled, np.abs(predicted[row] - label[row]), np.nan)
         mae = float(np.nanmean(error)) if labelled.any() else float("nan")
-        panels = ((np.where(labelled, label[row], np.nan), "label"), (predicted[row], "predicted"),
-                  (error, f"|error|, MAE {mae:.3f}"))
+        panels = (
+            (np.where(labelled, label[row], np.nan), "label"),
+            (predicted[row], "predicted"),
+            (error, f"|error|, MAE {mae:.3f}"),
+        )
         for col, (values, name) in enumerate(panels):
             ax = axes[row, col]
             shown = ax.imshow(values[::-1, ::-1], vmin=0.0, vmax=1.0, cmap="magma", extent=image_extent)
@@ -45,8 +53,9 @@ def save_costmap_figure(predicted: np.ndarray, label: np.ndarray, mask: np.ndarr
 
 
 @torch.no_grad()
-def save_validation_costmaps(module, datamodule: CostmapDataModule, best_checkpoint: str, n_frames: int,
-                             path: Path) -> Path:
+def save_validation_costmaps(
+    module, datamodule: CostmapDataModule, best_checkpoint: str, n_frames: int, path: Path
+) -> Path:
     """The first `n_frames` validation frames predicted by `best_checkpoint`'s weights
     (the module's own where there is none)."""
     network = module.network.cpu()
@@ -59,5 +68,11 @@ def save_validation_costmaps(module, datamodule: CostmapDataModule, best_checkpo
     predicted = module(batch)
     grid = samples.frames.grid
     titles = [samples.frames.frames[i]["frame_id"] for i in range(n)]
-    return save_costmap_figure(predicted.numpy(), batch.label.numpy(), batch.mask.numpy(), titles,
-                               (grid.x_min_m, grid.x_max_m, grid.y_min_m, grid.y_max_m), path)
+    return save_costmap_figure(
+        predicted.numpy(),
+        batch.label.numpy(),
+        batch.mask.numpy(),
+        titles,
+        (grid.x_min_m, grid.x_max_m, grid.y_min_m, grid.y_max_m),
+        path,
+    )

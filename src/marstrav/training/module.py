@@ -16,8 +16,8 @@ import torchmetrics
 from torch.optim.lr_scheduler import LambdaLR
 
 from marstrav.data.datamodule import CostmapBatch
-from marstrav.models.costmap_net import CostmapNet
 from marstrav.models.checkpoint import restore_frozen_encoder, strip_frozen_encoder
+from marstrav.models.costmap_net import CostmapNet
 
 
 class PooledCellError(torchmetrics.Metric):
@@ -66,8 +66,9 @@ class WarmupCosine:
         return self.final_lr_ratio + (1.0 - self.final_lr_ratio) * 0.5 * (1.0 + math.cos(math.pi * progress))
 
 
-def warmup_cosine(optimizer: torch.optim.Optimizer, total_steps: int, warmup_steps: int = 0,
-                  final_lr_ratio: float = 0.0) -> LambdaLR:
+def warmup_cosine(
+    optimizer: torch.optim.Optimizer, total_steps: int, warmup_steps: int = 0, final_lr_ratio: float = 0.0
+) -> LambdaLR:
     """The config's lr schedule (``_partial_``): peak lr = the optimizer's lr."""
     return LambdaLR(optimizer, WarmupCosine(total_steps, warmup_steps, final_lr_ratio))
 
@@ -82,9 +83,13 @@ class CostmapModule(L.LightningModule):
     its cache key is stored instead and checked on load.
     """
 
-    def __init__(self, network: CostmapNet, loss: torch.nn.Module,
-                 optimizer: Callable[..., torch.optim.Optimizer],
-                 lr_schedule: Callable[..., torch.optim.lr_scheduler.LRScheduler] | None = None) -> None:
+    def __init__(
+        self,
+        network: CostmapNet,
+        loss: torch.nn.Module,
+        optimizer: Callable[..., torch.optim.Optimizer],
+        lr_schedule: Callable[..., torch.optim.lr_scheduler.LRScheduler] | None = None,
+    ) -> None:
         super().__init__()
         self.network = network
         self.loss = loss

@@ -29,6 +29,8 @@ def read_run_state(path: Path) -> dict:
     for key, types in _TYPES.items():
         value = state.get(key)
         if value is not None and (not isinstance(value, types) or isinstance(value, bool)):
-            raise InputError(path, f"{key} is {value!r}, not a {'number' if key == 'duration_s' else 'string'}; "
-                                   "re-run the train stage")
+            raise InputError(
+                path,
+                f"{key} is {value!r}, not a {'number' if key == 'duration_s' else 'string'}; re-run the train stage",
+            )
     return state

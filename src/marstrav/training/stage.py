@@ -48,6 +48,7 @@ from marstrav.training.module import CostmapModule
 
 log = logging.getLogger(__name__)
 
+
 def train(cfg: DictConfig, extra_callbacks: Sequence[Callback] = ()) -> dict:
     """Trains `models[variant]` on the dataset; returns the final metrics.
 
@@ -63,8 +64,9 @@ def train(cfg: DictConfig, extra_callbacks: Sequence[Callback] = ()) -> dict:
         datamodule = _datamodule(cfg, network)
         label_mean = datamodule.train_label_mean()
         network.head.start_at(label_mean)  # step 0 predicts the best constant, not sigmoid(~0) = 0.5
-        module = CostmapModule(network, instantiate(cfg.loss), instantiate(cfg.train.optimizer),
-                               instantiate(cfg.train.get("lr_schedule")))
+        module = CostmapModule(
+            network, instantiate(cfg.loss), instantiate(cfg.train.optimizer), instantiate(cfg.train.get("lr_schedule"))
+        )
         paths = run_paths(cfg)
         fingerprint = _run_fingerprint(cfg, datamodule)
         resume_ckpt, run_id = _resume_point(paths.checkpoints, fingerprint)
@@ -111,9 +113,14 @@ def run_paths(cfg: DictConfig, variant: str | None = None) -> RunPaths:
     """The files of `variant` (default: cfg.variant), e.g. for evaluation to find best.ckpt."""
     variant = variant or cfg.variant
     layout = training_layout(cfg)
-    return RunPaths(layout.model_dir(variant), layout.checkpoints_dir(variant), layout.metrics(f"train_{variant}"),
-                    layout.figure(f"train_costmaps_{variant}"), layout.curves_plot(variant),
-                    layout.run_state(variant))
+    return RunPaths(
+        layout.model_dir(variant),
+        layout.checkpoints_dir(variant),
+        layout.metrics(f"train_{variant}"),
+        layout.figure(f"train_costmaps_{variant}"),
+        layout.curves_plot(variant),
+        layout.run_state(variant),
+    )
 
 
 def variant_model_config(cfg: DictConfig) -> DictConfig:
@@ -131,8 +138,10 @@ def _check_inputs(cfg: DictConfig) -> None:
             raise InputError("config", f"train.{key} must be a positive number of optimiser steps, got {value!r}")
     warmup = (cfg.train.get("lr_schedule") or {}).get("warmup_steps", 0)
     if not isinstance(warmup, int) or not 0 <= warmup <= cfg.train.max_steps:
-        raise InputError("config", f"train.lr_schedule.warmup_steps must lie in 0 .. train.max_steps "
-                                   f"({cfg.train.max_steps}), got {warmup!r}")
+        raise InputError(
+            "config",
+            f"train.lr_schedule.warmup_steps must lie in 0 .. train.max_steps ({cfg.train.max_steps}), got {warmup!r}",
+        )
 
 
 def _fix_threads(num_threads: int | None) -> None:
@@ -150,9 +159,12 @@ def _fix_threads(num_threads: int | None) -> None:
 def _network(cfg: DictConfig) -> CostmapNet:
     network = instantiate(variant_model_config(cfg))
     if network.image_encoder_pretrained is False:
-        log.warning("!!! variant %s trains with a RANDOM-INIT image encoder (image_encoder=random): "
-                    "its image features carry no pretrained semantics; the MLflow run is tagged "
-                    "image_encoder_pretrained=false !!!", cfg.variant)
+        log.warning(
+            "!!! variant %s trains with a RANDOM-INIT image encoder (image_encoder=random): "
+            "its image features carry no pretrained semantics; the MLflow run is tagged "
+            "image_encoder_pretrained=false !!!",
+            cfg.variant,
+        )
     return network
 
 
@@ -173,9 +185,14 @@ def _run_fingerprint(cfg: DictConfig, datamodule: CostmapDataModule) -> str:
     def plain(node):  # resolved inside cfg, where its interpolations point
         return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
 
-    recipe = {"data": datamodule.fingerprint(), "model": plain(variant_model_config(cfg)), "loss": plain(cfg.loss),
-              "train": {k: plain(v) for k, v in cfg.train.items() if k not in not_recipe},
-              "batch_size": cfg.datamodule.batch_size, "augment": plain(cfg.datamodule.augment)}
+    recipe = {
+        "data": datamodule.fingerprint(),
+        "model": plain(variant_model_config(cfg)),
+        "loss": plain(cfg.loss),
+        "train": {k: plain(v) for k, v in cfg.train.items() if k not in not_recipe},
+        "batch_size": cfg.datamodule.batch_size,
+        "augment": plain(cfg.datamodule.augment),
+    }
     return hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()
 
 
@@ -208,17 +225,26 @@ def _resume_point(checkpoint_dir: Path, fingerprint: str) -> tuple[str | None, s
     return None, None
 
 
-def _logger(cfg: DictConfig, network: CostmapNet, datamodule: CostmapDataModule,
-            run_id: str | None) -> MLFlowLogger:
+def _logger(cfg: DictConfig, network: CostmapNet, datamodule: CostmapDataModule, run_id: str | None) -> MLFlowLogger:
     pretrained = network.image_encoder_pretrained
-    tags = {**run_tags(cfg, "train"), "variant": cfg.variant, "input_data_hash": datamodule.fingerprint(),
-            "image_encoder_pretrained": "none" if pretrained is None else str(pretrained).lower()}
+    tags = {
+        **run_tags(cfg, "train"),
+        "variant": cfg.variant,
+        "input_data_hash": datamodule.fingerprint(),
+        "image_encoder_pretrained": "none" if pretrained is None else str(pretrained).lower(),
+    }
     if network.image_encoder is not None:
         tags["image_encoder"] = network.image_encoder.name
         tags["image_encoder_sha256"] = network.image_encoder.weights_sha256 or "none"
-    return MLFlowLogger(experiment_name=cfg.tracking.experiment, run_name=stage_run_name(cfg, "train", cfg.variant),
-                        tracking_uri=tracking_uri(cfg), tags=tags, artifact_location=artifact_location(cfg),
-                        run_id=run_id, log_model=False)
+    return MLFlowLogger(
+        experiment_name=cfg.tracking.experiment,
+        run_name=stage_run_name(cfg, "train", cfg.variant),
+        tracking_uri=tracking_uri(cfg),
+        tags=tags,
+        artifact_location=artifact_location(cfg),
+        run_id=run_id,
+        log_model=False,
+    )
 
 
 def _callbacks(cfg: DictConfig, paths: RunPaths) -> list[Callback]:
@@ -226,35 +252,68 @@ def _callbacks(cfg: DictConfig, paths: RunPaths) -> list[Callback]:
     # comes from two unmonitored writers (after every validation check, and every n
     # steps in between), not from save_last, which Lightning 2.6 skips on checks that
     # set no new best. No version counter: both must overwrite the one file.
-    best = ModelCheckpoint(dirpath=paths.checkpoints, filename="best", monitor="val/mae", mode="min",
-                           save_top_k=1, auto_insert_metric_name=False, enable_version_counter=False)
-    after_check = ModelCheckpoint(dirpath=paths.checkpoints, filename="last", save_top_k=1,
-                                  enable_version_counter=False, every_n_epochs=1)  # on validation end
-    between = StepCheckpoint(cfg.train.val_every_n_steps, dirpath=paths.checkpoints, filename="last", save_top_k=1,
-                             enable_version_counter=False, every_n_train_steps=cfg.train.checkpoint_every_n_steps)
-    callbacks = [*weight_averaging(cfg.train.get("weight_averaging")), best, after_check, between,
-                 ValidateLastStep(), ValidationCurves(paths.output), LearningRateMonitor(logging_interval="step")]
+    best = ModelCheckpoint(
+        dirpath=paths.checkpoints,
+        filename="best",
+        monitor="val/mae",
+        mode="min",
+        save_top_k=1,
+        auto_insert_metric_name=False,
+        enable_version_counter=False,
+    )
+    after_check = ModelCheckpoint(
+        dirpath=paths.checkpoints, filename="last", save_top_k=1, enable_version_counter=False, every_n_epochs=1
+    )  # on validation end
+    between = StepCheckpoint(
+        cfg.train.val_every_n_steps,
+        dirpath=paths.checkpoints,
+        filename="last",
+        save_top_k=1,
+        enable_version_counter=False,
+        every_n_train_steps=cfg.train.checkpoint_every_n_steps,
+    )
+    callbacks = [
+        *weight_averaging(cfg.train.get("weight_averaging")),
+        best,
+        after_check,
+        between,
+        ValidateLastStep(),
+        ValidationCurves(paths.output),
+        LearningRateMonitor(logging_interval="step"),
+    ]
     if cfg.train.get("patience_checks") is not None:  # counts validation checks, not epochs
-        callbacks.append(EarlyStopping(monitor="val/mae", mode="min", patience=cfg.train.patience_checks,
-                                       check_finite=True))
+        callbacks.append(
+            EarlyStopping(monitor="val/mae", mode="min", patience=cfg.train.patience_checks, check_finite=True)
+        )
     return callbacks
 
 
 def _trainer(cfg: DictConfig, paths: RunPaths, callbacks: list[Callback], logger: MLFlowLogger) -> L.Trainer:
     # check_val_every_n_epoch=None: val_check_interval counts steps across epochs.
     # use_distributed_sampler=False: EpochSampler already shards by rank (and resumes).
-    return instantiate(cfg.trainer, max_steps=cfg.train.max_steps, max_epochs=cfg.train.get("max_epochs"),
-                       val_check_interval=cfg.train.val_every_n_steps, check_val_every_n_epoch=None,
-                       callbacks=callbacks, logger=logger, default_root_dir=paths.output,
-                       use_distributed_sampler=False)
+    return instantiate(
+        cfg.trainer,
+        max_steps=cfg.train.max_steps,
+        max_epochs=cfg.train.get("max_epochs"),
+        val_check_interval=cfg.train.val_every_n_steps,
+        check_val_every_n_epoch=None,
+        callbacks=callbacks,
+        logger=logger,
+        default_root_dir=paths.output,
+        use_distributed_sampler=False,
+    )
 
 
 @contextmanager
 def _torch_flags_restored() -> Iterator[None]:
     # Trainer(deterministic=True) switches torch's global flags, _fix_threads the
     # thread count; hand them back.
-    saved = (torch.are_deterministic_algorithms_enabled(), torch.backends.cudnn.benchmark,
-             torch.backends.cudnn.deterministic, torch.get_num_threads())
+    saved = (
+        torch.are_deterministic_algorithms_enabled(),
+        torch.backends.cudnn.benchmark,
+        torch.backends.cudnn.deterministic,
+        torch.get_num_threads(),
+    )
     try:
         yield
     finally:
@@ -263,8 +322,9 @@ def _torch_flags_restored() -> Iterator[None]:
         torch.set_num_threads(saved[3])
 
 
-def _start_run(cfg: DictConfig, trainer: L.Trainer, logger: MLFlowLogger, paths: RunPaths,
-               fingerprint: str, resumed: bool) -> None:
+def _start_run(
+    cfg: DictConfig, trainer: L.Trainer, logger: MLFlowLogger, paths: RunPaths, fingerprint: str, resumed: bool
+) -> None:
     """Records which recipe and MLflow run the checkpoints belong to; logs the config once."""
     if not trainer.is_global_zero:
         return
@@ -297,24 +357,43 @@ def final_metrics(trainer: L.Trainer, label_mean: float) -> dict:
     last = rows[-1] if rows else {}
     best_score = None if best.best_model_score is None else float(best.best_model_score)
     best_steps = [r["step"] for r in rows if r["val_mae"] == best_score]
-    return {"train/loss": last.get("train_loss"), "val/loss": last.get("val_loss"), "val/mae": last.get("val_mae"),
-            "val/mse": last.get("val_mse"), "best_val_mae": best_score,
-            "best_step": best_steps[0] if best_steps else None, "validation_checks": len(rows),
-            "epochs": last["epoch"] + 1 if rows else 0, "global_step": trainer.global_step,
-            "train_label_mean": label_mean, "best_checkpoint": _relative(best.best_model_path)}
+    return {
+        "train/loss": last.get("train_loss"),
+        "val/loss": last.get("val_loss"),
+        "val/mae": last.get("val_mae"),
+        "val/mse": last.get("val_mse"),
+        "best_val_mae": best_score,
+        "best_step": best_steps[0] if best_steps else None,
+        "validation_checks": len(rows),
+        "epochs": last["epoch"] + 1 if rows else 0,
+        "global_step": trainer.global_step,
+        "train_label_mean": label_mean,
+        "best_checkpoint": _relative(best.best_model_path),
+    }
 
 
-def _finish(cfg: DictConfig, paths: RunPaths, trainer: L.Trainer, module: CostmapModule,
-            datamodule: CostmapDataModule, logger: MLFlowLogger, label_mean: float) -> dict:
+def _finish(
+    cfg: DictConfig,
+    paths: RunPaths,
+    trainer: L.Trainer,
+    module: CostmapModule,
+    datamodule: CostmapDataModule,
+    logger: MLFlowLogger,
+    label_mean: float,
+) -> dict:
     best = trainer.checkpoint_callback
     metrics = final_metrics(trainer, label_mean)
     if not trainer.is_global_zero:
         return metrics
-    figure = save_validation_costmaps(module, datamodule, best.best_model_path, cfg.train.figure_frames,
-                                      paths.figure_file)
+    figure = save_validation_costmaps(
+        module, datamodule, best.best_model_path, cfg.train.figure_frames, paths.figure_file
+    )
     run, client = logger.run_id, logger.experiment
-    for path, folder in ((figure, "figures"), (paths.output / "curves.csv", "curves"),
-                         (paths.output / "curves.json", "curves")):
+    for path, folder in (
+        (figure, "figures"),
+        (paths.output / "curves.csv", "curves"),
+        (paths.output / "curves.json", "curves"),
+    ):
         if path and Path(path).is_file():
             client.log_artifact(run, str(path), folder)
     _log_dataset_and_model(cfg, run, datamodule, module.network, best.best_model_path)
@@ -340,8 +419,9 @@ def _dataset_input(cfg: DictConfig, datamodule: CostmapDataModule):
     return MetaDataset(source, name=folder.name, digest=datamodule.fingerprint()[:36])
 
 
-def _log_dataset_and_model(cfg: DictConfig, run_id: str, datamodule: CostmapDataModule, network: CostmapNet,
-                           best_checkpoint: str) -> None:
+def _log_dataset_and_model(
+    cfg: DictConfig, run_id: str, datamodule: CostmapDataModule, network: CostmapNet, best_checkpoint: str
+) -> None:
     """In the Lightning logger's run, reopened once: the dataset as its training input, and
     best.ckpt's weights (no optimiser state) as its MLflow model, registered as
     `marstrav-costmap` with the alias of the variant (`models.mlflow_model`)."""
