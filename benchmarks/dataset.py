@@ -67,7 +67,7 @@ def ground_truth_inputs(cfg) -> None:
     from marstrav.labels.stage import run_labels_stage
     from marstrav.odometry import OdometryConfig, ground_truth_trajectory, write_tum
 
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     for segment in ok_segments(layout.manifest(TERRAIN)):
         tum = layout.odometry_poses(TERRAIN, "ground_truth", segment.route_id)
         write_tum(
@@ -107,7 +107,7 @@ def bench_bag_open(cfg) -> dict:
     scans), that dominates on the smoke experiment's few-second bags."""
     from marstrav.io.bags import bag_topics
 
-    bags_dir = Layout.from_cfg(cfg.paths).bags_dir(TERRAIN)
+    bags_dir = Layout.from_paths(cfg.paths).bags_dir(TERRAIN)
     bags = sorted(p for p in bags_dir.iterdir() if (p / "metadata.yaml").is_file())
     started = time.perf_counter()
     for bag in bags:
@@ -125,7 +125,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="marstrav-bench-dataset-") as tmp:
         root = args.root or Path(tmp)
         cfg = compose(overrides(root))
-        if not Layout.from_cfg(cfg.paths).manifest(TERRAIN).is_file():
+        if not Layout.from_paths(cfg.paths).manifest(TERRAIN).is_file():
             simulate(cfg)
         ground_truth_inputs(cfg)
         result = bench_build(cfg, args.repeats)

@@ -250,7 +250,7 @@ def main() -> None:
             print(name, entry, flush=True)
         report["image_encoders"] = bench_encoders(args.runs, tmp / "encoders")
     report["machine"]["load_average_1m_end"] = os.getloadavg()[0]
-    out = ROOT / Layout.from_cfg(training_config([]).paths).benchmark("train.json")
+    out = ROOT / Layout.from_paths(training_config([]).paths).benchmark("train.json")
     write_json(out, report)
     print(f"wrote {out}")
 

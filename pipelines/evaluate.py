@@ -21,7 +21,7 @@ def _model_runs(cfg: DictConfig) -> dict[str, str]:
     evaluation links to them; a variant without run.json gets no tag."""
     runs = {}
     for variant in TRAINED_ROWS:
-        run_id = read_run_state(Layout.from_cfg(cfg.paths).run_state(variant)).get("mlflow_run_id")
+        run_id = read_run_state(Layout.from_paths(cfg.paths).run_state(variant)).get("mlflow_run_id")
         if run_id:
             runs[f"model_run.{variant}"] = run_id
     return runs
@@ -36,7 +36,7 @@ def main(cfg: DictConfig) -> None:
         for row, result in results.observed_rows.items():
             mlflow.log_metrics({f"{row}.mae_observed": result.mae, f"{row}.mse_observed": result.mse})
         for name in ("ablation", "evaluate"):
-            mlflow.log_artifact(str(Layout.from_cfg(cfg.paths).metrics(name)))
+            mlflow.log_artifact(str(Layout.from_paths(cfg.paths).metrics(name)))
 
 
 if __name__ == "__main__":

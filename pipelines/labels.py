@@ -15,7 +15,7 @@ from marstrav.tracking import stage_run
 def main(cfg: DictConfig) -> None:
     with stage_run(cfg, "labels", params=cfg.labels):
         report = run_labels_stage(cfg)
-        metrics = json.loads(Layout.from_cfg(cfg.paths).metrics("labels").read_text())  # duration, bags, cells
+        metrics = json.loads(Layout.from_paths(cfg.paths).metrics("labels").read_text())  # duration, bags, cells
         mlflow.log_metrics(
             {**metrics, "normalizer.lo": report["normalizer"]["lo"], "normalizer.hi": report["normalizer"]["hi"]}
         )

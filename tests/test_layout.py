@@ -19,7 +19,7 @@ def default_cfg():
 
 
 def test_the_default_roots_give_the_paths_the_stages_have_always_written(default_cfg):
-    layout = Layout.from_cfg(default_cfg.paths)
+    layout = Layout.from_paths(default_cfg.paths)
     expected = {
         layout.terrain_meta("rocky"): "data/terrain/rocky/meta.json",
         layout.routes_plan("rocky"): "data/bags/rocky/routes.json",
@@ -51,7 +51,7 @@ def test_the_default_roots_give_the_paths_the_stages_have_always_written(default
 
 def test_each_root_moves_only_its_own_paths(tmp_path, default_cfg):
     paths = OmegaConf.to_container(default_cfg.paths)
-    layout = Layout.from_cfg({**paths, "labels": str(tmp_path / "labels")})
+    layout = Layout.from_paths({**paths, "labels": str(tmp_path / "labels")})
     assert layout.tc_normalizer == tmp_path / "labels" / "tc_normalizer.json"
     assert layout.tc_map("t", "r") == tmp_path / "labels" / "t" / "r" / "tc_map.npz"
     assert layout.manifest("t") == Path("data/bags/t/manifest.json")
@@ -62,7 +62,7 @@ def test_each_root_moves_only_its_own_paths(tmp_path, default_cfg):
 
 def test_the_config_keys_that_repeat_a_layout_path_agree_with_it(default_cfg):
     # Until these keys go from conf/, they must name what the layout names.
-    layout = Layout.from_cfg(default_cfg.paths)
+    layout = Layout.from_paths(default_cfg.paths)
     assert Path(default_cfg.dataset.out_dir) == layout.dataset
     assert Path(default_cfg.dataset.metrics_path) == layout.metrics("dataset")
     assert Path(default_cfg.datamodule.dataset_dir) == layout.dataset
@@ -70,7 +70,7 @@ def test_the_config_keys_that_repeat_a_layout_path_agree_with_it(default_cfg):
 
 
 def test_the_layouts_stage_outputs_are_declared_in_dvc_yaml(default_cfg):
-    layout = Layout.from_cfg(default_cfg.paths)
+    layout = Layout.from_paths(default_cfg.paths)
     text = (REPO_ROOT / "dvc.yaml").read_text()
     for key, root in OmegaConf.to_container(default_cfg.paths).items():
         text = text.replace(f"${{paths.{key}}}", root)

@@ -73,7 +73,7 @@ def main() -> None:
         for terrain, terrain_bags in by_terrain.items():
             result["settings"][name][terrain] = scores(terrain_bags, topics, config)
             print(f"{name} {terrain}: {result['settings'][name][terrain]}", flush=True)
-    write_json(Layout.from_cfg(cfg.paths).benchmark(args.out), result)
+    write_json(Layout.from_paths(cfg.paths).benchmark(args.out), result)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ from marstrav.odometry.kiss import ground_truth_trajectory, kiss_icp_trajectory
 
 
 def training_bags(cfg, per_terrain: int) -> list[Path]:
-    out, layout = [], Layout.from_cfg(cfg.paths)
+    out, layout = [], Layout.from_paths(cfg.paths)
     for terrain in cfg.terrains:
         ok = [s for s in read_manifest(layout.manifest(terrain)).ok_segments() if s.split == "train"]
         out += [layout.bag(terrain, s.bag) for s in ok[:per_terrain]]
@@ -66,7 +66,7 @@ def main() -> None:
         }
         result["voxels"][str(voxel)] = row
         print(f"voxel {voxel} m: {row}")
-    out = Layout.from_cfg(cfg.paths).benchmark("odometry_voxel.json")
+    out = Layout.from_paths(cfg.paths).benchmark("odometry_voxel.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
 

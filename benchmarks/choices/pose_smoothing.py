@@ -25,7 +25,7 @@ IMU_PERIOD_NS = 5_000_000
 
 
 def training_routes(cfg) -> list[tuple[str, str]]:
-    out, layout = [], Layout.from_cfg(cfg.paths)
+    out, layout = [], Layout.from_paths(cfg.paths)
     for terrain in cfg.terrains:
         out += [
             (terrain, s.route_id) for s in read_manifest(layout.manifest(terrain)).ok_segments() if s.split == "train"
@@ -69,7 +69,7 @@ def main() -> None:
             f"bandwidth {bandwidth:4.2f} s: |ds error| {1e3 * errors.mean():.3f} mm per sample, "
             f"path / true {ratio:.3f}  ({len(routes)} training routes)"
         )
-    out = Layout.from_cfg(cfg.paths).benchmark("pose_smoothing.json")
+    out = Layout.from_paths(cfg.paths).benchmark("pose_smoothing.json")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
 

@@ -44,7 +44,7 @@ def main() -> None:
     routes = as_route_config(cfg.routes)
     result = {}
     for terrain in cfg.terrains:
-        product = read_terrain(Layout.from_cfg(cfg.paths).terrain_dir(terrain))
+        product = read_terrain(Layout.from_paths(cfg.paths).terrain_dir(terrain))
         hazards = hazard_map(product, routes.hazards)
         result[terrain] = {}
         for side in SIDES:

@@ -31,7 +31,7 @@ from marstrav.io.files import write_json
 from marstrav.layout import Layout
 
 ROOT = Path(__file__).resolve().parents[2]
-LAYOUT = Layout.from_cfg(yaml.safe_load((ROOT / "params.yaml").read_text())["paths"])  # relative to a checkout
+LAYOUT = Layout.from_paths(yaml.safe_load((ROOT / "params.yaml").read_text())["paths"])  # relative to a checkout
 HYDRA = ["-cd", ".", "-cn", "params", "hydra.run.dir=.", "hydra.output_subdir=null", "hydra/job_logging=stdout"]
 LINKED = ("terrain", "bags", "odometry", "labels", "dataset", "cache", "encoders")
 VARIANTS = ("full", "no_color", "no_image_encoder")

@@ -92,7 +92,7 @@ def main() -> None:
     args = parser.parse_args()
     cfg = OmegaConf.load(args.config)
     cfg.variant = args.variant
-    checkpoint = args.checkpoint or Layout.from_cfg(cfg.paths).best_checkpoint(args.variant)
+    checkpoint = args.checkpoint or Layout.from_paths(cfg.paths).best_checkpoint(args.variant)
     result = {
         "variant": args.variant,
         "checkpoint": str(checkpoint),

@@ -130,7 +130,7 @@ def default_normalizer_path(cfg) -> Path:
     from marstrav.config import REPO_ROOT
     from marstrav.layout import Layout
 
-    path = Layout.from_cfg(cfg.paths).tc_normalizer
+    path = Layout.from_paths(cfg.paths).tc_normalizer
     return path if path.is_absolute() else REPO_ROOT / path
 
 

@@ -1,6 +1,6 @@
 """Where every stage's outputs live: each file name written once, under the roots of conf/paths.
 
-``Layout.from_cfg(cfg.paths)`` gives the paths the stages write and read, e.g. with
+``Layout.from_paths(cfg.paths)`` gives the paths the stages write and read, e.g. with
 conf/paths/default.yaml::
 
     layout.manifest("rocky")                   data/bags/rocky/manifest.json
@@ -42,7 +42,7 @@ class Layout:
     encoders: Path
 
     @classmethod
-    def from_cfg(cls, paths: Mapping) -> Layout:
+    def from_paths(cls, paths: Mapping) -> Layout:
         """The layout of the `paths` config group (each root a path string)."""
         return cls(**{f.name: Path(str(paths[f.name])) for f in fields(cls)})
 

@@ -180,7 +180,7 @@ def test_the_report_gathers_stage_durations_from_metrics_and_run_json(evaluated_
     root, ((results, _, evaluate), _), _ = evaluated_twice
     # evaluate reads no other stage's files: the report stage gathers the durations
     assert results.stage_durations_s == {} and "stage_durations_s" not in evaluate
-    durations = stage_durations(Layout.from_cfg(tiny_config(root).paths), TRAINED_ROWS)
+    durations = stage_durations(Layout.from_paths(tiny_config(root).paths), TRAINED_ROWS)
     # dataset.json's 30.0, run.json's 12.5, 20.25 and 7.0, and evaluate.json's own
     assert {k: v for k, v in durations.items() if k != "evaluate"} == {
         "dataset": 30.0,
@@ -210,7 +210,7 @@ def test_a_variant_without_run_json_gets_no_tag_and_no_duration(tmp_path):
     assert evaluate_script()._model_runs(cfg) == {"model_run.no_color": "r1"}
     from marstrav.reporting.report import stage_durations
 
-    assert stage_durations(Layout.from_cfg(cfg.paths), TRAINED_ROWS) == {}
+    assert stage_durations(Layout.from_paths(cfg.paths), TRAINED_ROWS) == {}
 
 
 @pytest.mark.parametrize(
@@ -229,7 +229,7 @@ def test_a_malformed_run_json_is_one_line_naming_the_file(tmp_path, tiny_test_sp
     path.write_text(content)
     from marstrav.reporting.report import stage_durations
 
-    for read in (evaluate_script()._model_runs, lambda c: stage_durations(Layout.from_cfg(c.paths), TRAINED_ROWS)):
+    for read in (evaluate_script()._model_runs, lambda c: stage_durations(Layout.from_paths(c.paths), TRAINED_ROWS)):
         with pytest.raises(InputError) as caught:
             read(cfg)
         assert caught.value.source == str(path) and cause in caught.value.cause

@@ -543,7 +543,7 @@ def _metadata(cfg: DictConfig, ctx: BuildContext, terrains: list[str]) -> dict:
 
 
 def _normaliser_path(cfg: DictConfig) -> str | None:
-    path = Layout.from_cfg(cfg.paths).tc_normalizer
+    path = Layout.from_paths(cfg.paths).tc_normalizer
     if path.is_file():
         return str(path)
     log.warning("no %s: the dataset index records no normaliser", path)
@@ -579,7 +579,7 @@ def build_dataset(cfg: DictConfig) -> dict:
     """Builds dataset.out_dir from every OK bag of the selected terrains; returns the summary."""
     from tqdm import tqdm
 
-    terrains, layout = selected_terrain_names(cfg), Layout.from_cfg(cfg.paths)
+    terrains, layout = selected_terrain_names(cfg), Layout.from_paths(cfg.paths)
     segments = [s for t in terrains for s in manifest_segments(layout, t)]
     if not segments:
         raise InputError(None, "no terrain selected: the config's terrains is empty")

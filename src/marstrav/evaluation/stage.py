@@ -58,7 +58,7 @@ BASELINES = ("constant", "geometric")
 def load_variant(cfg: DictConfig, variant: str):
     """A trained variant's network from its best checkpoint, in eval mode."""
     network = instantiate(variant_config(cfg, variant))
-    checkpoint = Layout.from_cfg(cfg.paths).best_checkpoint(variant)
+    checkpoint = Layout.from_paths(cfg.paths).best_checkpoint(variant)
     return load_network_weights(network, checkpoint).eval()
 
 
@@ -184,7 +184,7 @@ def run_evaluate_stage(cfg: DictConfig) -> AblationResults:
         for row in rows:
             predictions[row][index] = out[row]
             accumulators.add(row, out[row], label, mask, observed, metas, bootstrap.resample_by)
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     save_predictions(layout.eval_predictions, predictions)
     results = AblationResults(
         rows=_row_results(accumulators.by_unit, rows, bootstrap),

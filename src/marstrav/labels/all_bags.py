@@ -36,7 +36,7 @@ def label_all_bags(
 
     if bandwidth_s is None:
         bandwidth_s = float(cfg.labels.pose_smoothing.bandwidth_s)
-    topics, out, layout = bag_topics_of(cfg), {}, Layout.from_cfg(cfg.paths)
+    topics, out, layout = bag_topics_of(cfg), {}, Layout.from_paths(cfg.paths)
     tc_config = to_typed(cfg.labels, LabelsConfig, "labels")
     for terrain in cfg.terrains:
         segments = ok_segments(layout.manifest(terrain))

@@ -75,7 +75,7 @@ def stored_labels(cfg: DictConfig) -> list[BagCells]:
     """The labels stage's own output: what the model learns from."""
     from marstrav.labels.from_bag import valid_poses
 
-    out, layout = [], Layout.from_cfg(cfg.paths)
+    out, layout = [], Layout.from_paths(cfg.paths)
     bandwidth = float(cfg.labels.pose_smoothing.bandwidth_s)
     for terrain in cfg.terrains:
         for seg in ok_segments(layout.manifest(terrain)):
@@ -124,7 +124,7 @@ class TerrainFeatures:
 def terrain_features(cfg: DictConfig) -> dict[str, TerrainFeatures]:
     from marstrav.terrain.dtm import read_terrain
 
-    out, layout = {}, Layout.from_cfg(cfg.paths)
+    out, layout = {}, Layout.from_paths(cfg.paths)
     wheels = cfg.rover.wheels
     for terrain in cfg.terrains:
         product = read_terrain(layout.terrain_dir(terrain))
@@ -222,7 +222,7 @@ def speed_study(cfg: DictConfig) -> dict:
     from marstrav.labels.all_bags import bag_topics_of
     from marstrav.labels.speed_invariance import Drive, speed_invariance
 
-    topics, studies, layout = bag_topics_of(cfg), {}, Layout.from_cfg(cfg.paths)
+    topics, studies, layout = bag_topics_of(cfg), {}, Layout.from_paths(cfg.paths)
     bandwidth = float(cfg.labels.pose_smoothing.bandwidth_s)
     for terrain in cfg.terrains:
         by_route: dict[str, list[Segment]] = {}
@@ -270,7 +270,7 @@ def run_label_quality_stage(cfg: DictConfig) -> dict:
         report[name].update(poses=variant.source, pose_bandwidth_s=float(variant.bandwidth_s))
     report["speed_invariance"] = speed_study(cfg)
     report["targets"] = dict(OmegaConf.to_container(cfg.label_quality.targets))
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     write_json(layout.report("label_quality"), report)
     save_label_quality_figure(report, panels, layout.figure("label_quality"))
     write_json(

@@ -55,7 +55,7 @@ def run_labels_stage(cfg: DictConfig) -> dict:
     started = time.perf_counter()
     labelled = label_all_bags(cfg)
     normalizer = fit_normalizer(labelled, cfg.labels.normalize.percentiles)
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     normalizer.save(layout.tc_normalizer)
     bgk = to_typed(cfg.labels.bgk, BGKConfig, "labels.bgk")
     bags = {

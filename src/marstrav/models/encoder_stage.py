@@ -20,7 +20,7 @@ log = logging.getLogger(__name__)
 
 
 def run_encoder_stage(cfg: DictConfig) -> dict:
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     layout.encoders.mkdir(parents=True, exist_ok=True)
     encoder = build_image_encoder(OmegaConf.to_container(cfg.image_encoder, resolve=True))
     description = {

@@ -71,7 +71,7 @@ def run_odometry_stage(cfg: DictConfig) -> dict:
     odometry = to_typed(cfg.odometry, OdometryConfig, "odometry")
     report: dict = {"source_for_labels": cfg.odometry.source, "terrains": {}}
     started = time.perf_counter()
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     segments_of = {terrain: ok_segments(layout.manifest(terrain)) for terrain in cfg.terrains}
     shown_of = {}
     with atomic_dir(layout.odometry) as staging:

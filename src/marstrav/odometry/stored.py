@@ -21,5 +21,5 @@ def stored_poses(cfg: Mapping, terrain: str, route_id: str, source: str | None =
     source = source or cfg.odometry.source
     frame = cfg.odometry.world_frame if source == "kiss_icp" else "map"
     return read_tum(
-        Layout.from_cfg(cfg.paths).odometry_poses(terrain, source, route_id), frame, cfg.odometry.base_frame
+        Layout.from_paths(cfg.paths).odometry_poses(terrain, source, route_id), frame, cfg.odometry.base_frame
     )

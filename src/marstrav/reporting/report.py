@@ -132,7 +132,7 @@ def stage_durations(layout: Layout, variants) -> dict[str, float]:
 
 
 def write_report(cfg: DictConfig) -> None:
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     source = layout.metrics("ablation")
     if not source.is_file():
         raise InputError(source, "missing: run the evaluate stage first (dvc repro)")

@@ -39,7 +39,7 @@ def plan_for_terrain(cfg: DictConfig, name: str):
     from marstrav.sim.routes import RoutePlan, plan_routes, save_route_figure
     from marstrav.terrain.dtm import read_terrain
 
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     product = read_terrain(layout.terrain_dir(name))
     plan = plan_routes(product, cfg.routes, seed=int(cfg.seed))
     plan.to_json(layout.routes_plan(name))
@@ -133,7 +133,7 @@ def collect_terrain(cfg: DictConfig, name: str) -> dict:
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     terrain_dir, out_dir = layout.terrain_dir(name), layout.bags_dir(name)
     sim, rover, sensors, collect = sim_configs(cfg)
     plan = plan_for_terrain(cfg, name)
@@ -241,7 +241,7 @@ def run_simulate_stage(cfg: DictConfig) -> dict[str, dict]:
         metrics = collect_terrain(cfg, name)
         _draw_a_segment(cfg, name)
         metrics["duration_s"] = round(time.perf_counter() - started, 2)
-        write_json(Layout.from_cfg(cfg.paths).metrics(f"simulate_{name}"), metrics)
+        write_json(Layout.from_paths(cfg.paths).metrics(f"simulate_{name}"), metrics)
         results[name] = metrics
     return results
 
@@ -252,7 +252,7 @@ def _draw_a_segment(cfg: DictConfig, name: str) -> None:
 
     from marstrav.sim.figure import save_sensor_figure
 
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     if not layout.manifest(name).is_file():
         return
     ok = read_manifest(layout.manifest(name)).ok_segments()

@@ -68,7 +68,7 @@ def build_terrain(name: str, spec: DictConfig, layout: Layout) -> dict:
 def run_terrain_stage(cfg: DictConfig) -> dict[str, dict]:
     """Build the selected terrains; each gets `reports/metrics/terrain_<name>.json`
     (its statistics and how long it took)."""
-    results, layout = {}, Layout.from_cfg(cfg.paths)
+    results, layout = {}, Layout.from_paths(cfg.paths)
     for name, spec in selected_terrains(cfg).items():
         started = time.perf_counter()
         stats = build_terrain(name, spec, layout)
@@ -81,7 +81,7 @@ def run_terrain_stage(cfg: DictConfig) -> dict[str, dict]:
 def write_terrain_report(cfg: DictConfig) -> Path:
     """`reports/terrain.json`: the measured statistics of every configured terrain,
     read back from each terrain's meta.json (so it is deterministic)."""
-    terrains, layout = {}, Layout.from_cfg(cfg.paths)
+    terrains, layout = {}, Layout.from_paths(cfg.paths)
     for name in cfg.terrains:
         meta_path = layout.terrain_meta(name)
         if not meta_path.is_file():

@@ -93,7 +93,7 @@ def training_layout(cfg: DictConfig) -> Layout:
     where each job writes its models, metrics and figures under its own job folder
     (<hydra.sweep.dir>/<job number>/), so the jobs of a sweep do not overwrite each
     other or the DVC run's outputs. The dataset and encoders are read from conf/paths."""
-    layout = Layout.from_cfg(cfg.paths)
+    layout = Layout.from_paths(cfg.paths)
     job_dir = _multirun_job_dir()
     if job_dir is None:
         return layout
