@@ -86,6 +86,19 @@ def test_each_variant_is_a_version_with_its_alias(registry):
     assert sorted(str(versions[v].version) for v in VARIANTS) == ["1", "2"]
 
 
+def test_a_sweep_jobs_model_is_registered_without_moving_the_alias(registry):
+    cfg, networks, versions, _ = registry
+    client = mlflow.MlflowClient(cfg.tracking.uri)
+    network = networks["full"]
+    with stage_run(cfg, "train", run_name="train@full"):
+        swept = log_costmap_model(
+            network, variant_config(cfg, "full"), trained_checkpoint(network), "full", set_alias=False
+        )
+    assert swept.tags["variant"] == "full" and not swept.aliases
+    # @full is still the pipeline's version, not the sweep job's
+    assert str(client.get_model_version_by_alias(REGISTERED_MODEL, "full").version) == str(versions["full"].version)
+
+
 def test_the_registered_model_predicts_the_networks_costmap_of_a_frame(registry):
     cfg, networks, _, batch = registry
     mlflow.set_tracking_uri(cfg.tracking.uri)

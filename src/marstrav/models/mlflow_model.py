@@ -111,13 +111,17 @@ def _requirements() -> list[str]:
     return pins
 
 
-def log_costmap_model(network, network_config: DictConfig | Mapping, checkpoint: dict, variant: str):
+def log_costmap_model(
+    network, network_config: DictConfig | Mapping, checkpoint: dict, variant: str, set_alias: bool = True
+):
     """Logs the network into the active run and registers it; returns the ModelVersion.
 
     network: the CostmapNet (for the signature); network_config: the `models.<variant>`
     node it was built from; checkpoint: its weights as a training checkpoint holds them
     (``state_dict`` with ``network.*`` keys, the frozen encoder left out). The new
-    version gets the alias `variant` (moved from an older version) and a `variant` tag.
+    version gets a `variant` tag and, with `set_alias`, the alias `variant` (moved from an
+    older version); a sweep job's model (training in a Hydra multirun) sets none, so that
+    `models:/marstrav-costmap@<variant>` stays the pipeline's model.
     """
     from marstrav.models.weights import write_weights
 
@@ -139,7 +143,8 @@ def log_costmap_model(network, network_config: DictConfig | Mapping, checkpoint:
         )
     client = mlflow.MlflowClient()
     number = str(info.registered_model_version)
-    client.set_registered_model_alias(REGISTERED_MODEL, variant, number)
+    if set_alias:
+        client.set_registered_model_alias(REGISTERED_MODEL, variant, number)
     client.set_model_version_tag(REGISTERED_MODEL, number, "variant", variant)
     return client.get_model_version(REGISTERED_MODEL, number)
 

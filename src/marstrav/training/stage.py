@@ -434,5 +434,8 @@ def _log_dataset_and_model(
         mlflow.log_input(_dataset_input(cfg, datamodule), context="training")
         if not best_checkpoint:
             return
-        version = log_costmap_model(network, variant_model_config(cfg), read_checkpoint(best_checkpoint), cfg.variant)
-    log.info("registered %s version %s as @%s", version.name, version.version, cfg.variant)
+        sweep_job = _multirun_job_dir() is not None  # a sweep job leaves @<variant> to the pipeline's model
+        version = log_costmap_model(
+            network, variant_model_config(cfg), read_checkpoint(best_checkpoint), cfg.variant, set_alias=not sweep_job
+        )
+    log.info("registered %s version %s%s", version.name, version.version, "" if sweep_job else f" as @{cfg.variant}")
