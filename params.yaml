@@ -448,6 +448,17 @@ eval:
   baselines:
     geometric:
       plane_ridge_m2: 0.001
+navigate:
+  local_map:
+    side_m: 30.0
+    cell_size_m: 0.2
+    fusion: mean
+  planner:
+    alpha: 4.0
+    unknown_cost: 0.5
+  replan_hz: 2.0
+  goal_tolerance_m: 0.5
+  speed_mps: 0.6
 terrains:
   plains:
     relief:

@@ -24,6 +24,7 @@ defaults:
   - datamodule: default
   - loss: default
   - eval: default
+  - navigate: default
   - terrain@terrains.plains: plains
   - terrain@terrains.rocky: rocky
   - terrain: null  # choose one on the command line: terrain=hirise terrain.path=FILE

@@ -28,6 +28,7 @@ from marstrav.bev_grid import BevGrid
 from marstrav.configs.data import AugmentConfig, DatasetConfig
 from marstrav.configs.evaluation import EvalConfig
 from marstrav.configs.labels import LabelsConfig
+from marstrav.configs.navigate import NavigateConfig
 from marstrav.configs.odometry import OdometryConfig
 from marstrav.configs.sim import CollectConfig, RoverConfig, SensorsConfig, WorldConfig
 
@@ -87,6 +88,7 @@ class MarstravConfig:
     datamodule: Dict[str, Any]
     loss: Dict[str, Any]
     eval: EvalConfig
+    navigate: NavigateConfig
     terrains: Dict[str, Any]
     seed: int
     experiment_name: str
