@@ -22,6 +22,7 @@ from scipy.spatial.transform import Rotation
 from marstrav.cli import main
 from marstrav.io.bags import BagWriter, Topics
 from marstrav.models.variants import variant_config
+from marstrav.testing.config import TINY_ENCODER
 
 S = 1_000_000_000
 T0_NS = 1_700_000_000 * S
@@ -36,14 +37,6 @@ R_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 GRID = {"x_min_m": -2.0, "x_max_m": 10.0, "y_min_m": -4.0, "y_max_m": 4.0, "cell_size_m": 0.2}
 NX, NY = 60, 40
 TINY = [f"model.{k}=16" for k in ("pillar_channels", "fpn_channels", "film_hidden_channels", "head_channels")]
-TINY_ENCODER = [
-    "image_encoder=random",
-    "image_encoder.hidden_size=32",
-    "image_encoder.num_hidden_layers=2",
-    "image_encoder.num_attention_heads=2",
-    "image_encoder.intermediate_size=64",
-    "image_encoder.image_size_px=32",
-]
 OVERRIDES = [
     "experiment=smoke",
     *[f"bev.{k}={v}" for k, v in GRID.items()],

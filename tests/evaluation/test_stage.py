@@ -21,20 +21,12 @@ from marstrav.io.files import write_json
 from marstrav.labels.bev import observed_cells
 from marstrav.layout import Layout
 from marstrav.models.variants import variant_config
-from marstrav.testing.config import typed_config
+from marstrav.testing.config import TINY_ENCODER, typed_config
 from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
 torch.set_num_threads(2)
 
 TINY = {"pillar_channels": 8, "fpn_channels": 16, "film_hidden_channels": 16, "head_channels": 16}
-TINY_ENCODER = [
-    "image_encoder=random",
-    "image_encoder.hidden_size=32",
-    "image_encoder.num_hidden_layers=2",
-    "image_encoder.num_attention_heads=2",
-    "image_encoder.intermediate_size=64",
-    "image_encoder.image_size_px=32",
-]
 
 
 def tiny_config(root=None):

@@ -4,15 +4,9 @@ import json
 
 from marstrav.config import compose
 from marstrav.models.encoder_stage import run_encoder_stage
+from marstrav.testing.config import TINY_ENCODER
 
-TINY_RANDOM = [
-    "image_encoder=random",
-    "image_encoder.hidden_size=32",
-    "image_encoder.num_hidden_layers=2",
-    "image_encoder.num_attention_heads=2",
-    "image_encoder.intermediate_size=64",
-    "image_encoder.image_size_px=32",
-]
+TINY_RANDOM = list(TINY_ENCODER)
 
 
 def test_the_stage_writes_what_it_built(tmp_path):

@@ -21,6 +21,7 @@ from marstrav.data.shards import ShardedDataset
 from marstrav.models.checkpoint import load_network_weights, strip_frozen_encoder
 from marstrav.models.mlflow_model import REGISTERED_MODEL, WEIGHTS_FILE, log_costmap_model
 from marstrav.models.variants import variant_config
+from marstrav.testing.config import TINY_ENCODER
 from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 from marstrav.tracking import stage_run
 
@@ -28,14 +29,6 @@ torch.set_num_threads(2)
 
 VARIANTS = ("full", "no_image_encoder")
 TINY = [f"model.{k}=16" for k in ("pillar_channels", "fpn_channels", "film_hidden_channels", "head_channels")]
-TINY_ENCODER = [
-    "image_encoder=random",
-    "image_encoder.hidden_size=32",
-    "image_encoder.num_hidden_layers=2",
-    "image_encoder.num_attention_heads=2",
-    "image_encoder.intermediate_size=64",
-    "image_encoder.image_size_px=32",
-]
 
 
 def trained_checkpoint(network) -> dict:

@@ -7,6 +7,7 @@ import torch
 from omegaconf import OmegaConf
 
 from marstrav.config import CONF_DIR, compose
+from marstrav.testing.config import TINY_ENCODER
 from marstrav.testing.dataset import SYNTHETIC_GRID, make_synthetic_dataset
 
 torch.set_num_threads(2)
@@ -44,17 +45,6 @@ def tiny_model(variant: str) -> list[str]:
         f"{m}.head_channels=16",
         f"{m}.max_pillars=400",
     ]
-
-
-# The image encoder every variant shares (conf/image_encoder): a 2-layer, 32-wide random DINOv3.
-TINY_ENCODER = [
-    "image_encoder=random",
-    "image_encoder.hidden_size=32",
-    "image_encoder.num_hidden_layers=2",
-    "image_encoder.num_attention_heads=2",
-    "image_encoder.intermediate_size=64",
-    "image_encoder.image_size_px=32",
-]
 
 
 def training_overrides(root, dataset, variant: str = "full", store=None, trainer: str = "cpu") -> list[str]:

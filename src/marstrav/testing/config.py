@@ -29,3 +29,15 @@ def typed_config(key: str, *overrides: str, **changes):
         raise KeyError(f"no config section {key!r}")
     config = OmegaConf.to_object(node)
     return dataclasses.replace(config, **changes) if changes else config
+
+
+# A tiny random-init image encoder for tests (conf/image_encoder/random.yaml shrunk):
+# 2 layers, 32 wide, 32 x 32 px images; seconds to build and run on a CPU.
+TINY_ENCODER = (
+    "image_encoder=random",
+    "image_encoder.hidden_size=32",
+    "image_encoder.num_hidden_layers=2",
+    "image_encoder.num_attention_heads=2",
+    "image_encoder.intermediate_size=64",
+    "image_encoder.image_size_px=32",
+)
