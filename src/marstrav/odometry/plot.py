@@ -47,7 +47,9 @@ def plot_trajectory_xy(
     return save_png(figure, path)
 
 
-def plot_trajectory_panels(path: str | Path, rows: list[list[tuple[str, PoseSeries, PoseSeries | None]]]) -> Path:
+def plot_trajectory_panels(
+    path: str | Path, rows: list[list[tuple[str, PoseSeries, PoseSeries | None]]], title: str = ""
+) -> Path:
     """A grid of top views, rows[i][j] = (title, estimate, ground truth), e.g. one row per
     terrain: its longest bag and its worst; written atomically to path (a .png)."""
     n_cols = max(len(r) for r in rows)
@@ -57,5 +59,7 @@ def plot_trajectory_panels(path: str | Path, rows: list[list[tuple[str, PoseSeri
             draw_trajectory_xy(
                 figure.add_subplot(len(rows), n_cols, i * n_cols + j + 1), estimated, ground_truth, title
             )
+    if title:
+        figure.suptitle(title)
     figure.tight_layout()
     return save_png(figure, path)

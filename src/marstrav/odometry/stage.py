@@ -122,7 +122,7 @@ def _odometry_figure(layout: Layout, shown_of: dict) -> None:
     rows = [
         [
             (
-                f"{terrain} {route} ({what}): KISS-ICP vs ground truth",
+                f"{terrain}: {route} ({what})",
                 read_tum(layout.odometry_poses(terrain, "kiss_icp", route), "odom", "base_link"),
                 read_tum(layout.odometry_poses(terrain, "ground_truth", route), "map", "base_link"),
             )
@@ -131,7 +131,7 @@ def _odometry_figure(layout: Layout, shown_of: dict) -> None:
         for terrain, shown in shown_of.items()
     ]
     if rows:
-        plot_trajectory_panels(layout.figure("odometry"), rows)
+        plot_trajectory_panels(layout.figure("odometry"), rows, "KISS-ICP (estimate) against ground truth, top view")
 
 
 def _summary(per_bag: dict) -> dict:
