@@ -55,9 +55,9 @@ def plot_trajectory_panels(
     n_cols = max(len(r) for r in rows)
     figure = _figure((5.0 * n_cols, 5.0 * len(rows)))
     for i, row in enumerate(rows):
-        for j, (title, estimated, ground_truth) in enumerate(row):
+        for j, (panel_title, estimated, ground_truth) in enumerate(row):
             draw_trajectory_xy(
-                figure.add_subplot(len(rows), n_cols, i * n_cols + j + 1), estimated, ground_truth, title
+                figure.add_subplot(len(rows), n_cols, i * n_cols + j + 1), estimated, ground_truth, panel_title
             )
     if title:
         figure.suptitle(title)
