@@ -55,12 +55,17 @@ def segment_seed(seed: int, route_id: str) -> int:
     return int(np.random.SeedSequence([int(seed), zlib.crc32(route_id.encode())]).generate_state(1)[0])
 
 
-class _Watchdog:
+def time_limit_s(cfg: CollectConfig, length_m: float, speed_mps: float) -> float:
+    """The time a drive of length_m at speed_mps may take before it has timed out."""
+    return cfg.timeout_factor * length_m / speed_mps + cfg.stuck_window_s
+
+
+class Watchdog:
     """Failure rules, checked on the ground-truth pose."""
 
-    def __init__(self, world: World, rover: Rover, cfg: CollectConfig, route: Route):
+    def __init__(self, world: World, rover: Rover, cfg: CollectConfig, limit_s: float):
         self.world, self.rover, self.cfg = world, rover, cfg
-        self.limit_s = cfg.timeout_factor * route.length_m / route.speed_mps + cfg.stuck_window_s
+        self.limit_s = limit_s
         self.window_start_s, self.window_progress_m = 0.0, 0.0
         hx, hy = world.surface.half_size_m
         self.half_x, self.half_y = hx - cfg.map_margin_m, hy - cfg.map_margin_m
@@ -112,7 +117,7 @@ def drive_route(
     data.time = 0.0  # stamps count from the end of settling
     suite = SensorSuite.create(world, sensors, segment_seed(seed, route.route_id))
     controller = PurePursuit(route.waypoints_xy_m, replace(rover.cfg.controller, speed_mps=route.speed_mps))
-    watchdog = _Watchdog(world, rover, cfg, route)
+    watchdog = Watchdog(world, rover, cfg, time_limit_s(cfg, route.length_m, route.speed_mps))
     t = 0.0
     try:
         with BagWriter(
