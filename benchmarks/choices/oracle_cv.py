@@ -48,7 +48,7 @@ TRIALS = {  # name: (base offsets along the path, how their wheel features combi
 
 
 def bag_features(bag, features, offsets, combine: str) -> np.ndarray:
-    """quality_stage._cell_features with the wheel features at `offsets`, concatenated or as max/mean."""
+    """quality_stage.cell_features_of with the wheel features at `offsets`, concatenated or as max/mean."""
     f = features[bag.terrain]
     start_xy, start_yaw = f.starts[bag.segment.route_id]
     xy, path = qs.to_map_frame(bag.xy_m, start_xy, start_yaw), qs.to_map_frame(bag.path_xy_m, start_xy, start_yaw)

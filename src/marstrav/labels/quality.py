@@ -258,6 +258,28 @@ def along_heading_m(xy_m: np.ndarray, yaw_rad: np.ndarray, behind_m: float) -> n
     return np.asarray(xy_m, dtype=np.float64) - behind_m * np.column_stack([np.cos(yaw), np.sin(yaw)])
 
 
+def cell_features(
+    rasters: np.ndarray,
+    elevation_m: np.ndarray,
+    to_rowcol,
+    xy_m: np.ndarray,
+    yaw_rad: np.ndarray,
+    wheelbase_m: float,
+    track_m: float,
+) -> np.ndarray:
+    """(n, k + 5 (2k + 3)) the oracle's features of cells crossed at heading yaw_rad: the
+    DTM features at the cell, then `wheel_features` with the rover on the cell and at
+    PATH_OFFSETS_M along the heading."""
+    at_cell = features_at(rasters, to_rowcol(xy_m[:, 0], xy_m[:, 1]))
+    under_wheels = [
+        wheel_features(
+            rasters, elevation_m, to_rowcol, along_heading_m(xy_m, yaw_rad, behind_m), yaw_rad, wheelbase_m, track_m
+        )
+        for behind_m in (0.0, *PATH_OFFSETS_M)
+    ]
+    return np.column_stack([at_cell, *under_wheels])
+
+
 def features_at(rasters: np.ndarray, rowcol: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
     """Raster features at fractional (row, col), nearest cell; NaN off the raster."""
     r, c = (np.floor(np.asarray(v)).astype(np.int64) for v in rowcol)
@@ -268,13 +290,25 @@ def features_at(rasters: np.ndarray, rowcol: tuple[np.ndarray, np.ndarray]) -> n
     return out
 
 
+def oracle_model(seed: int = 0):
+    """The oracle's regression, unfitted: gradient boosting on absolute error, small trees."""
+    from sklearn.ensemble import HistGradientBoostingRegressor
+
+    return HistGradientBoostingRegressor(
+        loss="absolute_error",
+        max_iter=200,
+        learning_rate=0.05,
+        max_leaf_nodes=15,
+        min_samples_leaf=40,
+        random_state=seed,
+    )
+
+
 def oracle_errors(
     train_x: np.ndarray, train_tc: np.ndarray, test_x: np.ndarray, test_tc: np.ndarray, seed: int = 0
 ) -> dict:
     """A gradient-boosted regression from DTM features, fitted on training cells and
     scored on test cells (MAE), beside the training mean's MAE on the same test cells."""
-    from sklearn.ensemble import HistGradientBoostingRegressor
-
     ok_train, ok_test = np.isfinite(train_x).all(1), np.isfinite(test_x).all(1)
     if ok_train.sum() < 20 or ok_test.sum() == 0:
         return {
@@ -283,15 +317,7 @@ def oracle_errors(
             "n_train_cells": int(ok_train.sum()),
             "n_test_cells": int(ok_test.sum()),
         }
-    model = HistGradientBoostingRegressor(
-        loss="absolute_error",
-        max_iter=200,
-        learning_rate=0.05,
-        max_leaf_nodes=15,
-        min_samples_leaf=40,
-        random_state=seed,
-    )
-    model.fit(train_x[ok_train], train_tc[ok_train])
+    model = oracle_model(seed).fit(train_x[ok_train], train_tc[ok_train])
     predicted = np.clip(model.predict(test_x[ok_test]), 0.0, 1.0)
     truth = test_tc[ok_test]
     constant = float(np.mean(train_tc[ok_train]))

@@ -140,29 +140,22 @@ def terrain_features(cfg: DictConfig) -> dict[str, TerrainFeatures]:
     return out
 
 
-def _cell_features(bag: BagCells, features: TerrainFeatures, in_map_frame: bool) -> np.ndarray:
-    """The DTM features at each cell, then those under the wheels at the driven heading, with
-    the rover on the cell and at `quality.PATH_OFFSETS_M` along the path."""
+def cell_features_of(bag: BagCells, features: TerrainFeatures, in_map_frame: bool) -> np.ndarray:
+    """`quality.cell_features` of a bag's labelled cells at the driven heading (the path's,
+    at the nearest path point), in the map frame."""
     xy, path = bag.xy_m, bag.path_xy_m
     if not in_map_frame:
         start_xy, start_yaw = features.starts[bag.segment.route_id]
         xy, path = to_map_frame(xy, start_xy, start_yaw), to_map_frame(path, start_xy, start_yaw)
-    to_rowcol = features.product.xy_to_rowcol
-    at_cell = q.features_at(features.rasters, to_rowcol(xy[:, 0], xy[:, 1]))
-    yaw = q.heading_along_path(xy, path)
-    under_wheels = [
-        q.wheel_features(
-            features.rasters,
-            features.product.elevation_m,
-            to_rowcol,
-            q.along_heading_m(xy, yaw, behind_m),
-            yaw,
-            features.wheelbase_m,
-            features.track_m,
-        )
-        for behind_m in (0.0, *q.PATH_OFFSETS_M)
-    ]
-    return np.column_stack([at_cell, *under_wheels])
+    return q.cell_features(
+        features.rasters,
+        features.product.elevation_m,
+        features.product.xy_to_rowcol,
+        xy,
+        q.heading_along_path(xy, path),
+        features.wheelbase_m,
+        features.track_m,
+    )
 
 
 def smoothed_at_cells(bag: BagCells) -> np.ndarray:
@@ -183,8 +176,8 @@ def variant_quality(
     pairs = q.pooled_pairs(list(routes.values()), cell_size_m)
     curvature = np.concatenate([q.curvature_at(b.xy_m, *q.path_curvature_per_m(b.path_xy_m)) for b in bags])
     tc_all = np.concatenate([b.tc for b in bags])
-    x_train = np.concatenate([_cell_features(b, features[b.terrain], in_map_frame) for b in train])
-    x_test = np.concatenate([_cell_features(b, features[b.terrain], in_map_frame) for b in test])
+    x_train = np.concatenate([cell_features_of(b, features[b.terrain], in_map_frame) for b in train])
+    x_test = np.concatenate([cell_features_of(b, features[b.terrain], in_map_frame) for b in test])
     oracle = q.oracle_errors(
         x_train, np.concatenate([b.tc for b in train]), x_test, np.concatenate([b.tc for b in test]), seed
     )
