@@ -16,7 +16,7 @@ MLFLOW_TRACKING_URI ?= sqlite:///mlflow.db
 export OMP_WAIT_POLICY ?= PASSIVE
 DEB_PACKAGES := libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
 
-.PHONY: setup repro test test-slow lint format ui report bench clean-venv params constraints
+.PHONY: setup repro navigate test test-slow lint format ui report bench clean-venv params constraints
 
 setup: $(STAMP)
 
@@ -34,8 +34,12 @@ $(STAMP): pyproject.toml constraints.txt
 	@test -d .git && { test -f .dvc/config || $(VENV)/bin/dvc init -q; } || true
 	touch $(STAMP)
 
+# The table (every stage up to the report); the closed-loop drives are `make navigate`.
 repro: setup
-	$(VENV)/bin/dvc repro
+	$(VENV)/bin/dvc repro report terrain_report
+
+navigate: setup
+	$(VENV)/bin/dvc repro navigate
 
 test: setup
 	$(VENV)/bin/pytest -q

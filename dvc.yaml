@@ -379,6 +379,69 @@ stages:
       - ${paths.figures}/training_curves.png:
           cache: false
 
+  # Closed loop (README, "Closed-loop navigation"): not part of `make repro`'s table;
+  # `make navigate` (or `dvc repro navigate`) runs it after the models exist.
+  navigate:
+    cmd: python pipelines/navigate.py ${hydra}
+    deps:
+      - pipelines/navigate.py
+      - src/marstrav/__init__.py
+      - src/marstrav/bev_grid.py
+      - src/marstrav/config.py
+      - src/marstrav/config_types.py
+      - src/marstrav/configs
+      - src/marstrav/data
+      - src/marstrav/errors.py
+      - src/marstrav/evaluation
+      - src/marstrav/figures.py
+      - src/marstrav/io
+      - src/marstrav/labels
+      - src/marstrav/layout.py
+      - src/marstrav/models
+      - src/marstrav/navigate
+      - src/marstrav/odometry
+      - src/marstrav/predict
+      - src/marstrav/schema.py
+      - src/marstrav/selection.py
+      - src/marstrav/sim
+      - src/marstrav/terrain
+      - src/marstrav/tracking.py
+      - ${paths.terrain}
+      - ${paths.bags}       # the route plans' test strips (routes.json)
+      - ${paths.odometry}   # the poses of the oracle's training labels
+      - ${paths.labels}     # the oracle's training labels and the stored normaliser
+      - ${paths.dataset}    # the baselines' training split
+      - ${paths.encoders}
+      - ${paths.data}/models
+    params:
+      - navigate
+      - sim
+      - rover
+      - sensors
+      - collect
+      - odometry
+      - labels
+      - dataset
+      - bev
+      - routes
+      - model
+      - variants
+      - eval.bootstrap
+      - eval.baselines
+      - seed
+    outs:
+      - ${paths.data}/navigate
+      - ${paths.reports}/navigation.md:
+          cache: false
+      - ${paths.reports}/navigation.csv:
+          cache: false
+    metrics:
+      - ${paths.reports}/navigation.json:
+          cache: false
+    plots:
+      - ${paths.figures}/navigation.png:
+          cache: false
+
 # `dvc plots show` / `dvc plots diff`: the variants' training curves, one line each, from
 # the copies of data/models/<variant>/curves.csv that train writes beside its metrics.
 plots:

@@ -456,6 +456,15 @@ navigate:
   planner:
     alpha: 4.0
     unknown_cost: 0.5
+  pairs:
+    count_per_terrain: 4
+    min_distance_m: 10.0
+    max_distance_m: 25.0
+  sources:
+  - constant
+  - oracle
+  - geometric
+  - full
   replan_hz: 2.0
   goal_tolerance_m: 0.5
   speed_mps: 0.6

@@ -37,3 +37,6 @@ model:  # every variant (conf/variants)
   head_channels: 32
 # a tiny random-init encoder: the smoke run checks the plumbing, not the image branch
 image_encoder: {hidden_size: 64, num_hidden_layers: 2, num_attention_heads: 2, intermediate_size: 128}
+# One short pair per terrain: the smoke test strip is 6 m wide and 20 m long.
+navigate:
+  pairs: {count_per_terrain: 1, min_distance_m: 4.0, max_distance_m: 6.0}

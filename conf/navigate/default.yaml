@@ -9,6 +9,13 @@ planner:
   alpha: 4.0            # a cell of cost 1 costs 5x its length: a detour up to 5x the crossing beats
                         # driving straight over it; 0 would be the shortest path (the constant source)
   unknown_cost: 0.5     # never-seen ground: the middle of the [0, 1] scale, neither free nor avoided at all costs
+pairs:
+  count_per_terrain: 4  # start-goal pairs in each terrain's test strip (never in training ground)
+  min_distance_m: 10.0  # the issue's 10-25 m
+  max_distance_m: 25.0
+# each source drives every pair; constant is the reference (the shortest path); a
+# variant's name (conf/variants) plans on that trained model
+sources: [constant, oracle, geometric, full]
 replan_hz: 2.0          # the issue's default-experiment rate: a new plan every 0.3 m at speed_mps
 goal_tolerance_m: 0.5   # the issue's success criterion: the goal within 0.5 m
 speed_mps: 0.6          # the middle of the collection speeds (conf/routes), the controller's own (conf/rover)

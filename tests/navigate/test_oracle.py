@@ -8,7 +8,7 @@ import pytest
 
 from marstrav.bev_grid import BevGrid
 from marstrav.errors import InputError
-from marstrav.labels.quality_stage import TerrainFeatures
+from marstrav.labels.quality_inputs import TerrainFeatures
 from marstrav.navigate.oracle import OracleMap, OracleSource, fit_cost_model, heading_free_cost
 from marstrav.testing.terrain import terrain_from_elevation
 

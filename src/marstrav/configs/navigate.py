@@ -54,12 +54,36 @@ class PlannerConfig:
         check(0.0 <= self.unknown_cost <= 1.0, f"{key}.unknown_cost", f"must be in [0, 1], got {self.unknown_cost}")
 
 
+SOURCES = ("constant", "oracle", "geometric")  # besides these, any trained variant's name (conf/variants)
+
+
+@dataclass
+class PairsConfig:
+    """``navigate.pairs``: seeded start-goal pairs in each terrain's test strip (marstrav.navigate.pairs)."""
+
+    count_per_terrain: int
+    min_distance_m: float
+    max_distance_m: float
+
+    def __post_init__(self) -> None:
+        key = "navigate.pairs"
+        check(self.count_per_terrain >= 1, f"{key}.count_per_terrain", f"must be >= 1, got {self.count_per_terrain}")
+        check(self.min_distance_m > 0, f"{key}.min_distance_m", f"must be > 0, got {self.min_distance_m}")
+        check(
+            self.max_distance_m >= self.min_distance_m,
+            f"{key}.max_distance_m",
+            f"must be >= min_distance_m ({self.min_distance_m}), got {self.max_distance_m}",
+        )
+
+
 @dataclass
 class NavigateConfig:
     """``conf/navigate``: the closed-loop drive to a goal."""
 
     local_map: LocalMapConfig
     planner: PlannerConfig
+    pairs: PairsConfig
+    sources: list[str]  # costmap sources, each driven on every pair: SOURCES or a variant's name
     replan_hz: float  # costmap, fusion and plan this often
     goal_tolerance_m: float  # success: the rover's base_link within this of the goal
     speed_mps: float  # pure pursuit's constant commanded speed
@@ -68,3 +92,6 @@ class NavigateConfig:
         check(self.replan_hz > 0, "navigate.replan_hz", f"must be > 0, got {self.replan_hz}")
         check(self.goal_tolerance_m > 0, "navigate.goal_tolerance_m", f"must be > 0, got {self.goal_tolerance_m}")
         check(self.speed_mps > 0, "navigate.speed_mps", f"must be > 0, got {self.speed_mps}")
+        check(len(self.sources) > 0, "navigate.sources", "must name at least one source")
+        check("constant" in self.sources, "navigate.sources", "must hold constant: the report's reference")
+        check(len(set(self.sources)) == len(self.sources), "navigate.sources", f"names a source twice: {self.sources}")

@@ -65,6 +65,7 @@ from marstrav.sim.world import World
 
 ODOM_FRAME = "odom"
 PATH_SPACING_M = 0.2  # the ground-truth path kept in the record: one point per cell
+CONTROLLER_TOLERANCE_SHARE = 0.5
 GT_KEPT = 50  # ground-truth samples kept (50 Hz: 1 s) to place a frame 0.1-0.2 s old
 
 
@@ -152,8 +153,12 @@ class _Loop:
         self.odometry = OnlineOdometry(setup.odometry, T_base_lidar, T_base_imu)
         self.frames = OnlineFrames(setup.build, camera, T_base_lidar)
         self.local_map = LocalCostMap(setup.navigate.local_map)
+        # The controller aims at half the success tolerance: its odometry pose is up to a
+        # scan old, and stopping at the tolerance itself would leave the truth just outside it.
         self.controller_cfg = replace(
-            rover.cfg.controller, speed_mps=setup.navigate.speed_mps, goal_tolerance_m=setup.navigate.goal_tolerance_m
+            rover.cfg.controller,
+            speed_mps=setup.navigate.speed_mps,
+            goal_tolerance_m=CONTROLLER_TOLERANCE_SHARE * setup.navigate.goal_tolerance_m,
         )
         self.start_gt: tuple[float, float, float] | None = None  # map pose at the first scan: odom's origin
         self.goal_odom: np.ndarray | None = None

@@ -25,7 +25,7 @@ from marstrav.labels.bev import bev_centres_in_world
 if TYPE_CHECKING:
     from omegaconf import DictConfig
 
-    from marstrav.labels.quality_stage import TerrainFeatures
+    from marstrav.labels.quality_inputs import TerrainFeatures
     from marstrav.navigate.sources import NavFrame
     from marstrav.terrain.product import TerrainProduct
 
@@ -118,7 +118,7 @@ def heading_free_cost(
 
 def fit_oracle(cfg: DictConfig) -> dict[str, OracleMap]:
     """Per terrain of cfg.terrains, the oracle's cost raster from the training routes' labels."""
-    from marstrav.labels import quality_stage as qs
+    from marstrav.labels import quality_inputs as qs
 
     features = qs.terrain_features(cfg)
     train = [b for b in qs.stored_labels(cfg) if b.segment.split == "train"]

@@ -29,6 +29,7 @@ from marstrav.io.files import write_json
 from marstrav.io.manifest import Manifest, manifest_from_dict, read_manifest, write_manifest
 from marstrav.layout import Layout
 from marstrav.selection import selected_terrain_names
+from marstrav.sim.configs import sim_configs  # noqa: F401 - re-exported
 
 log = logging.getLogger(__name__)
 _WRITE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES)
@@ -84,23 +85,6 @@ def _drive_one(terrain_dir: str, configs: tuple, collect, topics: dict, route: d
     route = Route(**{**route, "waypoints_xy_m": np.asarray(route["waypoints_xy_m"], dtype=float)})
     result = drive_route(world, rover, sensors, route, Topics(**topics), collect, seed, Path(bag_path))
     return {**result.to_dict(), "wall_time_s": result.wall_time_s}
-
-
-def sim_configs(cfg: DictConfig) -> tuple:
-    """(sim, rover, sensors, collect) as typed configs, before anything is planned or written.
-
-    A bad value (``sensors.lidar.points_per_s=0``) then fails in one line naming the
-    key, not in a worker process after routes.json exists.
-    """
-    from marstrav.config_types import to_typed
-    from marstrav.configs.sim import CollectConfig, RoverConfig, SensorsConfig, WorldConfig
-
-    return (
-        to_typed(cfg.sim, WorldConfig, "sim"),
-        to_typed(cfg.rover, RoverConfig, "rover"),
-        to_typed(cfg.sensors, SensorsConfig, "sensors"),
-        to_typed(cfg.collect, CollectConfig, "collect"),
-    )
 
 
 def remove_partial_bags(out_dir: Path, routes: list) -> int:
