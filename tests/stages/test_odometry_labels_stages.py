@@ -225,3 +225,74 @@ def test_a_failed_odometry_run_leaves_the_previous_outputs_as_they_were(staged, 
     assert after == before
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging folder left
     assert not (tmp_path / "reports" / "odometry.json").exists()
+
+
+def test_a_closed_loop_drive_with_the_constant_source_reaches_its_goal_and_records_its_bag(staged, tmp_path):
+    """Issue #15, acceptance 2: one short pair on the smoke terrain, constant costmap."""
+    import csv
+
+    from omegaconf import OmegaConf
+
+    from marstrav.cli import main as cli_main
+    from marstrav.config_types import to_typed
+    from marstrav.configs.labels import LabelsConfig
+    from marstrav.io.bags import bag_topics, read_imu
+    from marstrav.navigate.bag import COSTMAP_TOPIC, PLAN_TOPIC
+    from marstrav.navigate.drive import drive_pair
+    from marstrav.navigate.realised import realised_cost
+    from marstrav.navigate.sources import ConstantSource
+    from marstrav.navigate.stage import _world, drive_setup, stage_pairs
+
+    cfg = compose(overrides=_overrides(staged))
+    setup = drive_setup(cfg)
+    pair = stage_pairs(cfg, setup.navigate)[0]
+    assert pair.terrain == "rocky" and 4.0 <= pair.straight_line_m <= 6.0
+    world, rover, sensors = _world(OmegaConf.to_container(cfg, resolve=True), pair.terrain)
+    bag = tmp_path / "drive"
+    outcome = drive_pair(world, rover, sensors, pair, ConstantSource(setup.grid, 0.3), setup, 0, bag)
+
+    assert outcome.success, outcome.reason
+    end = outcome.path_xy_m[-1]
+    assert np.hypot(end[0] - pair.goal_xy_m[0], end[1] - pair.goal_xy_m[1]) <= setup.navigate.goal_tolerance_m
+    # the shortest path on free ground: at most a little longer than the straight line
+    assert pair.straight_line_m - 0.5 <= outcome.path_length_m <= 1.3 * pair.straight_line_m
+    topics = bag_topics(bag)
+    assert topics[COSTMAP_TOPIC] == ("nav_msgs/msg/OccupancyGrid", outcome.n_replans)
+    assert topics[PLAN_TOPIC] == ("nav_msgs/msg/Path", outcome.n_replans)
+    # 2 Hz replanning from the first frame (0.1-0.3 s in) to the end
+    assert abs(outcome.n_replans - outcome.time_s * setup.navigate.replan_hz) <= 2
+    imu = read_imu(bag, setup.topics.imu)
+    assert abs(len(imu.stamp_ns) - 200.0 * outcome.time_s) <= 2  # 200 Hz for the whole drive
+
+    normaliser = staged / "data/labels/tc_normalizer.json"
+    from marstrav.labels.normalize import TCNormalizer
+
+    cost = realised_cost(
+        bag,
+        setup.topics,
+        to_typed(cfg.labels, LabelsConfig, "labels"),
+        setup.odometry,
+        TCNormalizer.load(normaliser),
+        float(cfg.labels.pose_smoothing.bandwidth_s),
+    )
+    # recomputed by the user-facing command from the bag alone (ground-truth poses, as smoke labels use)
+    out = tmp_path / "labels"
+    code = cli_main(
+        [
+            "label",
+            str(bag),
+            "--out",
+            str(out),
+            "--poses",
+            "odom",
+            "--normalizer",
+            str(normaliser),
+            "--config-override",
+            "experiment=smoke",
+        ]
+    )
+    assert code in (0, None)
+    with open(out / "tc_cells.csv") as handle:
+        tc = [float(row["tc"]) for row in csv.DictReader(handle)]
+    assert cost.n_cells == len(tc) > 10
+    assert cost.mean_tc == pytest.approx(float(np.mean(tc)), abs=1e-6)

@@ -195,8 +195,8 @@ def _drive_one(
 ) -> dict:
     """Worker: one drive -> its bag and its DriveRecord as a dict.
 
-    Every network of the run is loaded before the process first renders: loading one
-    imports triton, whose bundled LLVM crashes (SIGSEGV) once Mesa's EGL has loaded its own.
+    Every network of the run is loaded before the process first renders (the camera
+    also imports triton first: `marstrav.sim.sensors.load_triton_before_egl`).
     """
     from marstrav.labels.normalize import TCNormalizer
     from marstrav.navigate.drive import decimated_path, drive_pair

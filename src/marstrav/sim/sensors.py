@@ -336,6 +336,20 @@ class CameraFrame:
     rgb: np.ndarray  # uint8 (height, width, 3)
 
 
+def load_triton_before_egl() -> None:
+    """Import triton (torch's compiler, present with torch) before Mesa's EGL is loaded.
+
+    Mesa's llvmpipe and triton each bring their own LLVM; importing triton after a
+    renderer exists crashes the process (SIGSEGV), the other order works. A process that
+    renders and then loads a costmap network (the navigate stage, a test session) needs
+    triton in first.
+    """
+    try:
+        import triton  # noqa: F401
+    except ImportError:  # torch without triton: nothing to protect
+        pass
+
+
 class RgbCamera:
     """Renders the MuJoCo camera with ``mujoco.Renderer`` (shadows off for speed).
 
@@ -353,6 +367,7 @@ class RgbCamera:
         # The offscreen framebuffer must hold the image (a model may be reused at another size).
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, cfg.width_px)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, cfg.height_px)
+        load_triton_before_egl()
         self.renderer = mujoco.Renderer(self.model, cfg.height_px, cfg.width_px)
         self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         self.option = mujoco.MjvOption()
