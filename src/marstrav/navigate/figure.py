@@ -163,6 +163,14 @@ def save_navigation_figure(
         axes[row][0].set_ylabel(f"{name}\ny north [m]")
         for ax in axes[row][len(shown[name]) :]:
             ax.axis("off")
-    fig.legend(handles=_legend_handles(plt, colours, unit_colours), loc="outside lower center", ncols=6, fontsize=8)
-    fig.suptitle(f"Closed-loop drives per costmap source (first {max_pairs_per_terrain} pairs per terrain)")
+    # a one-column figure is one panel wide: fewer legend columns and a wrapped title fit it
+    legend_cols = min(6, 3 * n_cols)
+    fig.legend(
+        handles=_legend_handles(plt, colours, unit_colours), loc="outside lower center", ncols=legend_cols, fontsize=8
+    )
+    title = "Closed-loop drives per costmap source"
+    subtitle = f"first {max_pairs_per_terrain} pairs per terrain"
+    fig.suptitle(
+        f"{title} ({subtitle})" if n_cols > 1 else f"{title}\n({subtitle})", fontsize=10 if n_cols == 1 else None
+    )
     return save_png(fig, path, dpi=110)
