@@ -38,3 +38,25 @@ def test_a_value_out_of_range_is_a_config_error_naming_its_key(section, change, 
 def test_a_bad_value_on_the_command_line_fails_composition():
     with pytest.raises(ConfigError, match="navigate.local_map.fusion"):
         typed_config("navigate", "navigate.local_map.fusion=max")
+
+
+def test_the_large_size_drives_more_pairs_and_every_variant():
+    cfg = typed_config("navigate", "navigate=large")
+    default = typed_config("navigate")
+    assert cfg.pairs.count_per_terrain == 12 > default.pairs.count_per_terrain
+    assert cfg.sources == ["constant", "oracle", "geometric", "full", "no_color", "no_image_encoder"]
+    assert cfg.replan_hz == default.replan_hz and cfg.planner == default.planner
+
+
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("navigate.sources=[oracle]", "navigate.sources"),  # no constant: nothing to compare with
+        ("navigate.sources=[constant,constant]", "navigate.sources"),
+        ("navigate.pairs.max_distance_m=5.0", "navigate.pairs.max_distance_m"),  # below min_distance_m
+        ("navigate.pairs.count_per_terrain=0", "navigate.pairs.count_per_terrain"),
+    ],
+)
+def test_bad_pairs_or_sources_are_refused_naming_the_key(override, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        typed_config("navigate", override)
