@@ -466,6 +466,7 @@ navigate:
   - geometric
   - full
   replan_hz: 2.0
+  keep_plan_margin: 0.1
   goal_tolerance_m: 0.5
   speed_mps: 0.6
 terrains:

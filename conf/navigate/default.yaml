@@ -16,6 +16,8 @@ pairs:
 # each source drives every pair; constant is the reference (the shortest path); a
 # variant's name (conf/variants) plans on that trained model
 sources: [constant, oracle, geometric, full]
-replan_hz: 2.0          # the issue's default-experiment rate: a new plan every 0.3 m at speed_mps
+replan_hz: 2.0
+keep_plan_margin: 0.1   # a new plan replaces the one being followed only when it is >10 % cheaper on the
+                        # updated map: every switch turns a skid-steer rover, and its IMU cost measures turning          # the issue's default-experiment rate: a new plan every 0.3 m at speed_mps
 goal_tolerance_m: 0.5   # the issue's success criterion: the goal within 0.5 m
 speed_mps: 0.6          # the middle of the collection speeds (conf/routes), the controller's own (conf/rover)

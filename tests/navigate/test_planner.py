@@ -199,3 +199,35 @@ def test_astar_finds_the_cheapest_path_that_dijkstra_finds(seed):
     d = np.diff(np.array(path), axis=0)
     replayed = sum(C * (R2 if a and b else 1.0) * (1 + 4.0 * cost[k, m]) for (a, b), (k, m) in zip(d, path[1:]))
     assert replayed == pytest.approx(total, rel=1e-12)
+
+
+def test_polyline_cost_is_length_times_the_cost_of_the_cells_crossed():
+    from marstrav.navigate.planner import polyline_cost
+
+    m = free_map()  # map cell (i, j) centre: (0.2 (i - 7) + 0.1, 0.2 (j - 7) + 0.1)
+    cost = np.zeros((m.num_cells, m.num_cells))
+    cost[:, 9] = 0.5  # map column 9: y in [0.4, 0.6)
+    # along x at y = 0.1: 1 m of free ground costs 1 m
+    assert polyline_cost(np.array([[0.05, 0.1], [1.05, 0.1]]), m, cost, alpha=4.0) == pytest.approx(1.0)
+    # along y from 0.0 to 0.8 at x = 0.1: 0.2 m of it in the dear column: 0.6 + 0.2 x (1 + 4 x 0.5)
+    assert polyline_cost(np.array([[0.1, 0.0], [0.1, 0.8]]), m, cost, alpha=4.0) == pytest.approx(1.2)
+    assert polyline_cost(np.array([[0.1, 0.1], [-5.0, 0.1]]), m, cost, alpha=4.0) == np.inf  # off the map
+
+
+def test_smoothing_pulls_a_zigzag_straight_on_even_ground_but_not_across_dear_cells():
+    from marstrav.navigate.planner import map_cell_costs, polyline_cost, smoothed_points
+
+    m = free_map()
+    cfg = PlannerConfig(alpha=4.0, unknown_cost=0.0)
+    plan = plan_on_map(m, (-1.3, -1.3), (1.5, -0.5), cfg)  # 8-connected: diagonal steps, then straight
+    assert len(plan.points_xy_m) > 2
+    np.testing.assert_allclose(smoothed_points(plan, m, cfg), plan.points_xy_m[[0, -1]])  # one segment
+    # a wall of dear cells across the straight line: the plan goes round, and so must the smoothing
+    dear = PlannerConfig(alpha=40.0, unknown_cost=0.0)
+    m.cost[6:9, 2:12] = 1.0  # x in [-0.1, 0.5), y in [-0.9, 1.1)
+    plan = plan_on_map(m, (-1.3, 0.1), (1.5, 0.1), dear)
+    kept = smoothed_points(plan, m, dear)
+    cell_cost = map_cell_costs(m, 0.0)
+    assert polyline_cost(kept, m, cell_cost, 40.0) <= polyline_cost(plan.points_xy_m, m, cell_cost, 40.0) + 1e-9
+    assert 3 <= len(kept) < len(plan.points_xy_m)  # it bends round the wall, with fewer waypoints
+    assert polyline_cost(kept[[0, -1]], m, cell_cost, 40.0) > polyline_cost(kept, m, cell_cost, 40.0)

@@ -85,6 +85,7 @@ class NavigateConfig:
     pairs: PairsConfig
     sources: list[str]  # costmap sources, each driven on every pair: SOURCES or a variant's name
     replan_hz: float  # costmap, fusion and plan this often
+    keep_plan_margin: float  # the current plan stays while it costs at most (1 + this) x the new one
     goal_tolerance_m: float  # success: the rover's base_link within this of the goal
     speed_mps: float  # pure pursuit's constant commanded speed
 
@@ -92,6 +93,7 @@ class NavigateConfig:
         check(self.replan_hz > 0, "navigate.replan_hz", f"must be > 0, got {self.replan_hz}")
         check(self.goal_tolerance_m > 0, "navigate.goal_tolerance_m", f"must be > 0, got {self.goal_tolerance_m}")
         check(self.speed_mps > 0, "navigate.speed_mps", f"must be > 0, got {self.speed_mps}")
+        check(self.keep_plan_margin >= 0, "navigate.keep_plan_margin", f"must be >= 0, got {self.keep_plan_margin}")
         check(len(self.sources) > 0, "navigate.sources", "must name at least one source")
         check("constant" in self.sources, "navigate.sources", "must hold constant: the report's reference")
         check(len(set(self.sources)) == len(self.sources), "navigate.sources", f"names a source twice: {self.sources}")

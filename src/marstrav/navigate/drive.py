@@ -8,8 +8,12 @@ through the same sensor noise):
    online odometry (`online.OnlineOdometry`) and the frame builder (`online.OnlineFrames`).
 2. At ``navigate.replan_hz`` (simulated time), the newest frame goes to the costmap
    source; its BEV costmap is fused into the local map at the frame's odometry pose;
-   A* plans from the rover's odometry pose to the goal (`planner.plan_on_map`); the
-   local map and the plan are recorded (`bag`).
+   A* plans from the rover's odometry pose to the goal (`planner.plan_on_map`), its
+   grid zigzags pulled straight where that costs no more (`planner.smoothed_points`);
+   the plan being followed stays unless the new one is cheaper by more than
+   ``keep_plan_margin`` on the updated map (each switch turns the rover, and a
+   skid-steer rover's IMU cost also measures turning); the local map and the plan
+   followed are recorded (`bag`).
 3. Pure pursuit (`marstrav.sim.rover.PurePursuit`, at ``navigate.speed_mps``) follows the
    plan on the odometry pose. Before the first plan, the path is the straight line to
    the goal (the rover starts facing it and never stands: a standing rover's TC cell
@@ -47,7 +51,7 @@ from marstrav.navigate.bag import ODOMETRY_TOPIC, NavigationBagWriter
 from marstrav.navigate.local_map import LocalCostMap
 from marstrav.navigate.online import OnlineFrames, OnlineOdometry
 from marstrav.navigate.pairs import NavPair
-from marstrav.navigate.planner import PlanningError, plan_on_map
+from marstrav.navigate.planner import PlanningError, map_cell_costs, plan_on_map, polyline_cost, smoothed_points
 from marstrav.navigate.sources import CostmapSource, NavFrame
 from marstrav.odometry.config import OdometryConfig
 from marstrav.sim.collect import SegmentFailed, Watchdog, segment_seed, time_limit_s
@@ -204,13 +208,37 @@ class _Loop:
             plan = plan_on_map(self.local_map, here[:2], self.goal_odom, self.setup.navigate.planner)
         except PlanningError as err:
             raise SegmentFailed(f"no plan: {err}") from None
-        points = plan.points_xy_m if len(plan.points_xy_m) >= 2 else np.array([here[:2], plan.goal_xy_m])
-        self.controller = PurePursuit(points, self.controller_cfg)
-        self.plan_is_final = not plan.goal_projected
+        planner = self.setup.navigate.planner
+        points = smoothed_points(plan, self.local_map, planner)
+        if len(points) < 2:
+            points = np.array([here[:2], plan.goal_xy_m])
+        if self._keeps_current(points, here[:2]):
+            points = self.controller.path
+        else:
+            self.controller = PurePursuit(points, self.controller_cfg)
+            self.plan_is_final = not plan.goal_projected
         stamp = stamp_ns(epoch_s, t_s)
         bag.write_local_map(stamp, ODOM_FRAME, self.local_map)
         bag.write_plan(stamp, ODOM_FRAME, points)
         self.n_replans += 1
+
+    def _keeps_current(self, new_points: np.ndarray, here_xy) -> bool:
+        """Whether the plan being followed, from the rover on, still costs at most (1 +
+        keep_plan_margin) x the new one on the updated map and ends where it does."""
+        if self.controller is None or self.n_replans == 0:
+            return False
+        old = self.controller
+        if np.hypot(*(old.path[-1] - new_points[-1])) > self.local_map.cell_size_m:
+            return False  # another target (a projected goal moves with the map)
+        ahead = old.path[old.arc_m > old.progress_m]
+        remaining = np.vstack([np.asarray(here_xy)[None, :], ahead]) if len(ahead) else None
+        if remaining is None or len(remaining) < 2:
+            return False
+        planner = self.setup.navigate.planner
+        cost = map_cell_costs(self.local_map, planner.unknown_cost)
+        keep = polyline_cost(remaining, self.local_map, cost, planner.alpha)
+        new = polyline_cost(new_points, self.local_map, cost, planner.alpha)
+        return keep <= (1.0 + self.setup.navigate.keep_plan_margin) * new
 
     def command(self):
         pose = self.odometry.latest

@@ -161,3 +161,55 @@ def plan_on_map(local_map: LocalCostMap, start_xy_m, goal_xy_m, cfg: PlannerConf
     steps = np.abs(np.diff(cells, axis=0))
     length_m = float(local_map.cell_size_m * np.where(steps.sum(axis=1) == 2, SQRT2, 1.0).sum())
     return Plan(points, cells, float(cost), length_m, goal, projected)
+
+
+# ---- what the rover follows: the plan without the grid's zigzags --------------------
+
+SAMPLES_PER_CELL = 4  # a segment's cost is read this often per cell length along it
+
+
+def polyline_cost(points_xy_m: np.ndarray, local_map: LocalCostMap, cell_cost: np.ndarray, alpha: float) -> float:
+    """Cost of driving the polyline: its length times (1 + alpha x the cost of the cells it
+    crosses), read every cell / SAMPLES_PER_CELL along it (the A* step cost, continuous).
+    +inf when it leaves the map or crosses a cell that cannot be entered."""
+    points = np.asarray(points_xy_m, dtype=float).reshape(-1, 2)
+    total = 0.0
+    for a, b in zip(points[:-1], points[1:]):
+        length = float(np.hypot(*(b - a)))
+        if length == 0.0:
+            continue
+        n = max(1, int(math.ceil(length / local_map.cell_size_m * SAMPLES_PER_CELL)))
+        t = (np.arange(n) + 0.5) / n  # sample midpoints: each stands for length / n of the segment
+        i, j = local_map.cell_index(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
+        if not local_map.contains(i, j).all():
+            return math.inf
+        total += length / n * float(np.sum(1.0 + alpha * cell_cost[i, j]))
+    return total
+
+
+def smoothed_points(plan: Plan, local_map: LocalCostMap, cfg: PlannerConfig) -> np.ndarray:
+    """The plan's waypoints with its grid zigzags pulled straight (greedy line of sight).
+
+    From each kept cell centre the path runs straight to the farthest later one whose
+    straight segment costs no more than the plan between the two (`polyline_cost` against
+    the plan's own polyline): a straight line never trades cheap ground for dear, and an
+    8-connected path's 45 degree zigzags on even ground become one segment, which a
+    skid-steer rover drives without turning (turning is what its IMU cost also measures).
+    """
+    points = plan.points_xy_m
+    if len(points) <= 2:
+        return points
+    cost = map_cell_costs(local_map, cfg.unknown_cost)
+    steps = [polyline_cost(points[k : k + 2], local_map, cost, cfg.alpha) for k in range(len(points) - 1)]
+    along = np.concatenate([[0.0], np.cumsum(steps)])  # the plan's own cost from its start to each point
+    kept, i = [0], 0
+    while i < len(points) - 1:
+        j = i + 1
+        while j + 1 < len(points):
+            straight = polyline_cost(points[[i, j + 1]], local_map, cost, cfg.alpha)
+            if straight > along[j + 1] - along[i] + 1e-9:
+                break
+            j += 1
+        kept.append(j)
+        i = j
+    return points[kept]
