@@ -372,7 +372,7 @@ train:
   optimizer:
     _target_: torch.optim.Adam
     _partial_: true
-    lr: 0.0003
+    lr: 0.00015
     fused: true
   lr_schedule:
     _target_: marstrav.training.warmup_cosine

@@ -28,11 +28,14 @@ datamodule:
   val_frame_stride: 3
 train:
   # optimiser steps per variant (batch 4: ~1.4 epochs of ~1,700 training frames), peak lr
-  # 3e-4. Chosen on the validation routes of this experiment (README, "Training"): the
-  # full model's val MAE was 0.138 at 1e-4 (flat from step 150), 0.129 at step 450 of
-  # 800 at 3e-4 and still falling, and collapsed to the constant's 0.153 at 1e-3. 600
-  # steps, not 800, to fit the 45-minute run: best val MAE 0.132 against 0.131 at 700
-  # and 0.128 at 800 (constant 0.157), inside the curves' check-to-check scatter.
+  # 1.5e-4. Chosen on the validation routes of this experiment (README, "Training"): at
+  # 3e-4 the no_color variant collapsed to the constant on this machine's data (val MAE
+  # flat at the constant's 0.1635 from step 180, with or without gradient clipping at 1.0)
+  # while the full model reached 0.118; at 1.5e-4 no_color learns (best 0.137, final 0.139)
+  # and the full model reaches 0.120 (final 0.121), inside its check-to-check scatter. Earlier
+  # data: full 0.138 at 1e-4 (flat from step 150), collapsed to the constant at 1e-3. 600
+  # steps, not 800, to fit the 45-minute run (best val MAE 0.132 against 0.131 at 700 and
+  # 0.128 at 800 on earlier data, inside the same scatter).
   max_steps: 600
   val_every_n_steps: 60       # 10 validation checks
   # Images are not noised here (the paper experiment keeps 0.5): a noised image must be
@@ -43,4 +46,4 @@ train:
   augment:
     image_noise_prob: 0.0
   optimizer:
-    lr: 3.0e-4
+    lr: 1.5e-4
