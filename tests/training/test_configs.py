@@ -36,8 +36,8 @@ def test_train_groups_hold_the_paper_optimizer_and_cpu_defaults(added):
     cfg = compose(added)
     assert cfg.variant == "full" and cfg.train.seed == cfg.seed
     optimizer = instantiate(cfg.train.optimizer)(params=[torch.nn.Parameter(torch.zeros(1))])
-    # the default experiment's peak lr, 3e-4 for its short budget; conf/train holds the paper's 1e-4
-    assert isinstance(optimizer, torch.optim.Adam) and optimizer.defaults["lr"] == 3e-4
+    # the default experiment's peak lr, 1.5e-4 for its short budget; conf/train holds the paper's 1e-4
+    assert isinstance(optimizer, torch.optim.Adam) and optimizer.defaults["lr"] == 1.5e-4
     assert compose([*added, "experiment=paper"]).train.optimizer.lr == 1e-4
     assert cfg.datamodule.batch_size == cfg.train.batch_size == 4
     assert run_paths(cfg).checkpoints == Path("data/models/full/checkpoints")

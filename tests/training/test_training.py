@@ -22,7 +22,7 @@ from marstrav.testing.dataset import make_synthetic_dataset
 from marstrav.training.module import CostmapModule, PooledCellError
 from marstrav.training.stage import _resume_point, _run_fingerprint, train
 
-PEAK_LR = 3e-4  # the default experiment's peak lr (conf/experiment/default.yaml; conf/train: the paper's 1e-4)
+PEAK_LR = 1.5e-4  # the default experiment's peak lr (conf/experiment/default.yaml; conf/train: the paper's 1e-4)
 
 
 class SimulatedCrash(Exception):
@@ -229,7 +229,7 @@ def test_mlflow_run_holds_params_curves_tags_artifacts_and_the_model(reference, 
     client = mlflow.tracking.MlflowClient(cfg.tracking.uri)
     run = client.get_run(run_state(root)["mlflow_run_id"])
     assert run.info.run_name == "train@full" and run.info.status == "FINISHED"
-    assert run.data.params["train.optimizer.lr"] == "0.0003"  # the default experiment's peak
+    assert run.data.params["train.optimizer.lr"] == "0.00015"  # the default experiment's peak
     assert run.data.params["model.backbone_depth"] == "18"
     tags = run.data.tags
     assert tags["marstrav.stage"] == "train" and tags["variant"] == "full"
