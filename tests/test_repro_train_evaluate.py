@@ -47,7 +47,8 @@ def _json_diff(first: bytes, second: bytes) -> str:
 def test_train_and_evaluate_repeat_byte_for_byte(tmp_path, project_copy):
     root = tmp_path
     run = project_copy(root, timeout_s=3000)
-    variants = yaml.safe_load((root / "dvc.yaml").read_text())["stages"]["train"]["foreach"]
+    # train runs `foreach: ${variants}`: the names are the keys of params.yaml's variants
+    variants = list(yaml.safe_load((root / "params.yaml").read_text())["variants"])
     metrics = root / "reports/metrics"
     files = ["ablation.json", *(f"train_{variant}.json" for variant in variants)]
 
