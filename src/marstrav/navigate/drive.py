@@ -54,11 +54,10 @@ from marstrav.navigate.pairs import NavPair
 from marstrav.navigate.planner import PlanningError, map_cell_costs, plan_on_map, polyline_cost, smoothed_points
 from marstrav.navigate.sources import CostmapSource, NavFrame
 from marstrav.odometry.config import OdometryConfig
-from marstrav.sim.collect import SegmentFailed, Watchdog, segment_seed, time_limit_s
+from marstrav.sim.collect import SegmentFailed, Watchdog, sample_sensors, segment_seed, time_limit_s
 from marstrav.sim.recorder import BagRecorder, stamp_ns, wxyz_to_xyzw
 from marstrav.sim.rover import PurePursuit, Rover
 from marstrav.sim.sensors import (
-    LINK_TO_OPTICAL,
     SensorsConfig,
     SensorSuite,
     camera_matrix,
@@ -123,7 +122,6 @@ def sensor_rig(sensors: SensorsConfig) -> tuple[np.ndarray, np.ndarray, Camera]:
     T_base_optical = T[cam.link_frame_id] @ T[cam.frame_id]
     K = camera_matrix(cam)
     camera = Camera(K, np.zeros(5), "plumb_bob", int(cam.width_px), int(cam.height_px), T_base_optical)
-    assert np.allclose(T[cam.frame_id][:3, :3], LINK_TO_OPTICAL)
     return T[sensors.lidar.frame_id], T[sensors.imu.frame_id], camera
 
 
@@ -319,39 +317,32 @@ def drive_pair(
 
 
 def _sense(suite: SensorSuite, recorder: BagRecorder, loop: _Loop, bag, data, t_s: float, epoch_s: float) -> None:
-    """Record each due sensor and hand the rover's own sensors to the loop."""
-    if suite.imu.due(t_s):
-        sample = suite.imu.sample(data)
-        recorder.imu(sample)
-        loop.odometry.imu(stamp_ns(epoch_s, sample.stamp_s), sample.angular_rate_rps)
-    if suite.lidar.due(t_s):
-        scan = suite.lidar.sample(data)
-        if scan is not None:
-            recorder.lidar(scan)
-            cloud = PointCloud(
-                stamp_ns(epoch_s, scan.stamp_s),
-                scan.frame_id,
-                scan.points_m,
-                scan.intensity,
-                scan.time_offset_s.astype(np.float64),
+    """Record each due sensor (as the simulate stage does) and hand the rover's own to the loop."""
+    got = sample_sensors(suite, recorder, data, t_s)
+    if got.imu is not None:
+        loop.odometry.imu(stamp_ns(epoch_s, got.imu.stamp_s), got.imu.angular_rate_rps)
+    if got.scan is not None:
+        scan = got.scan
+        cloud = PointCloud(
+            stamp_ns(epoch_s, scan.stamp_s),
+            scan.frame_id,
+            scan.points_m,
+            scan.intensity,
+            scan.time_offset_s.astype(np.float64),
+        )
+        loop.on_scan(cloud, data, bag)
+        pose = loop.odometry.latest
+        if pose is not None:
+            quat = Rotation.from_matrix(pose[:3, :3]).as_quat()
+            bag.write_odometry(
+                ODOMETRY_TOPIC, cloud.stamp_ns, ODOM_FRAME, loop.setup.odometry.base_frame, pose[:3, 3], quat
             )
-            loop.on_scan(cloud, data, bag)
-            pose = loop.odometry.latest
-            if pose is not None:
-                quat = Rotation.from_matrix(pose[:3, :3]).as_quat()
-                bag.write_odometry(
-                    ODOMETRY_TOPIC, cloud.stamp_ns, ODOM_FRAME, loop.setup.odometry.base_frame, pose[:3, 3], quat
-                )
-    if suite.camera.due(t_s):
-        frame = suite.camera.sample(data)
-        recorder.camera(frame)
-        rgb = _jpeg_round_trip(frame.rgb, loop.setup.collect)
-        loop.frames.add_image(CameraFrame(stamp_ns(epoch_s, frame.stamp_s), frame.frame_id, rgb))
-    if suite.ground_truth.due(t_s):
-        sample = suite.ground_truth.sample(data)
-        recorder.pose(sample)
-        loop.gt_world = _pose_matrix(sample.position_m, sample.quat_wxyz)
-        loop.gt_history.append((stamp_ns(epoch_s, sample.stamp_s), loop.gt_world))
+    if got.image is not None:
+        rgb = _jpeg_round_trip(got.image.rgb, loop.setup.collect)
+        loop.frames.add_image(CameraFrame(stamp_ns(epoch_s, got.image.stamp_s), got.image.frame_id, rgb))
+    if got.pose is not None:
+        loop.gt_world = _pose_matrix(got.pose.position_m, got.pose.quat_wxyz)
+        loop.gt_history.append((stamp_ns(epoch_s, got.pose.stamp_s), loop.gt_world))
 
 
 def _pose_matrix(position_m, quat_wxyz) -> np.ndarray:

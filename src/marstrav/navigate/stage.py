@@ -163,30 +163,22 @@ def _world(cfg_container: dict, terrain: str):
 def drive_setup(cfg: DictConfig):
     from hydra.utils import instantiate
 
-    from marstrav.data.build import BuildContext
+    from marstrav.data.build import build_context
     from marstrav.navigate.drive import DriveSetup
     from marstrav.sim.configs import sim_configs
 
-    grid = to_typed(cfg.bev, BevGrid, "bev")
     dataset = to_typed(cfg.dataset, DatasetConfig, "dataset")
     if dataset.image_hw is None:
         raise InputError(None, "navigate needs dataset.image_hw set: the frames are built before any bag exists")
-    build = BuildContext(
-        dataset,
-        grid,
-        instantiate(cfg.topics),
-        str(cfg.labels.crop.sampling),
-        float(cfg.labels.crop.fill_value),
-        int(cfg.seed),
-        tuple(int(v) for v in dataset.image_hw),
-    )
+    topics = instantiate(cfg.topics)
+    build = build_context(cfg, [], topics)  # the dataset stage's frame settings; image_hw set, no bag read
     return DriveSetup(
         to_typed(cfg.navigate, NavigateConfig, "navigate"),
         sim_configs(cfg)[3],
         to_typed(cfg.odometry, OdometryConfig, "odometry"),
         build,
-        grid,
-        instantiate(cfg.topics),
+        build.grid,
+        topics,
     )
 
 

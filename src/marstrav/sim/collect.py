@@ -135,7 +135,7 @@ def drive_route(
                 rover.drive(data, command.speed_mps, command.yaw_rate_rps)
                 mujoco.mj_step(world.model, data)
                 t = state_time_s(world.model, data)
-                _sample_sensors(suite, recorder, data, t)
+                sample_sensors(suite, recorder, data, t)
                 watchdog.check(t, data, controller.progress_m)
             recorder.flush()
     except SegmentFailed as failure:
@@ -149,14 +149,30 @@ def drive_route(
     )
 
 
-def _sample_sensors(suite: SensorSuite, recorder: BagRecorder, data: mujoco.MjData, t_s: float) -> None:
+@dataclass
+class Sampled:
+    """What one physics step's due sensors gave (None: not due, or a scan that hit nothing)."""
+
+    imu: object = None
+    scan: object = None
+    image: object = None
+    pose: object = None
+
+
+def sample_sensors(suite: SensorSuite, recorder: BagRecorder, data: mujoco.MjData, t_s: float) -> Sampled:
+    """Take and record every sensor due at t_s (IMU, LiDAR, camera, ground truth, in that order)."""
+    out = Sampled()
     if suite.imu.due(t_s):
-        recorder.imu(suite.imu.sample(data))
+        out.imu = suite.imu.sample(data)
+        recorder.imu(out.imu)
     if suite.lidar.due(t_s):
-        scan = suite.lidar.sample(data)
-        if scan is not None:
-            recorder.lidar(scan)
+        out.scan = suite.lidar.sample(data)
+        if out.scan is not None:
+            recorder.lidar(out.scan)
     if suite.camera.due(t_s):
-        recorder.camera(suite.camera.sample(data))
+        out.image = suite.camera.sample(data)
+        recorder.camera(out.image)
     if suite.ground_truth.due(t_s):
-        recorder.pose(suite.ground_truth.sample(data))
+        out.pose = suite.ground_truth.sample(data)
+        recorder.pose(out.pose)
+    return out
