@@ -134,8 +134,8 @@ def test_wheel_features_see_a_stone_the_cell_misses():
     z = np.zeros((80, 80))
     z[40, 33] = 0.1
 
-    def to_rowcol(x, y):
-        return np.asarray(y) / res, np.asarray(x) / res
+    def to_rowcol(x, y):  # integers at cell centres, as TerrainProduct.xy_to_rowcol
+        return np.asarray(y) / res - 0.5, np.asarray(x) / res - 0.5
 
     base = np.array([[1.925, 1.675]])
     assert q.features_at(z[..., None], to_rowcol(*base.T))[0, 0] == 0.0  # the cell itself is flat
@@ -144,3 +144,11 @@ def test_wheel_features_see_a_stone_the_cell_misses():
     np.testing.assert_allclose(east, [[0.1, 0.025, -0.1, 0.1 / 1.4, 0.1]], atol=1e-12)
     north = q.wheel_features(z[..., None], z, to_rowcol, base, np.array([np.pi / 2]), 0.5, 0.7)
     np.testing.assert_allclose(north, 0.0, atol=1e-12)  # heading north, no wheel meets it
+
+
+def test_features_at_takes_the_nearest_cell_centre():
+    # integers at centres: 2.4 and 2.6 lie in cells 2 and 3; -0.6 and rows/cols beyond are off
+    raster = np.arange(16, dtype=float).reshape(4, 4, 1)
+    got = q.features_at(raster, (np.array([2.4, 2.6, 0.0, -0.6, 3.49]), np.array([1.0, 1.0, 3.4, 0.0, 3.6])))[:, 0]
+    np.testing.assert_array_equal(got[:3], [9.0, 13.0, 3.0])
+    assert np.isnan(got[3]) and np.isnan(got[4])

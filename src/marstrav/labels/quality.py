@@ -281,8 +281,11 @@ def cell_features(
 
 
 def features_at(rasters: np.ndarray, rowcol: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    """Raster features at fractional (row, col), nearest cell; NaN off the raster."""
-    r, c = (np.floor(np.asarray(v)).astype(np.int64) for v in rowcol)
+    """Raster features at fractional (row, col), nearest cell; NaN off the raster.
+
+    rowcol has integers at cell centres (`TerrainProduct.xy_to_rowcol`), so the cell
+    holding a point is floor(v + 0.5), not floor(v), which is half a cell off."""
+    r, c = (np.floor(np.asarray(v) + 0.5).astype(np.int64) for v in rowcol)
     rows, cols = rasters.shape[:2]
     inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
     out = np.full((len(r), rasters.shape[2]), np.nan, dtype=np.float64)

@@ -48,7 +48,7 @@ class TerrainProduct:
         return x, y
 
     def xy_to_rowcol(self, x_m: np.ndarray, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Fractional (row, col) of local points; integer part is the cell."""
+        """Fractional (row, col) of local points; integers at cell centres (the cell: floor(v + 0.5))."""
         rows, cols = self.shape
         col = np.asarray(x_m) / self.resolution_m + cols / 2 - 0.5
         row = rows / 2 - 0.5 - np.asarray(y_m) / self.resolution_m
