@@ -110,6 +110,10 @@ rover:
     duration_s: 1.5
     drop_m: 0.02
     max_speed_mps: 0.05
+  suspension:
+    frequency_hz: 2.5
+    damping_ratio: 0.5
+    travel_m: 0.05
 sensors:
   lidar:
     frame_id: lidar_link

@@ -30,3 +30,14 @@ settle:  # placing the rover at a start pose
   duration_s: 1.5
   drop_m: 0.02
   max_speed_mps: 0.05
+# Wheels sprung on the chassis: a slide joint along z per wheel hub, preloaded so the
+# rover rests at the nominal wheel offsets; null: wheels fixed to the chassis. A rigid
+# four-wheel body rocks between three-wheel stances, and which three touch depends on
+# millimetres: the IMU then answers to contact chatter more than to terrain (label-quality
+# cross-drive 0.63 x the constant, DTM oracle 0.85 x rigid; 0.53 x and 0.79 x sprung).
+# 2.5 Hz and damping ratio 0.5 are a stiff road-vehicle ride, chosen, not tuned (README,
+# "Suspension").
+suspension:
+  frequency_hz: 2.5   # sprung mass (a quarter of the chassis) on one spring
+  damping_ratio: 0.5
+  travel_m: 0.05      # +- from the static position

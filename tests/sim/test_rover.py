@@ -138,3 +138,79 @@ def test_start_off_the_map_is_refused():
     world, rover, data = flat_world(width_m=4.0, height_m=4.0)
     with pytest.raises(ValueError, match="off the terrain"):
         rover.place(data, 1.9, 0.0, 0.0)
+
+
+# ---- suspension ---------------------------------------------------------------------
+
+
+def test_spring_constants_from_frequency_and_damping_ratio():
+    from marstrav.sim.rover import spring_constants
+
+    # worked by hand: k = 7.5 (2 pi 2.5)^2 = 1850.6 N/m; c = 2 0.5 sqrt(1850.6 7.5) = 117.8 N s/m
+    k, c = spring_constants(7.5, 2.5, 0.5)
+    assert k == pytest.approx(1850.55, rel=1e-4)
+    assert c == pytest.approx(117.81, rel=1e-4)
+
+
+def sprung_rover(**suspension):
+    from marstrav.configs.sim import SuspensionConfig
+
+    rover = typed_config("rover")
+    sus = {"frequency_hz": 2.5, "damping_ratio": 0.5, "travel_m": 0.05, **suspension}
+    return dataclasses.replace(rover, suspension=SuspensionConfig(**sus))
+
+
+def suspension_q(world, data):
+    from marstrav.sim.rover import WHEELS
+
+    model = world.model
+    return np.array([data.qpos[model.jnt_qposadr[model.joint(f"suspension_{w}").id]] for w in WHEELS])
+
+
+def test_suspension_null_builds_the_rigid_rover():
+    rigid = dataclasses.replace(typed_config("rover"), suspension=None)
+    world, rover, data = flat_world(rover=rigid)
+    names = {world.model.joint(i).name for i in range(world.model.njnt)}
+    assert not any(n.startswith("suspension_") for n in names)
+    assert world.model.nq == 7 + 4  # the free joint and four wheel hinges
+    assert rover.place(data, 0.0, 0.0, 0.0).settled
+
+
+def test_a_sprung_rover_rests_at_its_nominal_wheel_offsets():
+    # the springs are preloaded by a quarter of the chassis weight, so on flat ground the
+    # hubs sit at q = 0 (the rigid rover's geometry) once the rover has settled
+    world, rover, data = flat_world(rover=sprung_rover())
+    settle = rover.place(data, 0.0, 0.0, 0.0)
+    for _ in range(400):
+        mujoco.mj_step(world.model, data)
+    assert settle.settled and settle.tilt_deg < 0.5
+    assert np.abs(suspension_q(world, data)).max() < 1e-3
+
+
+def test_a_sprung_rover_oscillates_at_its_natural_frequency():
+    # dropped from 3 cm above its rest height with light damping, the chassis bounces at
+    # about frequency_hz (the wheels' own contact stiffness adds a little)
+    world, rover, data = flat_world(rover=sprung_rover(frequency_hz=2.0, damping_ratio=0.05))
+    rover.place(data, 0.0, 0.0, 0.0)
+    for _ in range(400):
+        mujoco.mj_step(world.model, data)
+    data.qpos[rover.qpos_adr + 2] += 0.03
+    z = []
+    for _ in range(int(3.0 / world.model.opt.timestep)):
+        mujoco.mj_step(world.model, data)
+        z.append(data.qpos[rover.qpos_adr + 2])
+    z = np.array(z) - np.mean(z)
+    crossings = np.flatnonzero(np.diff(np.sign(z)) > 0)
+    frequency_hz = (len(crossings) - 1) / ((crossings[-1] - crossings[0]) * world.model.opt.timestep)
+    assert frequency_hz == pytest.approx(2.0, rel=0.15), frequency_hz
+
+
+def test_suspension_settings_must_be_positive():
+    from marstrav.config_types import to_typed
+    from marstrav.errors import ConfigError
+    from marstrav.configs.sim import RoverConfig
+
+    rover = dataclasses.asdict(typed_config("rover"))
+    rover["suspension"] = {"frequency_hz": 2.5, "damping_ratio": 0.0, "travel_m": 0.05}
+    with pytest.raises(ConfigError, match="rover.suspension.damping_ratio"):
+        to_typed(rover, RoverConfig, "rover")

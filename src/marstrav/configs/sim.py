@@ -133,6 +133,15 @@ class SettleConfig:
 
 
 @dataclass
+class SuspensionConfig:
+    """A sprung wheel: a slide joint along base_link z between chassis and wheel hub."""
+
+    frequency_hz: float  # natural frequency of the sprung mass on one wheel's spring
+    damping_ratio: float
+    travel_m: float  # the joint's range, +- this from the static position
+
+
+@dataclass
 class RoverConfig:
     """``conf/rover``."""
 
@@ -141,6 +150,7 @@ class RoverConfig:
     drive: DriveConfig
     controller: ControllerConfig
     settle: SettleConfig
+    suspension: SuspensionConfig | None = None  # null: wheels fixed to the chassis (rigid)
 
     def __post_init__(self) -> None:
         for key, value in (
@@ -150,6 +160,10 @@ class RoverConfig:
             ("rover.controller.lookahead_m", self.controller.lookahead_m),
         ):
             check(value > 0, key, f"must be > 0, got {value}")
+        if self.suspension is not None:
+            for key in ("frequency_hz", "damping_ratio", "travel_m"):
+                value = getattr(self.suspension, key)
+                check(value > 0, f"rover.suspension.{key}", f"must be > 0, got {value}")
 
 
 # ---- conf/sensors ---------------------------------------------------------------

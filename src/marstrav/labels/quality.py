@@ -27,6 +27,7 @@ import numpy as np
 
 from marstrav.labels.bgk import TCMap
 from marstrav.labels.speed_invariance import pearson_r
+from marstrav.terrain.product import nearest_cell
 
 # Footprint scales (m) of the DTM features: a wheel, half the track, the whole rover.
 FEATURE_SCALES_M = (0.2, 0.4, 0.8)
@@ -281,11 +282,9 @@ def cell_features(
 
 
 def features_at(rasters: np.ndarray, rowcol: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
-    """Raster features at fractional (row, col), nearest cell; NaN off the raster.
-
-    rowcol has integers at cell centres (`TerrainProduct.xy_to_rowcol`), so the cell
-    holding a point is floor(v + 0.5), not floor(v), which is half a cell off."""
-    r, c = (np.floor(np.asarray(v) + 0.5).astype(np.int64) for v in rowcol)
+    """Raster features at fractional (row, col) (`TerrainProduct.xy_to_rowcol`) of the
+    cell holding each point (`nearest_cell`); NaN off the raster."""
+    r, c = nearest_cell(*rowcol)
     rows, cols = rasters.shape[:2]
     inside = (r >= 0) & (r < rows) & (c >= 0) & (c < cols)
     out = np.full((len(r), rasters.shape[2]), np.nan, dtype=np.float64)

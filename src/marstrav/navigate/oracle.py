@@ -21,6 +21,7 @@ from marstrav.bev_grid import BevGrid
 from marstrav.errors import InputError
 from marstrav.labels import quality as q
 from marstrav.labels.bev import bev_centres_in_world
+from marstrav.terrain.product import nearest_cell
 
 if TYPE_CHECKING:
     from omegaconf import DictConfig
@@ -64,9 +65,7 @@ class OracleMap:
 
     def sample(self, x_m, y_m) -> np.ndarray:
         """Cost of the cell holding each point; NaN off the map or where the cost is unknown."""
-        row_f, col_f = self.xy_to_rowcol(x_m, y_m)
-        # integers are centres, so the holding cell is the nearest: floor(+ 0.5)
-        row, col = np.floor(row_f + 0.5).astype(np.int64), np.floor(col_f + 0.5).astype(np.int64)
+        row, col = nearest_cell(*self.xy_to_rowcol(x_m, y_m))
         rows, cols = self.cost.shape
         inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
         out = np.full(row.shape, np.nan)

@@ -20,7 +20,7 @@ import numpy as np
 from scipy import ndimage
 
 from marstrav.errors import InputError
-from marstrav.terrain.product import TERRAIN_UNITS, TerrainProduct
+from marstrav.terrain.product import TERRAIN_UNITS, TerrainProduct, nearest_cell
 
 TEST_SIDES = ("east", "west", "north", "south")
 
@@ -80,8 +80,7 @@ class HazardMap:
 
     def cell_of(self, x_m: np.ndarray, y_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(row, col, inside) of the cell containing each local point."""
-        row_f, col_f = self.product.xy_to_rowcol(x_m, y_m)
-        row, col = np.floor(row_f + 0.5).astype(np.int64), np.floor(col_f + 0.5).astype(np.int64)
+        row, col = nearest_cell(*self.product.xy_to_rowcol(x_m, y_m))
         rows, cols = self.free.shape
         inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
         return np.clip(row, 0, rows - 1), np.clip(col, 0, cols - 1), inside

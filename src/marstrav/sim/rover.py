@@ -3,7 +3,8 @@
 Frame ``base_link`` (REP 103): origin at the midpoint of the four wheel centres,
 x forward, y left, z up. The chassis box sits ``chassis.offset_z_m`` above it. The
 wheels are spheres (cleaner contact on an hfield than cylinders) on hinge joints
-about y, each driven by a velocity actuator. All rover geoms are in
+about y, each driven by a velocity actuator; with ``rover.suspension`` each wheel hub
+hangs from the chassis on a sprung, damped slide joint along z. All rover geoms are in
 ``GeomGroup.ROVER`` so LiDAR rays never see the rover.
 """
 
@@ -51,7 +52,8 @@ def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
     )
     wh = cfg.wheels
     for name, offset in zip(WHEELS, wheel_offsets_m(cfg)):
-        wheel = base.add_body(name=f"wheel_{name}", pos=list(offset))
+        parent = base if cfg.suspension is None else _add_spring(spec, base, name, offset, cfg)
+        wheel = parent.add_body(name=f"wheel_{name}", pos=list(offset) if cfg.suspension is None else [0, 0, 0])
         wheel.add_joint(
             name=f"wheel_{name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], armature=0.005, damping=0.01
         )
@@ -68,6 +70,45 @@ def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
         actuator.set_to_velocity(kv=cfg.drive.velocity_gain_nms)
         actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.forcerange = [-cfg.drive.max_torque_nm, cfg.drive.max_torque_nm]
+
+
+def spring_constants(sprung_mass_kg: float, frequency_hz: float, damping_ratio: float) -> tuple[float, float]:
+    """(stiffness N/m, damping N s/m) of a mass-spring-damper with that natural frequency
+    and damping ratio: k = m (2 pi f)^2, c = 2 zeta sqrt(k m)."""
+    k = sprung_mass_kg * (2 * np.pi * frequency_hz) ** 2
+    return k, 2 * damping_ratio * np.sqrt(k * sprung_mass_kg)
+
+
+def _add_spring(spec: mujoco.MjSpec, base, name: str, offset: np.ndarray, cfg: RoverConfig):
+    """The hub body of one wheel: a slide joint along base_link z, sprung so that it
+    sits at its nominal offset (q = 0) when the chassis rests level on four wheels."""
+    sus = cfg.suspension
+    sprung_kg = cfg.chassis.mass_kg / len(WHEELS)
+    stiffness, damping = spring_constants(sprung_kg, sus.frequency_hz, sus.damping_ratio)
+    load_n = sprung_kg * float(-spec.option.gravity[2])
+    hub = base.add_body(name=f"hub_{name}", pos=list(offset))
+    hub.add_joint(
+        name=f"suspension_{name}",
+        type=mujoco.mjtJoint.mjJNT_SLIDE,
+        axis=[0, 0, 1],
+        stiffness=stiffness,
+        springref=-load_n / stiffness,  # ground pushes the hub up by load_n: at rest q = 0
+        damping=damping,
+        range=[-sus.travel_m, sus.travel_m],
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        armature=0.001,
+    )
+    # a hub needs mass for MuJoCo; a small one, part of the unsprung wheel
+    hub.add_geom(
+        name=f"hub_{name}",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.02, 0, 0],
+        mass=0.1,
+        contype=0,
+        conaffinity=0,
+        group=GeomGroup.ROVER,
+    )
+    return hub
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,15 @@ TERRAIN_UNITS = ("bedrock", "regolith", "sand", "rock")
 ROCK_COLUMNS = ("x_m", "y_m", "diameter_m", "height_m")
 
 
+def nearest_cell(row_f, col_f) -> tuple[np.ndarray, np.ndarray]:
+    """Integer (row, col) of the cell holding fractional (row, col) from `xy_to_rowcol`.
+
+    Integers there are cell centres, so the holding cell is the nearest integer,
+    floor(v + 0.5); floor(v) is half a cell up and to the left."""
+    row, col = (np.floor(np.asarray(v, dtype=np.float64) + 0.5).astype(np.int64) for v in (row_f, col_f))
+    return row, col
+
+
 @dataclass
 class TerrainProduct:
     """One terrain: elevation, aligned texture and classes, rock bodies, metadata."""
