@@ -111,6 +111,7 @@ rover:
     drop_m: 0.02
     max_speed_mps: 0.05
   suspension:
+    enabled: false
     frequency_hz: 2.5
     damping_ratio: 0.5
     travel_m: 0.05

@@ -156,7 +156,7 @@ def sprung_rover(**suspension):
     from marstrav.configs.sim import SuspensionConfig
 
     rover = typed_config("rover")
-    sus = {"frequency_hz": 2.5, "damping_ratio": 0.5, "travel_m": 0.05, **suspension}
+    sus = {"enabled": True, "frequency_hz": 2.5, "damping_ratio": 0.5, "travel_m": 0.05, **suspension}
     return dataclasses.replace(rover, suspension=SuspensionConfig(**sus))
 
 
@@ -167,9 +167,8 @@ def suspension_q(world, data):
     return np.array([data.qpos[model.jnt_qposadr[model.joint(f"suspension_{w}").id]] for w in WHEELS])
 
 
-def test_suspension_null_builds_the_rigid_rover():
-    rigid = dataclasses.replace(typed_config("rover"), suspension=None)
-    world, rover, data = flat_world(rover=rigid)
+def test_the_default_rover_is_rigid():
+    world, rover, data = flat_world()
     names = {world.model.joint(i).name for i in range(world.model.njnt)}
     assert not any(n.startswith("suspension_") for n in names)
     assert world.model.nq == 7 + 4  # the free joint and four wheel hinges
@@ -207,10 +206,10 @@ def test_a_sprung_rover_oscillates_at_its_natural_frequency():
 
 def test_suspension_settings_must_be_positive():
     from marstrav.config_types import to_typed
-    from marstrav.errors import ConfigError
     from marstrav.configs.sim import RoverConfig
+    from marstrav.errors import ConfigError
 
     rover = dataclasses.asdict(typed_config("rover"))
-    rover["suspension"] = {"frequency_hz": 2.5, "damping_ratio": 0.0, "travel_m": 0.05}
+    rover["suspension"] = {"enabled": True, "frequency_hz": 2.5, "damping_ratio": 0.0, "travel_m": 0.05}
     with pytest.raises(ConfigError, match="rover.suspension.damping_ratio"):
         to_typed(rover, RoverConfig, "rover")

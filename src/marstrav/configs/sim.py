@@ -7,7 +7,7 @@ here: Hydra's plugin scan imports the schema in every composing process (DVC's t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -134,11 +134,12 @@ class SettleConfig:
 
 @dataclass
 class SuspensionConfig:
-    """A sprung wheel: a slide joint along base_link z between chassis and wheel hub."""
+    """Sprung wheels: a slide joint along base_link z between chassis and each wheel hub."""
 
-    frequency_hz: float  # natural frequency of the sprung mass on one wheel's spring
-    damping_ratio: float
-    travel_m: float  # the joint's range, +- this from the static position
+    enabled: bool = False  # false: wheels fixed to the chassis (the rigid rover)
+    frequency_hz: float = 2.5  # natural frequency of the sprung mass on one wheel's spring
+    damping_ratio: float = 0.5
+    travel_m: float = 0.05  # the joint's range, +- this from the static position
 
 
 @dataclass
@@ -150,7 +151,7 @@ class RoverConfig:
     drive: DriveConfig
     controller: ControllerConfig
     settle: SettleConfig
-    suspension: SuspensionConfig | None = None  # null: wheels fixed to the chassis (rigid)
+    suspension: SuspensionConfig = field(default_factory=SuspensionConfig)
 
     def __post_init__(self) -> None:
         for key, value in (
@@ -160,7 +161,7 @@ class RoverConfig:
             ("rover.controller.lookahead_m", self.controller.lookahead_m),
         ):
             check(value > 0, key, f"must be > 0, got {value}")
-        if self.suspension is not None:
+        if self.suspension.enabled:
             for key in ("frequency_hz", "damping_ratio", "travel_m"):
                 value = getattr(self.suspension, key)
                 check(value > 0, f"rover.suspension.{key}", f"must be > 0, got {value}")

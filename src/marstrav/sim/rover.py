@@ -3,7 +3,7 @@
 Frame ``base_link`` (REP 103): origin at the midpoint of the four wheel centres,
 x forward, y left, z up. The chassis box sits ``chassis.offset_z_m`` above it. The
 wheels are spheres (cleaner contact on an hfield than cylinders) on hinge joints
-about y, each driven by a velocity actuator; with ``rover.suspension`` each wheel hub
+about y, each driven by a velocity actuator; with ``rover.suspension.enabled`` each wheel hub
 hangs from the chassis on a sprung, damped slide joint along z. All rover geoms are in
 ``GeomGroup.ROVER`` so LiDAR rays never see the rover.
 """
@@ -52,8 +52,9 @@ def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
     )
     wh = cfg.wheels
     for name, offset in zip(WHEELS, wheel_offsets_m(cfg)):
-        parent = base if cfg.suspension is None else _add_spring(spec, base, name, offset, cfg)
-        wheel = parent.add_body(name=f"wheel_{name}", pos=list(offset) if cfg.suspension is None else [0, 0, 0])
+        sprung = cfg.suspension.enabled
+        parent = _add_spring(spec, base, name, offset, cfg) if sprung else base
+        wheel = parent.add_body(name=f"wheel_{name}", pos=[0, 0, 0] if sprung else list(offset))
         wheel.add_joint(
             name=f"wheel_{name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], armature=0.005, damping=0.01
         )
