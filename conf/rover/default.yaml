@@ -33,8 +33,8 @@ settle:  # placing the rover at a start pose
 # Wheels sprung on the chassis: a slide joint along z per wheel hub, preloaded so the
 # rover rests at the nominal wheel offsets. Off by default: with it the labels repeat
 # better (label-quality cross-drive 0.63 -> 0.53 x the constant, DTM oracle 0.85 -> 0.79 x)
-# but, at 600 optimiser steps, the table could no longer tell the model from the
-# baselines and the navigation oracle drove no easier than the shortest path (README,
+# but the table could no longer tell the model from the baselines (600 or 1200 steps)
+# and the navigation oracle drove no easier than the shortest path (README,
 # "Suspension"). 2.5 Hz and damping ratio 0.5: a stiff road-vehicle ride, chosen, not tuned.
 suspension:
   enabled: false
