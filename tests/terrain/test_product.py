@@ -29,7 +29,7 @@ def test_cell_centres_map_to_their_own_cell_and_edges_to_the_cell_beyond():
     x, y = p.cell_centres_xy_m()
     assert x.tolist() == [-1.25, -0.75, -0.25, 0.25, 0.75, 1.25]
     assert y.tolist() == [0.75, 0.25, -0.25, -0.75]
-    # the north-west corner cell's centre, a point 0.2 m inside it, and one just east of its edge
+    # the north-west corner cell's centre, a point 5 cm inside its corner, and one just east of its edge
     row, col = nearest_cell(*p.xy_to_rowcol(np.array([-1.25, -1.45, -0.99]), np.array([0.75, 0.95, 0.75])))
     assert row.tolist() == [0, 0, 0]
     assert col.tolist() == [0, 0, 1]
