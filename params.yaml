@@ -115,6 +115,10 @@ rover:
     frequency_hz: 2.5
     damping_ratio: 0.5
     travel_m: 0.05
+  pivot:
+    enabled: true
+    range_deg: 15.0
+    damping_nms: 0.5
 sensors:
   lidar:
     frame_id: lidar_link

@@ -31,13 +31,24 @@ settle:  # placing the rover at a start pose
   drop_m: 0.02
   max_speed_mps: 0.05
 # Wheels sprung on the chassis: a slide joint along z per wheel hub, preloaded so the
-# rover rests at the nominal wheel offsets. Off by default: with it the labels repeat
-# better (label-quality cross-drive 0.63 -> 0.53 x the constant, DTM oracle 0.85 -> 0.79 x)
-# but the table could no longer tell the model from the baselines (600 or 1200 steps)
-# and the navigation oracle drove no easier than the shortest path (README,
-# "Suspension"). 2.5 Hz and damping ratio 0.5: a stiff road-vehicle ride, chosen, not tuned.
+# rover rests at the nominal wheel offsets (with pivot.enabled=false). Off: the springs
+# met the label-quality targets too (cross-drive 0.53 x the constant, DTM oracle 0.79 x)
+# but filtered out the grit that tells terrain units apart, and the table could no
+# longer tell the model from the baselines (README, "Suspension"). 2.5 Hz and damping
+# ratio 0.5: a stiff road-vehicle ride, chosen, not tuned.
 suspension:
   enabled: false
   frequency_hz: 2.5   # sprung mass (a quarter of the chassis) on one spring
   damping_ratio: 0.5
   travel_m: 0.05      # +- from the static position
+# An oscillating front axle: the front wheels on one beam that rolls about x at its centre
+# (+- range_deg), as on tractors and many four-wheel field rovers. The chassis stands on
+# three points (the rear wheels and the pivot), so all four wheels keep the ground on
+# uneven terrain with no spring between the ground and the IMU. On this machine's
+# default bags, against the rigid rover (README, "Rover: oscillating front axle"):
+# label-quality cross-drive 0.630 -> 0.540 x the constant, DTM oracle 0.848 -> 0.784 x;
+# full-model validation MAE 0.730 -> 0.705 x the constant. Exclusive with suspension.
+pivot:
+  enabled: true
+  range_deg: 15.0     # the roll stop, against the chassis
+  damping_nms: 0.5    # viscous, at the pivot

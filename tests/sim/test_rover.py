@@ -155,9 +155,8 @@ def test_spring_constants_from_frequency_and_damping_ratio():
 def sprung_rover(**suspension):
     from marstrav.configs.sim import SuspensionConfig
 
-    rover = typed_config("rover")
     sus = {"enabled": True, "frequency_hz": 2.5, "damping_ratio": 0.5, "travel_m": 0.05, **suspension}
-    return dataclasses.replace(rover, suspension=SuspensionConfig(**sus))
+    return dataclasses.replace(rigid_rover(), suspension=SuspensionConfig(**sus))
 
 
 def suspension_q(world, data):
@@ -167,11 +166,24 @@ def suspension_q(world, data):
     return np.array([data.qpos[model.jnt_qposadr[model.joint(f"suspension_{w}").id]] for w in WHEELS])
 
 
-def test_the_default_rover_is_rigid():
+def rigid_rover():
+    from marstrav.configs.sim import PivotConfig
+
+    return dataclasses.replace(typed_config("rover"), pivot=PivotConfig(enabled=False))
+
+
+def test_the_default_rover_has_rigid_wheels_and_a_front_axle_pivot():
     world, rover, data = flat_world()
     names = {world.model.joint(i).name for i in range(world.model.njnt)}
     assert not any(n.startswith("suspension_") for n in names)
-    assert world.model.nq == 7 + 4  # the free joint and four wheel hinges
+    assert "front_axle_roll" in names
+    assert world.model.nq == 7 + 1 + 4  # the free joint, the axle's hinge and four wheel hinges
+    assert rover.place(data, 0.0, 0.0, 0.0).settled
+
+
+def test_without_the_pivot_the_rover_is_one_rigid_body_on_four_wheel_hinges():
+    world, rover, data = flat_world(rover=rigid_rover())
+    assert world.model.nq == 7 + 4
     assert rover.place(data, 0.0, 0.0, 0.0).settled
 
 
@@ -209,7 +221,84 @@ def test_suspension_settings_must_be_positive():
     from marstrav.configs.sim import RoverConfig
     from marstrav.errors import ConfigError
 
-    rover = dataclasses.asdict(typed_config("rover"))
+    rover = dataclasses.asdict(rigid_rover())
     rover["suspension"] = {"enabled": True, "frequency_hz": 2.5, "damping_ratio": 0.0, "travel_m": 0.05}
     with pytest.raises(ConfigError, match="rover.suspension.damping_ratio"):
+        to_typed(rover, RoverConfig, "rover")
+
+
+# ---- oscillating front axle ---------------------------------------------------------
+
+
+def pivoted_rover(**pivot):
+    from marstrav.configs.sim import PivotConfig
+
+    return dataclasses.replace(typed_config("rover"), pivot=PivotConfig(**{"enabled": True, **pivot}))
+
+
+def saddle_world(rover, twist_per_m2=0.2):
+    # z = k x y: at the wheels (+-0.25, +-0.35) m the ground is +-0.0875 k, so the four
+    # contacts lie 4 x 0.0875 k = 0.35 k (7 cm at k = 0.2) off one plane
+    rows, cols = int(6.0 / RES_M), int(8.0 / RES_M)
+    x = (np.arange(cols) - (cols - 1) / 2) * RES_M
+    y = (np.arange(rows) - (rows - 1) / 2) * RES_M
+    z = twist_per_m2 * y[:, None] * x[None, :]
+    terrain = terrain_from_elevation("saddle", z.astype(np.float32), RES_M)
+    world, handle = build_rover_world(terrain, typed_config("sim"), rover, typed_config("sensors"))
+    return world, handle, mujoco.MjData(world.model)
+
+
+def wheels_touching(world, data) -> int:
+    from marstrav.sim.rover import WHEELS
+
+    wheels = {world.model.geom(f"wheel_{w}").id for w in WHEELS}
+    return len({g for c in data.contact[: data.ncon] for g in (c.geom1, c.geom2) if g in wheels})
+
+
+def test_a_pivoted_front_axle_keeps_four_wheels_on_twisted_ground():
+    # A rigid rover cannot touch all four contacts (on this symmetric saddle it balances
+    # on the high diagonal pair, FL and RR). With the pivot the chassis rests
+    # on the rear wheels and the axle's centre, and the axle rolls against the chassis by
+    # the difference of the two axles' cross slopes: 0.35 k / track = 0.07 / 0.7 = 0.1 rad.
+    world, rover, data = saddle_world(rigid_rover())
+    rover.place(data, 0.0, 0.0, 0.0)
+    for _ in range(400):
+        mujoco.mj_step(world.model, data)
+    assert wheels_touching(world, data) < 4
+
+    world, rover, data = saddle_world(pivoted_rover())
+    assert rover.place(data, 0.0, 0.0, 0.0).settled
+    for _ in range(400):
+        mujoco.mj_step(world.model, data)
+    assert wheels_touching(world, data) == 4
+    roll_rad = data.qpos[world.model.jnt_qposadr[world.model.joint("front_axle_roll").id]]
+    assert abs(roll_rad) == pytest.approx(0.1, rel=0.1), roll_rad
+
+
+def test_a_pivoted_rover_drives_straight_at_the_commanded_speed():
+    world, rover, data = flat_world(rover=pivoted_rover())
+    rover.place(data, -4.0, 0.0, 0.0)
+    cfg = dataclasses.replace(typed_config("rover").controller, speed_mps=0.6)
+    _, log = drive_along(rover, data, np.array([[-4.0, 0.0], [4.0, 0.0]]), cfg, 6.0)
+    assert np.median(log[len(log) // 2 :, 4]) == pytest.approx(0.6, rel=0.05)
+    assert np.abs(log[:, 2]).max() < 0.05  # y stays on the line
+
+
+@pytest.mark.parametrize(
+    ("pivot", "suspension", "key"),
+    [
+        ({"enabled": True, "range_deg": 0.0, "damping_nms": 0.5}, {"enabled": False}, "rover.pivot.range_deg"),
+        ({"enabled": True, "range_deg": 15.0, "damping_nms": -1.0}, {"enabled": False}, "rover.pivot.damping_nms"),
+        ({"enabled": True, "range_deg": 15.0, "damping_nms": 0.5}, {"enabled": True}, "rover.pivot.enabled"),
+    ],
+)
+def test_bad_pivot_settings_name_their_key(pivot, suspension, key):
+    from marstrav.config_types import to_typed
+    from marstrav.configs.sim import RoverConfig
+    from marstrav.errors import ConfigError
+
+    rover = dataclasses.asdict(typed_config("rover"))
+    rover["pivot"] = pivot
+    rover["suspension"] = {**rover["suspension"], **suspension}
+    with pytest.raises(ConfigError, match=key):
         to_typed(rover, RoverConfig, "rover")

@@ -143,6 +143,15 @@ class SuspensionConfig:
 
 
 @dataclass
+class PivotConfig:
+    """An oscillating front axle: both front wheels on one beam that rolls about base_link x."""
+
+    enabled: bool = False  # false: front wheels fixed to the chassis
+    range_deg: float = 15.0  # roll of the axle against the chassis, +- this
+    damping_nms: float = 0.5  # viscous damping of the pivot (N m s / rad)
+
+
+@dataclass
 class RoverConfig:
     """``conf/rover``."""
 
@@ -152,6 +161,7 @@ class RoverConfig:
     controller: ControllerConfig
     settle: SettleConfig
     suspension: SuspensionConfig = field(default_factory=SuspensionConfig)
+    pivot: PivotConfig = field(default_factory=PivotConfig)
 
     def __post_init__(self) -> None:
         for key, value in (
@@ -165,6 +175,18 @@ class RoverConfig:
             for key in ("frequency_hz", "damping_ratio", "travel_m"):
                 value = getattr(self.suspension, key)
                 check(value > 0, f"rover.suspension.{key}", f"must be > 0, got {value}")
+        if self.pivot.enabled:
+            check(
+                0 < self.pivot.range_deg < 90,
+                "rover.pivot.range_deg",
+                f"must be in (0, 90), got {self.pivot.range_deg}",
+            )
+            check(self.pivot.damping_nms >= 0, "rover.pivot.damping_nms", f"must be >= 0, got {self.pivot.damping_nms}")
+            check(
+                not self.suspension.enabled,
+                "rover.pivot.enabled",
+                "excludes rover.suspension.enabled: set one of them false",
+            )
 
 
 # ---- conf/sensors ---------------------------------------------------------------

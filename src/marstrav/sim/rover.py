@@ -4,7 +4,8 @@ Frame ``base_link`` (REP 103): origin at the midpoint of the four wheel centres,
 x forward, y left, z up. The chassis box sits ``chassis.offset_z_m`` above it. The
 wheels are spheres (cleaner contact on an hfield than cylinders) on hinge joints
 about y, each driven by a velocity actuator; with ``rover.suspension.enabled`` each wheel hub
-hangs from the chassis on a sprung, damped slide joint along z. All rover geoms are in
+hangs from the chassis on a sprung, damped slide joint along z; with
+``rover.pivot.enabled`` the front wheels sit on an axle that rolls about x. All rover geoms are in
 ``GeomGroup.ROVER`` so LiDAR rays never see the rover.
 """
 
@@ -51,10 +52,22 @@ def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
         rgba=[0.85, 0.85, 0.8, 1],
     )
     wh = cfg.wheels
-    for name, offset in zip(WHEELS, wheel_offsets_m(cfg)):
+    offsets = wheel_offsets_m(cfg)
+    axle = _add_front_axle(spec, base, offsets[0] + (offsets[1] - offsets[0]) / 2, cfg) if cfg.pivot.enabled else None
+    for name, offset in zip(WHEELS, offsets):
         sprung = cfg.suspension.enabled
-        parent = _add_spring(spec, base, name, offset, cfg) if sprung else base
-        wheel = parent.add_body(name=f"wheel_{name}", pos=[0, 0, 0] if sprung else list(offset))
+        if sprung:
+            parent, pos = _add_spring(spec, base, name, offset, cfg), np.zeros(3)
+        elif axle is not None and name.startswith("front"):
+            parent, pos = axle, offset - np.asarray(axle.pos)
+        else:
+            parent, pos = base, offset
+        wheel = parent.add_body(name=f"wheel_{name}", pos=list(pos))
+        if parent is not base:
+            # MuJoCo skips parent-child contacts only: a wheel on a joint of its own would
+            # rub the chassis box, which it touches at rest
+            exclude = spec.add_exclude()
+            exclude.bodyname1, exclude.bodyname2 = "base_link", f"wheel_{name}"
         wheel.add_joint(
             name=f"wheel_{name}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 1, 0], armature=0.005, damping=0.01
         )
@@ -71,6 +84,36 @@ def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
         actuator.set_to_velocity(kv=cfg.drive.velocity_gain_nms)
         actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.forcerange = [-cfg.drive.max_torque_nm, cfg.drive.max_torque_nm]
+
+
+def _add_front_axle(spec: mujoco.MjSpec, base, centre_m: np.ndarray, cfg: RoverConfig):
+    """The front axle: a beam between the front wheels on a hinge about base_link x at
+    its centre. The chassis then stands on three points (the rear wheels and the pivot),
+    so all four wheels keep the ground without a spring between ground and IMU."""
+    pivot = cfg.pivot
+    axle = base.add_body(name="front_axle", pos=list(centre_m))
+    axle.add_joint(
+        name="front_axle_roll",
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=[1, 0, 0],
+        damping=pivot.damping_nms,
+        # MjSpec angles are in degrees unless the compiler says radians
+        range=list(np.array([-1.0, 1.0]) * (pivot.range_deg if spec.compiler.degree else np.radians(pivot.range_deg))),
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        armature=0.001,
+    )
+    # a body needs mass for MuJoCo: a light beam, no contact
+    axle.add_geom(
+        name="front_axle",
+        type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+        fromto=[0, -cfg.wheels.track_m / 2, 0, 0, cfg.wheels.track_m / 2, 0],
+        size=[0.02, 0, 0],
+        mass=0.5,
+        contype=0,
+        conaffinity=0,
+        group=GeomGroup.ROVER,
+    )
+    return axle
 
 
 def spring_constants(sprung_mass_kg: float, frequency_hz: float, damping_ratio: float) -> tuple[float, float]:
