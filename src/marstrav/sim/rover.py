@@ -64,8 +64,9 @@ def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
             parent, pos = base, offset
         wheel = parent.add_body(name=f"wheel_{name}", pos=list(pos))
         if parent is not base:
-            # MuJoCo skips parent-child contacts only: a wheel on a joint of its own would
-            # rub the chassis box, which it touches at rest
+            # MuJoCo skips parent-child contacts only: a wheel on a joint of its own meets
+            # the chassis box's side (its inner face is at the box's half-width) when it
+            # rises or rolls
             exclude = spec.add_exclude()
             exclude.bodyname1, exclude.bodyname2 = "base_link", f"wheel_{name}"
         wheel.add_joint(
