@@ -53,10 +53,9 @@ def add_rover(spec: mujoco.MjSpec, cfg: RoverConfig) -> None:
     )
     wh = cfg.wheels
     offsets = wheel_offsets_m(cfg)
-    axle = _add_front_axle(spec, base, offsets[0] + (offsets[1] - offsets[0]) / 2, cfg) if cfg.pivot.enabled else None
+    axle = _add_front_axle(spec, base, offsets[:2].mean(axis=0), cfg) if cfg.pivot.enabled else None
     for name, offset in zip(WHEELS, offsets):
-        sprung = cfg.suspension.enabled
-        if sprung:
+        if cfg.suspension.enabled:
             parent, pos = _add_spring(spec, base, name, offset, cfg), np.zeros(3)
         elif axle is not None and name.startswith("front"):
             parent, pos = axle, offset - np.asarray(axle.pos)
@@ -103,18 +102,21 @@ def _add_front_axle(spec: mujoco.MjSpec, base, centre_m: np.ndarray, cfg: RoverC
         limited=mujoco.mjtLimited.mjLIMITED_TRUE,
         armature=0.001,
     )
-    # a body needs mass for MuJoCo: a light beam, no contact
-    axle.add_geom(
-        name="front_axle",
+    # a light beam between the wheels
+    _add_mass_geom(
+        axle,
+        "front_axle",
+        0.5,
         type=mujoco.mjtGeom.mjGEOM_CAPSULE,
         fromto=[0, -cfg.wheels.track_m / 2, 0, 0, cfg.wheels.track_m / 2, 0],
         size=[0.02, 0, 0],
-        mass=0.5,
-        contype=0,
-        conaffinity=0,
-        group=GeomGroup.ROVER,
     )
     return axle
+
+
+def _add_mass_geom(body, name: str, mass_kg: float, **shape) -> None:
+    """A geom that only gives ``body`` mass (MuJoCo needs it on a jointed body): no contact."""
+    body.add_geom(name=name, mass=mass_kg, contype=0, conaffinity=0, group=GeomGroup.ROVER, **shape)
 
 
 def spring_constants(sprung_mass_kg: float, frequency_hz: float, damping_ratio: float) -> tuple[float, float]:
@@ -143,16 +145,8 @@ def _add_spring(spec: mujoco.MjSpec, base, name: str, offset: np.ndarray, cfg: R
         limited=mujoco.mjtLimited.mjLIMITED_TRUE,
         armature=0.001,
     )
-    # a hub needs mass for MuJoCo; a small one, part of the unsprung wheel
-    hub.add_geom(
-        name=f"hub_{name}",
-        type=mujoco.mjtGeom.mjGEOM_SPHERE,
-        size=[0.02, 0, 0],
-        mass=0.1,
-        contype=0,
-        conaffinity=0,
-        group=GeomGroup.ROVER,
-    )
+    # a small mass, part of the unsprung wheel
+    _add_mass_geom(hub, f"hub_{name}", 0.1, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.02, 0, 0])
     return hub
 
 
