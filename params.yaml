@@ -389,9 +389,9 @@ train:
     warmup_steps: 100
     final_lr_ratio: 0.0
   batch_size: 4
-  max_steps: 400
+  max_steps: 500
   max_epochs: null
-  val_every_n_steps: 40
+  val_every_n_steps: 50
   patience_checks: null
   checkpoint_every_n_steps: 50
   weight_averaging: null

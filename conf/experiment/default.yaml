@@ -2,7 +2,7 @@
 # What `dvc repro` runs on a 2-core CPU, sized for the whole table in about 45 minutes
 # (install included; README "Status"): 35 training segments (7 of them validation) and
 # 16 test routes x 2 speeds per terrain, every fifth
-# LiDAR frame (2 Hz, 0.3-0.45 m apart at 0.6-0.9 m/s), ResNet-18 and a budget of 400
+# LiDAR frame (2 Hz, 0.3-0.45 m apart at 0.6-0.9 m/s), ResNet-18 and a budget of 500
 # optimiser steps per variant.
 experiment_name: default
 routes:
@@ -33,13 +33,14 @@ train:
   # flat at the constant's 0.1635 from step 180, with or without gradient clipping at 1.0)
   # while the full model reached 0.118; at 1.5e-4 no_color learns (best 0.137, final 0.139)
   # and the full model reaches 0.120 (final 0.121), inside its check-to-check scatter. Earlier
-  # data: full 0.138 at 1e-4 (flat from step 150), collapsed to the constant at 1e-3. 400
-  # steps, not 600, to fit the 45-minute run (600 took about 50 minutes here): on this
-  # experiment's validation strip (constant 0.1746) the best val MAE at 400 / 600 steps was
-  # full 0.1207 / 0.1230, no_image_encoder 0.1190 / 0.1194, no_color 0.1472 / 0.1388 (it
-  # learns later); the three trainings take ~700 s instead of ~1,260 (README, "Training").
-  max_steps: 400
-  val_every_n_steps: 40       # 10 validation checks
+  # data: full 0.138 at 1e-4 (flat from step 150), collapsed to the constant at 1e-3. 500
+  # steps: the largest budget whose fresh-clone run fits 45 minutes with a margin (600 took
+  # about 50 minutes here, 400 took 39:40; each 100 steps of the three variants ~2.7
+  # minutes). On this experiment's validation strip (constant 0.1746) the best val MAE at
+  # 400 / 600 steps was full 0.1207 / 0.1230 and no_image_encoder 0.1190 / 0.1194 (flat),
+  # but no_color 0.1472 / 0.1388: it still learns past 400 (README, "Training").
+  max_steps: 500
+  val_every_n_steps: 50       # 10 validation checks
   # Images are not noised here (the paper experiment keeps 0.5): a noised image must be
   # re-encoded by the frozen DINOv2 (the cache holds clean embeddings), which cost 4.6 of
   # the full model's 10.5 training minutes; on the validation strip the full model's best
